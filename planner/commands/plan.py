@@ -1,0 +1,69 @@
+"""``pdmp plan SCENARIO --env ENV.json [--model MODEL] [--out DIR] [--plot PNG]``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from planner.commands.common import (
+    add_scenario_argument,
+    progress_enabled,
+    read_json_file,
+    scenario_from_args,
+)
+from planner.workflow import load_or_learn, plan_environment, write_trajectory_csv
+
+NAME = "plan"
+HELP = "plan one or more environments online; write trajectory CSVs and an optional plot"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_argument(parser)
+    parser.add_argument("--env", type=Path, required=True,
+                        help="JSON file with one environment or a list of them")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="model file (default: the cached model, learned if missing)")
+    parser.add_argument("--out", type=Path, default=Path("out/plans"),
+                        help="directory for the trajectory CSVs (default: out/plans)")
+    parser.add_argument("--plot", type=Path, default=None, help="write a PNG of the plans")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    scenario = scenario_from_args(args)
+    envs = scenario.parse_environments(read_json_file(args.env, "--env"), source=str(args.env))
+    primitive, model_path, learned = load_or_learn(scenario, args.model, progress_enabled(args))
+    planned, rows = [], []
+    for index, env in enumerate(envs):
+        item = plan_environment(scenario, primitive, env)
+        planned.append(item)
+        extra = scenario.trajectory_columns(item.result.positions) if hasattr(
+            scenario, "trajectory_columns") else None
+        csv_path = write_trajectory_csv(
+            args.out / f"{scenario.name}-{index:03d}.csv", item.result.times,
+            item.result.positions, scenario.state_names, extra,
+        )
+        rows.append({"env": scenario.env_to_json(env), "csv": str(csv_path), **item.summary()})
+    report: dict[str, Any] = {
+        "scenario": scenario.name,
+        "model": str(model_path),
+        "learned_now": learned,
+        "plans": rows,
+    }
+    if args.plot is not None:
+        from planner.plotting import plot_plans
+
+        demos = scenario.demonstrations(_cache(), progress=False)
+        report["plot"] = str(plot_plans(args.plot, scenario, demos, planned))
+    if any(not row["in_range"] for row in rows):
+        report["warning"] = (
+            "some environments are far outside the demonstrated range (GP variance above "
+            f"{scenario.max_gp_variance}); their plans are extrapolations"
+        )
+    return report
+
+
+def _cache() -> Path:
+    from planner.demo_cache import default_cache_dir
+
+    return default_cache_dir()

@@ -1,0 +1,174 @@
+"""Model files: one ``.npz`` holding every array plus JSON metadata.
+
+Layout: a NumPy ``.npz`` (zip) archive with
+
+* ``meta`` — UTF-8 JSON as a uint8 array: ``format`` (``"pdmp-model"``), ``format_version``,
+  ``scenario``, ``config_hash`` (SHA-256 of the validated config that made the model),
+  ``state_names``, ``env_param_names``, ``mapping`` kind, ``arrays_sha256`` (hash of every array's
+  name, dtype, shape and bytes), ``created_utc`` and free-form ``extra``.
+* ``pdmp.*``, ``style_map.*``, ``duration_map.*`` — the arrays of each part.
+
+Files are written to a temporary sibling and renamed into place, so a crash never leaves a
+half-written model. Loading checks the format name and version, the array hash (a truncated or
+corrupted file is refused), and optionally that the model belongs to the expected scenario and
+config.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.mapping import GPRMapping
+from planner.pdmp import PDMP
+from planner.primitive import GeneralizedPrimitive
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "ModelFileError", "save_model", "load_model"]
+
+FORMAT_NAME = "pdmp-model"
+FORMAT_VERSION = 1
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be used: wrong format, version, scenario, config or corrupted."""
+
+
+def _mapping_arrays(mapping: object) -> tuple[str, dict[str, np.ndarray]]:
+    if isinstance(mapping, GPRMapping):
+        return "gpr", mapping.to_arrays()
+    raise ModelFileError(
+        f"only GPR mappings are saved to model files, not {type(mapping).__name__}"
+    )
+
+
+def _arrays_hash(arrays: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def save_model(
+    path: str | Path,
+    primitive: GeneralizedPrimitive,
+    scenario: str,
+    config_hash: str,
+    state_names: list[str],
+    env_param_names: list[str],
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``primitive`` to ``path`` atomically; returns the path."""
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = {}
+    for name, value in primitive.pdmp.to_arrays().items():
+        arrays[f"pdmp.{name}"] = value
+    kind, style_arrays = _mapping_arrays(primitive.style_mapping)
+    for name, value in style_arrays.items():
+        arrays[f"style_map.{name}"] = value
+    if primitive.duration_mapping is not None:
+        for name, value in _mapping_arrays(primitive.duration_mapping)[1].items():
+            arrays[f"duration_map.{name}"] = value
+    arrays["primitive.env_params_train"] = primitive.env_params_train
+    arrays["primitive.grid"] = np.array([primitive.duration_s, primitive.n_steps], dtype=float)
+    meta = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "scenario": scenario,
+        "config_hash": config_hash,
+        "state_names": list(state_names),
+        "env_param_names": list(env_param_names),
+        "mapping": kind,
+        "arrays_sha256": _arrays_hash(arrays),
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "extra": extra or {},
+    }
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            np.savez(stream, **arrays)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _read(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    if not path.exists():
+        raise ModelFileError(f"{path}: no such model file")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as error:
+        raise ModelFileError(
+            f"{path}: not a readable model file (truncated or corrupted: {error})"
+        ) from None
+    if "meta" not in arrays:
+        raise ModelFileError(f"{path}: no metadata; not a pdmp-stack model file")
+    try:
+        meta = json.loads(arrays.pop("meta").tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ModelFileError(f"{path}: corrupted metadata ({error})") from None
+    return meta, arrays
+
+
+def load_model(
+    path: str | Path, scenario: str | None = None, config_hash: str | None = None
+) -> tuple[GeneralizedPrimitive, dict[str, Any]]:
+    """Read a model file; returns the primitive and its metadata.
+
+    Raises :class:`ModelFileError` for another format or version, a corrupted or truncated file,
+    or (when given) a different ``scenario`` or ``config_hash``.
+    """
+    path = Path(path)
+    meta, arrays = _read(path)
+    if meta.get("format") != FORMAT_NAME:
+        raise ModelFileError(f"{path}: format {meta.get('format')!r} is not {FORMAT_NAME!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ModelFileError(
+            f"{path}: format version {meta.get('format_version')!r}, this build reads version "
+            f"{FORMAT_VERSION}; re-run `pdmp learn`"
+        )
+    if _arrays_hash(arrays) != meta.get("arrays_sha256"):
+        raise ModelFileError(f"{path}: array checksum mismatch; the file is corrupted")
+    if scenario is not None and meta.get("scenario") != scenario:
+        raise ModelFileError(
+            f"{path}: model of scenario {meta.get('scenario')!r}, not {scenario!r}"
+        )
+    if config_hash is not None and meta.get("config_hash") != config_hash:
+        raise ModelFileError(
+            f"{path}: model was learned with another configuration (hash "
+            f"{str(meta.get('config_hash'))[:12]}, current {config_hash[:12]}); re-run `pdmp learn`"
+        )
+
+    def part(prefix: str) -> dict[str, np.ndarray]:
+        return {k[len(prefix) + 1:]: v for k, v in arrays.items() if k.startswith(prefix + ".")}
+
+    try:
+        pdmp = PDMP.from_arrays(part("pdmp"))
+        style_mapping = GPRMapping.from_arrays(part("style_map"))
+        duration_part = part("duration_map")
+        duration_mapping = GPRMapping.from_arrays(duration_part) if duration_part else None
+        grid = arrays["primitive.grid"]
+        primitive = GeneralizedPrimitive(
+            pdmp, style_mapping, arrays["primitive.env_params_train"], float(grid[0]),
+            int(grid[1]), duration_mapping,
+        )
+    except (KeyError, ValueError, IndexError) as error:
+        raise ModelFileError(f"{path}: incomplete model ({error})") from None
+    if style_mapping.alpha_.shape[1] != pdmp.n_styles:
+        raise ModelFileError(f"{path}: mapping outputs do not match the PDMP's style length")
+    return primitive, meta
+

@@ -1,0 +1,376 @@
+"""hurdle-2d (thesis 3.3.1): a point robot in the (x, y) plane jumps a hurdle of varying height.
+
+World frame: x forward, y up, metres. The hurdle is the rectangle
+``[x_h - w, x_h + w] x [0, h]``; its height ``h`` is the only environment parameter (k = 1).
+Start and goal are fixed by the config.
+
+Demonstrations come from a real trajectory optimizer: minimum acceleration energy plus a small
+length (kinetic-energy) term over ``n_knots`` samples uniform in time, with fixed ends at rest and
+the constraint that every knot keeps ``clearance`` from the hurdle (signed distance to the
+rectangle), solved by SLSQP (scipy) from an initial guess that goes over the hurdle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from planner.config import to_plain
+from planner.demo_cache import load_demos, save_demos
+from planner.scenarios.base import DemoSet, Evaluation, Scenario
+
+__all__ = ["HurdleConfig", "Hurdle2D", "rectangle_sdf", "optimize_hurdle_path"]
+
+
+def _check_pair(values: tuple[float, float], name: str) -> None:
+    if len(values) != 2:
+        raise ValueError(f"{name}: expected 2 values")
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    start: tuple[float, float]
+    goal: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class HurdleSettings:
+    x: float
+    half_width: float
+    height_range: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if self.half_width <= 0:
+            raise ValueError("half_width: must be > 0")
+        low, high = self.height_range
+        if not 0 <= low < high:
+            raise ValueError("height_range: need 0 <= low < high")
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    heights: list[float]
+    clearance: float
+    duration: float
+    n_knots: int
+    length_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if len(self.heights) < 2:
+            raise ValueError("heights: need at least 2 demonstrations")
+        if any(h < 0 for h in self.heights):
+            raise ValueError("heights: must be >= 0")
+        if self.clearance <= 0:
+            raise ValueError("clearance: must be > 0")
+        if self.duration <= 0:
+            raise ValueError("duration: must be > 0")
+        if self.n_knots < 10:
+            raise ValueError("n_knots: need at least 10")
+
+
+@dataclass(frozen=True)
+class PrimitiveSettings:
+    n_phase_points: int = 201
+    energy_threshold: float = 0.9
+    n_kernels: int = 50
+    basis_fit: str = "lwr"
+    mapping: str = "gpr"
+    n_steps: int = 1001
+    max_gp_variance: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0 < self.energy_threshold <= 1:
+            raise ValueError("energy_threshold: must be in (0, 1]")
+        if self.basis_fit not in ("lwr", "least_squares"):
+            raise ValueError("basis_fit: expected 'lwr' or 'least_squares'")
+        if self.mapping not in ("gpr", "linear", "lwr"):
+            raise ValueError("mapping: expected 'gpr', 'linear' or 'lwr'")
+        if self.n_steps < 2 or self.n_phase_points < 3 or self.n_kernels < 2:
+            raise ValueError("n_steps: need n_steps >= 2, n_phase_points >= 3, n_kernels >= 2")
+        if not 0 < self.max_gp_variance <= 1:
+            raise ValueError("max_gp_variance: must be in (0, 1]")
+
+
+@dataclass(frozen=True)
+class ValidationSettings:
+    min_clearance: float
+    goal_tolerance: float
+
+
+@dataclass(frozen=True)
+class HurdleConfig:
+    scenario: str
+    robot: RobotSettings
+    hurdle: HurdleSettings
+    demonstrations: DemoSettings
+    primitive: PrimitiveSettings
+    validation: ValidationSettings
+    safety: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.scenario != "hurdle-2d":
+            raise ValueError(f"scenario: expected 'hurdle-2d', got {self.scenario!r}")
+
+
+def rectangle_sdf(points: np.ndarray, center: np.ndarray, half_size: np.ndarray) -> np.ndarray:
+    """Signed distance of points (P, 2) to an axis-aligned rectangle; negative inside.
+
+    Returns (P,) metres.
+    """
+    offset = np.abs(points - center) - half_size
+    outside = np.linalg.norm(np.maximum(offset, 0.0), axis=-1)
+    inside = np.minimum(np.max(offset, axis=-1), 0.0)
+    return outside + inside
+
+
+def _rectangle_sdf_gradient(
+    points: np.ndarray, center: np.ndarray, half_size: np.ndarray
+) -> np.ndarray:
+    """Gradient (P, 2) of :func:`rectangle_sdf` (a sub-gradient on the medial axis)."""
+    rel = points - center
+    offset = np.abs(rel) - half_size
+    sign = np.where(rel >= 0, 1.0, -1.0)
+    positive = np.maximum(offset, 0.0)
+    norm = np.linalg.norm(positive, axis=-1, keepdims=True)
+    grad_out = np.where(norm > 1e-12, positive / np.maximum(norm, 1e-12), 0.0)
+    inside = np.all(offset <= 0, axis=-1)
+    grad_in = np.zeros_like(offset)
+    idx = np.argmax(offset, axis=-1)
+    grad_in[np.arange(len(points)), idx] = 1.0
+    return sign * np.where(inside[:, None], grad_in, grad_out)
+
+
+def optimize_hurdle_path(
+    start: np.ndarray,
+    goal: np.ndarray,
+    hurdle_x: float,
+    half_width: float,
+    height: float,
+    clearance: float,
+    duration: float,
+    n_knots: int,
+    length_weight: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-acceleration path over the hurdle, by SLSQP.
+
+    Minimizes ``sum |q''|^2 dt + length_weight * sum |q'|^2 dt`` over knots uniform in time,
+    with ``q[0] = q[1] = start`` and ``q[-2] = q[-1] = goal`` (rest at both ends) and
+    ``sdf(q[k]) >= clearance`` for every knot and every segment midpoint.
+
+    Returns
+    -------
+    times : (n_knots,) seconds.
+    positions : (n_knots, 2) metres.
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    dt = duration / (n_knots - 1)
+    times = np.linspace(0.0, duration, n_knots)
+    n_free = n_knots - 4
+    center = np.array([hurdle_x, height / 2.0])
+    half = np.array([half_width, height / 2.0])
+
+    # initial guess: a smooth bump over the hurdle on a min-jerk x profile
+    u = times / duration
+    blend = 10 * u**3 - 15 * u**4 + 6 * u**5
+    guess = start + (goal - start) * blend[:, None]
+    bump = np.exp(-0.5 * ((guess[:, 0] - hurdle_x) / max(0.6, 3 * half_width)) ** 2)
+    guess[:, 1] += (height + 2.0 * clearance) * bump
+
+    second = np.zeros((n_knots - 2, n_knots))
+    for k in range(n_knots - 2):
+        second[k, k:k + 3] = [1.0, -2.0, 1.0]
+    first = np.zeros((n_knots - 1, n_knots))
+    for k in range(n_knots - 1):
+        first[k, k:k + 2] = [-1.0, 1.0]
+    hessian_1d = second.T @ second / dt**3 + length_weight * first.T @ first / dt
+    free = slice(2, n_knots - 2)
+
+    def full(z: np.ndarray) -> np.ndarray:
+        q = np.empty((n_knots, 2))
+        q[:2] = start
+        q[-2:] = goal
+        q[free] = z.reshape(n_free, 2)
+        return q
+
+    def objective(z: np.ndarray) -> tuple[float, np.ndarray]:
+        q = full(z)
+        hq = hessian_1d @ q
+        return 0.5 * float(np.sum(q * hq)), hq[free].ravel()
+
+    def points_and_jacobian(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = full(z)
+        mids = 0.5 * (q[1:] + q[:-1])
+        return np.vstack([q, mids]), q
+
+    def constraint(z: np.ndarray) -> np.ndarray:
+        points, _ = points_and_jacobian(z)
+        return rectangle_sdf(points, center, half) - clearance
+
+    def constraint_jacobian(z: np.ndarray) -> np.ndarray:
+        points, _ = points_and_jacobian(z)
+        grad = _rectangle_sdf_gradient(points, center, half)  # (P, 2)
+        jac = np.zeros((len(points), n_knots, 2))
+        idx = np.arange(n_knots)
+        jac[idx, idx] = grad[:n_knots]
+        mids = np.arange(n_knots - 1)
+        jac[n_knots + mids, mids] = 0.5 * grad[n_knots:]
+        jac[n_knots + mids, mids + 1] = 0.5 * grad[n_knots:]
+        return jac[:, free, :].reshape(len(points), -1)
+
+    result = minimize(
+        objective,
+        guess[free].ravel(),
+        jac=True,
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": constraint, "jac": constraint_jacobian}],
+        options={"maxiter": 500, "ftol": 1e-10},
+    )
+    path = full(result.x)
+    worst = float(np.min(constraint(result.x)))
+    if worst < -1e-6:
+        raise RuntimeError(
+            f"hurdle optimizer failed for height {height}: clearance violated by {-worst:.3g} m "
+            f"({result.message})"
+        )
+    return times, path
+
+
+class Hurdle2D(Scenario):
+    """The hurdle-2d scenario; environments are ``{"height": h}``."""
+
+    name = "hurdle-2d"
+    state_names = ("x", "y")
+    env_param_names = ("height",)
+
+    def __init__(self, config: HurdleConfig, config_path: Path) -> None:
+        super().__init__(config, config_path)
+        self.start = np.asarray(config.robot.start, dtype=float)
+        self.goal = np.asarray(config.robot.goal, dtype=float)
+
+    # --------------------------------------------------------------- environments
+    def parse_environments(self, data: Any, source: str = "environment") -> list[dict[str, float]]:
+        items = data if isinstance(data, list) else [data]
+        if not items:
+            raise ValueError(f"{source}: empty list of environments")
+        envs = []
+        for i, item in enumerate(items):
+            where = f"{source}[{i}]" if isinstance(data, list) else source
+            if not isinstance(item, dict):
+                raise ValueError(f"{where}: expected an object like {{\"height\": 0.5}}")
+            unknown = set(item) - {"height"}
+            if unknown:
+                raise ValueError(f"{where}: unknown field '{sorted(unknown)[0]}'")
+            if "height" not in item:
+                raise ValueError(f"{where}.height: missing")
+            height = item["height"]
+            if isinstance(height, bool) or not isinstance(height, (int, float)):
+                raise ValueError(f"{where}.height: expected a number, got {height!r}")
+            if not np.isfinite(height):
+                raise ValueError(f"{where}.height: must be finite, got {height!r}")
+            if height < 0:
+                raise ValueError(f"{where}.height: must be >= 0, got {height!r}")
+            envs.append({"height": float(height)})
+        return envs
+
+    def env_to_json(self, env: dict[str, float]) -> dict[str, Any]:
+        return {"height": float(env["height"])}
+
+    def sample_environments(self, count: int, rng: np.random.Generator) -> list[dict[str, float]]:
+        low, high = self.config.hurdle.height_range
+        training = set(self.config.demonstrations.heights)
+        envs = []
+        while len(envs) < count:
+            height = float(rng.uniform(low, high))
+            if height not in training:
+                envs.append({"height": height})
+        return envs
+
+    def features(self, env: dict[str, float]) -> np.ndarray:
+        return np.array([env["height"]], dtype=float)
+
+    def start_goal(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        return self.start.copy(), self.goal.copy()
+
+    def hurdle_box(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Centre (2,) and half size (2,) of the hurdle rectangle."""
+        height = env["height"]
+        return (
+            np.array([self.config.hurdle.x, height / 2.0]),
+            np.array([self.config.hurdle.half_width, height / 2.0]),
+        )
+
+    # --------------------------------------------------------------- demonstrations
+    def demo_environments(self) -> list[dict[str, float]]:
+        return [{"height": float(h)} for h in self.config.demonstrations.heights]
+
+    def make_demonstration(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """One optimal demonstration in ``env``: times (T,), positions (T, 2)."""
+        demo = self.config.demonstrations
+        return optimize_hurdle_path(
+            self.start, self.goal, self.config.hurdle.x, self.config.hurdle.half_width,
+            env["height"], demo.clearance, demo.duration, demo.n_knots, demo.length_weight,
+        )
+
+    def demonstrations(self, cache_dir: Path | None, progress: bool = True) -> DemoSet:
+        from planner.config import config_hash
+
+        settings = {
+            "robot": to_plain(self.config.robot),
+            "hurdle_x": self.config.hurdle.x,
+            "half_width": self.config.hurdle.half_width,
+            "demonstrations": to_plain(self.config.demonstrations),
+        }
+        settings_hash = config_hash(settings)
+        path = None
+        if cache_dir is not None:
+            path = Path(cache_dir) / f"demos-{self.name}-{settings_hash[:16]}.npz"
+            cached = load_demos(path, self.name, settings_hash)
+            if cached is not None:
+                return DemoSet(
+                    self.parse_environments(cached["envs"]), cached["times"],
+                    cached["positions"], cached["labels"],
+                )
+        envs = self.demo_environments()
+        times, positions = [], []
+        from tqdm import tqdm
+
+        for env in tqdm(envs, desc="hurdle-2d demonstrations", disable=not progress, unit="demo"):
+            t, q = self.make_demonstration(env)
+            times.append(t)
+            positions.append(q)
+        if path is not None:
+            save_demos(path, self.name, settings_hash, settings,
+                       [self.env_to_json(e) for e in envs], times, positions, [])
+        return DemoSet(envs, times, positions, [])
+
+    # --------------------------------------------------------------- evaluation
+    def clearance(self, env: dict[str, float], positions: np.ndarray) -> np.ndarray:
+        """Signed distance (K + 1,) of every trajectory sample to the hurdle."""
+        center, half = self.hurdle_box(env)
+        return rectangle_sdf(np.asarray(positions, dtype=float)[:, :2], center, half)
+
+    def evaluate(self, env: dict[str, float], positions: np.ndarray) -> Evaluation:
+        positions = np.asarray(positions, dtype=float)
+        # densify so a fast segment cannot jump the hurdle between two samples
+        mids = 0.5 * (positions[1:] + positions[:-1])
+        clearance = float(np.min(self.clearance(env, np.vstack([positions, mids]))))
+        goal_error = float(np.linalg.norm(positions[-1] - self.goal))
+        length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+        success = (
+            clearance >= self.config.validation.min_clearance
+            and goal_error <= self.config.validation.goal_tolerance
+        )
+        return Evaluation(clearance, goal_error, length, bool(success))
+
+    def draw_environment(self, ax: Any, env: dict[str, float], color: Any) -> None:
+        """Draw the hurdle of ``env`` on a matplotlib axis (used by :mod:`planner.plotting`)."""
+        from matplotlib.patches import Rectangle
+
+        center, half = self.hurdle_box(env)
+        ax.add_patch(Rectangle(tuple(center - half), 2 * half[0], 2 * half[1], facecolor=color,
+                               edgecolor="none", alpha=0.35, zorder=2))

@@ -1,0 +1,208 @@
+"""The generic offline/online workflow over any scenario: learn, plan, validate.
+
+Library functions (no argument parsing, no printing): the CLI in :mod:`planner.cli` and the
+planner process call them.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.demo_cache import default_cache_dir
+from planner.model_io import ModelFileError, load_model, save_model
+from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from planner.scenarios import DemoSet, Evaluation, Scenario
+
+__all__ = [
+    "PlannedEnvironment",
+    "default_model_path",
+    "learn",
+    "load_or_learn",
+    "plan_environment",
+    "validate",
+    "write_trajectory_csv",
+    "demo_lengths",
+]
+
+
+@dataclass(frozen=True)
+class PlannedEnvironment:
+    """A plan in one environment with its evaluation and whether the request was in range."""
+
+    env: Any
+    result: PlanResult
+    evaluation: Evaluation
+    in_range: bool
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "plan_time_ms": self.result.plan_time_ms,
+            "path_length_m": self.evaluation.path_length_m,
+            "collision_free": self.evaluation.clearance_m > 0.0,
+            "min_clearance_m": self.evaluation.clearance_m,
+            "goal_error_m": self.evaluation.goal_error_m,
+            "success": self.evaluation.success,
+            "gp_variance": self.result.gp_variance,
+            "in_range": self.in_range,
+        }
+
+
+def default_model_path(scenario: Scenario) -> Path:
+    """Where ``pdmp learn`` puts a scenario's model unless told otherwise."""
+    return default_cache_dir() / f"model-{scenario.name}-{scenario.config_hash[:12]}.npz"
+
+
+def env_params_of(scenario: Scenario, demos: DemoSet) -> np.ndarray:
+    """(M, k) environment parameters of the demonstrations."""
+    return np.array([scenario.features(env) for env in demos.envs], dtype=float)
+
+
+def learn(
+    scenario: Scenario,
+    out: Path | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = True,
+) -> tuple[GeneralizedPrimitive, Path, dict[str, Any]]:
+    """Generate (or load) the demonstrations, fit the primitive and save it.
+
+    Returns the primitive, the model path and a report.
+    """
+    cache_dir = default_cache_dir() if cache_dir is None else cache_dir
+    started = time.perf_counter()
+    demos = scenario.demonstrations(cache_dir, progress=progress)
+    demo_s = time.perf_counter() - started
+    started = time.perf_counter()
+    primitive = learn_primitive(
+        demos.times, demos.positions, env_params_of(scenario, demos),
+        **scenario.primitive_settings(),
+    )
+    learn_ms = (time.perf_counter() - started) * 1e3
+    out = default_model_path(scenario) if out is None else Path(out)
+    save_model(
+        out, primitive, scenario.name, scenario.config_hash, list(scenario.state_names),
+        list(scenario.env_param_names),
+        extra={"demo_envs": [scenario.env_to_json(e) for e in demos.envs]},
+    )
+    report = {
+        "scenario": scenario.name,
+        "model": str(out),
+        "demos": len(demos),
+        "styles_per_dim": primitive.pdmp.styles_per_dim_,
+        "n_styles": primitive.pdmp.n_styles,
+        "demo_time_s": demo_s,
+        "learn_ms": learn_ms,
+    }
+    return primitive, out, report
+
+
+def load_or_learn(
+    scenario: Scenario, model: Path | None, progress: bool = True
+) -> tuple[GeneralizedPrimitive, Path, bool]:
+    """Load ``model`` (or the default model); learn when no model was named and none is cached.
+
+    Returns the primitive, its path and whether it was learned just now. A named model that does
+    not match the scenario or its config raises :class:`ModelFileError`.
+    """
+    if model is not None:
+        primitive, _ = load_model(model, scenario.name, scenario.config_hash)
+        return primitive, Path(model), False
+    path = default_model_path(scenario)
+    if path.exists():
+        try:
+            primitive, _ = load_model(path, scenario.name, scenario.config_hash)
+            return primitive, path, False
+        except ModelFileError:
+            pass  # stale or damaged cache: learn again below
+    primitive, path, _ = learn(scenario, path, progress=progress)
+    return primitive, path, True
+
+
+def plan_environment(
+    scenario: Scenario, primitive: GeneralizedPrimitive, env: Any
+) -> PlannedEnvironment:
+    """Plan in one environment and evaluate the result."""
+    q0, goal = scenario.start_goal(env)
+    result = primitive.plan(scenario.features(env), q0, goal)
+    evaluation = scenario.evaluate(env, result.positions)
+    in_range = not (result.gp_variance > scenario.max_gp_variance)
+    return PlannedEnvironment(env, result, evaluation, in_range)
+
+
+def demo_lengths(scenario: Scenario, demos: DemoSet) -> np.ndarray:
+    """Path length (M,) of each demonstration, measured like a planned path."""
+    return np.array(
+        [scenario.evaluate(env, q).path_length_m for env, q in zip(demos.envs, demos.positions,
+                                                                   strict=True)]
+    )
+
+
+def validate(
+    scenario: Scenario,
+    primitive: GeneralizedPrimitive,
+    n_envs: int,
+    seed: int,
+    progress: bool = True,
+) -> tuple[dict[str, Any], list[PlannedEnvironment]]:
+    """Plan ``n_envs`` random held-out environments; report success and quality."""
+    if n_envs < 1:
+        raise ValueError("envs: must be at least 1")
+    from tqdm import tqdm
+
+    rng = np.random.default_rng(seed)
+    envs = scenario.sample_environments(n_envs, rng)
+    planned = [
+        plan_environment(scenario, primitive, env)
+        for env in tqdm(envs, desc=f"validate {scenario.name}", disable=not progress, unit="env")
+    ]
+    clearances = np.array([p.evaluation.clearance_m for p in planned])
+    lengths = np.array([p.evaluation.path_length_m for p in planned])
+    times_ms = np.array([p.result.plan_time_ms for p in planned])
+    demos = scenario.demonstrations(default_cache_dir(), progress=False)
+    report = {
+        "scenario": scenario.name,
+        "envs": n_envs,
+        "seed": seed,
+        "success_rate": float(np.mean([p.evaluation.success for p in planned])),
+        "collision_free_rate": float(np.mean(clearances > 0.0)),
+        "min_clearance_m": float(clearances.min()),
+        "path_length_m": {"mean": float(lengths.mean()), "max": float(lengths.max())},
+        "demo_path_length_m": {
+            "mean": float(demo_lengths(scenario, demos).mean()),
+            "max": float(demo_lengths(scenario, demos).max()),
+        },
+        "plan_time_ms": {
+            "p50": float(np.percentile(times_ms, 50)),
+            "p90": float(np.percentile(times_ms, 90)),
+            "p99": float(np.percentile(times_ms, 99)),
+            "max": float(times_ms.max()),
+        },
+        "flagged_out_of_range": int(sum(not p.in_range for p in planned)),
+        "failures": [scenario.env_to_json(p.env) for p in planned if not p.evaluation.success][:20],
+    }
+    return report, planned
+
+
+def write_trajectory_csv(
+    path: Path, times: np.ndarray, positions: np.ndarray, state_names: list[str] | tuple[str, ...],
+    extra_columns: dict[str, np.ndarray] | None = None,
+) -> Path:
+    """CSV with header ``t`` then each state variable by name, then any extra (T,) columns."""
+    extra_columns = extra_columns or {}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = ["t", *state_names, *extra_columns]
+    columns = [np.asarray(times)[:, None], np.asarray(positions)]
+    columns += [np.asarray(values, dtype=float).reshape(len(times), 1)
+                for values in extra_columns.values()]
+    table = np.hstack(columns)
+    with path.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        for row in table:
+            writer.writerow([f"{v:.9g}" for v in row])
+    return path
