@@ -39,6 +39,7 @@ __all__ = [
     "euler_step",
     "target_forcing",
     "resample_uniform",
+    "resample_many",
     "DMP",
 ]
 
@@ -195,6 +196,41 @@ def resample_uniform(times: np.ndarray, positions: np.ndarray, n_samples: int) -
     if times.shape[0] == n_samples and np.allclose(times, grid, rtol=0.0, atol=1e-12):
         return positions.copy()
     return CubicSpline(times, positions, axis=0)(grid)
+
+
+def resample_many(
+    times: list[np.ndarray], positions: list[np.ndarray], n_samples: int
+) -> np.ndarray:
+    """Resample M validated demonstrations onto ``n_samples`` points uniform in their own time.
+
+    Demonstrations whose normalized time grids ``(t - t0) / (t_end - t0)`` coincide are resampled
+    by one spline over all their columns at once (the usual case: demonstrations from one
+    generator), which is several times faster than one spline each.
+
+    Returns (M, n_samples, N).
+    """
+    from scipy.interpolate import CubicSpline
+
+    n_dims = positions[0].shape[1]
+    out = np.empty((len(positions), n_samples, n_dims))
+    groups: dict[tuple[int, bytes], list[int]] = {}
+    normalized = []
+    for m, t in enumerate(times):
+        u = (t - t[0]) / (t[-1] - t[0])
+        normalized.append(u)
+        groups.setdefault((len(u), np.round(u, 12).tobytes()), []).append(m)
+    grid = np.linspace(0.0, 1.0, n_samples)
+    for members in groups.values():
+        u = normalized[members[0]]
+        stacked = np.concatenate([positions[m] for m in members], axis=1)
+        hits = np.clip(np.searchsorted(u, grid - 1e-12), 0, len(u) - 1)
+        if np.allclose(u[hits], grid, rtol=0.0, atol=1e-12):
+            values = stacked[hits]  # the grid is a subset of the samples: exact, no spline
+        else:
+            values = CubicSpline(u, stacked, axis=0)(grid)
+        for j, m in enumerate(members):
+            out[m] = values[:, j * n_dims:(j + 1) * n_dims]
+    return out
 
 
 class DMP:

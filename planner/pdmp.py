@@ -23,8 +23,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.basis import KernelBasis
-from planner.checks import as_matrix, as_vector, check_positive
-from planner.dmp import DMPGains, phase, resample_uniform, target_forcing
+from planner.checks import as_matrix, as_vector
+from planner.dmp import DMPGains, phase, resample_many, target_forcing
 
 __all__ = ["PDMP", "styles_for_energy"]
 
@@ -113,16 +113,26 @@ class PDMP:
         n_demos = len(positions)
         if n_demos < 2:
             raise ValueError(f"demonstrations: a PDMP needs at least 2, got {n_demos}")
-        resampled = np.empty((n_demos, self.n_phase_points, self.n_dims))
         durations = np.empty(n_demos)
+        checked_times, checked_positions = [], []
         for m, (demo_times, demo_positions) in enumerate(zip(times, positions, strict=True)):
             demo_times = as_vector(demo_times, f"demonstration {m} times")
             demo_positions = as_matrix(
                 demo_positions, f"demonstration {m} positions", n_cols=self.n_dims
             )
-            resampled[m] = resample_uniform(demo_times, demo_positions, self.n_phase_points)
+            if demo_positions.shape[0] != demo_times.shape[0]:
+                raise ValueError(
+                    f"demonstration {m} positions: {demo_positions.shape[0]} samples but its "
+                    f"times has {demo_times.shape[0]}"
+                )
+            if demo_times.shape[0] < 3 or np.any(np.diff(demo_times) <= 0.0):
+                raise ValueError(
+                    f"demonstration {m} times: need >= 3 strictly increasing samples"
+                )
             durations[m] = demo_times[-1] - demo_times[0]
-            check_positive(float(durations[m]), f"demonstration {m} duration")
+            checked_times.append(demo_times)
+            checked_positions.append(demo_positions)
+        resampled = resample_many(checked_times, checked_positions, self.n_phase_points)
         n_steps = self.n_phase_points - 1
         forcing = np.stack(
             [target_forcing(resampled[m], durations[m], self.gains) for m in range(n_demos)]

@@ -1,0 +1,62 @@
+"""Config validation: errors name the field and the file."""
+
+import tomllib
+
+import pytest
+
+from planner.config import ConfigError, config_hash, configs_dir, from_dict, load_toml
+from planner.scenarios.hurdle2d import HurdleConfig
+
+
+def hurdle_dict():
+    with (configs_dir() / "hurdle-2d.toml").open("rb") as stream:
+        return tomllib.load(stream)
+
+
+def test_shipped_config_loads_and_hashes_stably():
+    config = load_toml(HurdleConfig, configs_dir() / "hurdle-2d.toml")
+    assert config.hurdle.x == 2.0
+    assert config_hash(config) == config_hash(
+        load_toml(HurdleConfig, configs_dir() / "hurdle-2d.toml")
+    )
+
+
+def test_unknown_field_is_named_with_the_file():
+    data = hurdle_dict()
+    data["hurdle"]["colour"] = "red"
+    with pytest.raises(ConfigError, match=r"my\.toml: unknown field 'hurdle\.colour'"):
+        from_dict(HurdleConfig, data, "my.toml")
+
+
+def test_missing_field_is_named():
+    data = hurdle_dict()
+    del data["demonstrations"]["clearance"]
+    with pytest.raises(ConfigError, match="missing field 'demonstrations.clearance'"):
+        from_dict(HurdleConfig, data, "my.toml")
+
+
+def test_wrong_type_and_range_are_named():
+    data = hurdle_dict()
+    data["demonstrations"]["heights"][1] = "high"
+    with pytest.raises(ConfigError, match=r"demonstrations\.heights\[1\]': expected a number"):
+        from_dict(HurdleConfig, data, "my.toml")
+    data = hurdle_dict()
+    data["hurdle"]["half_width"] = -1.0
+    with pytest.raises(ConfigError, match="hurdle.half_width: must be > 0"):
+        from_dict(HurdleConfig, data, "my.toml")
+
+
+def test_changed_setting_changes_the_hash():
+    a = from_dict(HurdleConfig, hurdle_dict())
+    data = hurdle_dict()
+    data["primitive"]["n_kernels"] = 40
+    assert config_hash(a) != config_hash(from_dict(HurdleConfig, data))
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("scenario = [")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_toml(HurdleConfig, bad)
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_toml(HurdleConfig, tmp_path / "none.toml")
