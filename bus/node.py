@@ -1,0 +1,300 @@
+"""Typed publish/subscribe over one Zenoh session.
+
+``Bus`` opens a session, encodes messages on :meth:`Bus.publish` and decodes them for
+:meth:`Bus.subscribe` callbacks. A payload that does not decode, has the wrong type for the
+subscription or an unsupported version is logged (``logging.warning`` with the key and the
+reason), counted in :attr:`Bus.dropped` and dropped; it never raises into Zenoh's thread. An
+exception raised by a user callback is logged with its traceback and counted in
+:attr:`Bus.callback_errors`. :meth:`Bus.tap` hands every raw sample (key, payload bytes,
+receive time) to a recorder.
+
+Callbacks run on Zenoh's threads: keep them short and thread-safe.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, Final
+
+import zenoh
+
+from bus import schema
+from bus.schema import Message, MessageError
+from bus.session import session_config
+
+logger = logging.getLogger(__name__)
+
+ZENOH_ENCODING: Final = f"application/octet-stream;{schema.MESSAGE_ENCODING}"
+"""Zenoh encoding set on every payload of the stack (live and replayed alike)."""
+
+MessageCallback = Callable[[Message], None]
+TapCallback = Callable[[str, bytes, int], None]
+"""``tap(key, payload, receive_time_ns)``; ``receive_time_ns`` is ``time.time_ns()``."""
+
+
+class Subscription:
+    """Handle of one subscription; :meth:`close` undeclares it (also done by ``Bus.close``)."""
+
+    def __init__(self, subscriber: Any, key_expr: str) -> None:
+        self._subscriber = subscriber
+        self._lock = threading.Lock()
+        self._closed = False
+        self.key_expr = key_expr
+
+    def close(self) -> None:
+        """Stop receiving (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._subscriber.undeclare()
+
+
+class Bus:
+    """A Zenoh session with typed publishers and subscribers.
+
+    Parameters
+    ----------
+    config : zenoh.Config, optional
+        Session configuration, e.g. from :func:`bus.session.session_config` (its default when
+        omitted).
+
+    Examples
+    --------
+    >>> with Bus(session_config()) as bus:                      # doctest: +SKIP
+    ...     bus.subscribe(keys.wildcard("robot", "state"), on_state, schema.RobotState)
+    ...     bus.publish(keys.robot_state("r1"), state)
+    """
+
+    def __init__(self, config: zenoh.Config | None = None) -> None:
+        self._session = zenoh.open(session_config() if config is None else config)
+        self._publishers: dict[tuple[str, bool], Any] = {}
+        self._subscriptions: list[Subscription] = []
+        self._lock = threading.Lock()
+        self._dropped = 0
+        self._callback_errors = 0
+        self._closed = False
+
+    # ------------------------------------------------------------ lifecycle
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            publishers = list(self._publishers.values())
+            subscriptions = list(self._subscriptions)
+            self._publishers.clear()
+            self._subscriptions.clear()
+        for subscription in subscriptions:
+            subscription.close()
+        for publisher in publishers:
+            publisher.undeclare()
+        self._session.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying Zenoh session (for queries, liveliness, ...)."""
+        return self._session
+
+    @property
+    def dropped(self) -> int:
+        """Number of received payloads dropped as malformed, of the wrong type or version."""
+        with self._lock:
+            return self._dropped
+
+    @property
+    def callback_errors(self) -> int:
+        """Number of exceptions raised by subscriber callbacks (logged, not propagated)."""
+        with self._lock:
+            return self._callback_errors
+
+    # ------------------------------------------------------------ publishing
+
+    def _publisher(self, key: str, block: bool) -> Any:
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("bus is closed")
+            publisher = self._publishers.get((key, block))
+            if publisher is None:
+                publisher = self._session.declare_publisher(
+                    key,
+                    encoding=zenoh.Encoding(ZENOH_ENCODING),
+                    congestion_control=(
+                        zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+                    ),
+                )
+                self._publishers[(key, block)] = publisher
+            return publisher
+
+    def publish(self, key: str, message: Message, *, block: bool = False) -> None:
+        """Encode and publish a message.
+
+        Parameters
+        ----------
+        key : str
+            Concrete key from :mod:`bus.keys`; the message type must be the one the key's
+            stream carries (``bus.schema.STREAM_TYPES``).
+        message : Message
+            The message (validated by :func:`bus.schema.encode`).
+        block : bool
+            If True, wait for the transmission queue instead of dropping under congestion
+            (for recordings replayed as fast as possible, and messages that must arrive).
+
+        Raises
+        ------
+        ValueError
+            Invalid key, key/type mismatch, or invalid message (``MessageError``).
+        """
+        expected = schema.message_type_for_key(key)
+        if type(message) is not expected:
+            raise ValueError(
+                f"key {key!r} carries {expected.__name__}, got {type(message).__name__}"
+            )
+        self._publisher(key, block).put(schema.encode(message))
+
+    def publish_raw(self, key: str, payload: bytes, *, block: bool = False) -> None:
+        """Publish an already encoded payload unchanged (used by the recording player).
+
+        ``key`` must be a concrete key expression (no wildcard); the payload is not checked.
+        """
+        if not isinstance(payload, bytes | bytearray | memoryview):
+            raise ValueError(f"payload must be bytes, got {type(payload).__name__}")
+        if any(c in key for c in "*$") or not key:
+            raise ValueError(f"key {key!r} must be concrete (no wildcard)")
+        self._publisher(key, block).put(bytes(payload))
+
+    def wait_for_subscribers(self, key: str, timeout_s: float) -> bool:
+        """Wait until some subscriber (local or remote) matches ``key``.
+
+        Uses Zenoh's matching notification (``Publisher.matching_status`` is a
+        ``MatchingStatus`` object, not a bool, whatever its type stub says).
+
+        Parameters
+        ----------
+        key : str
+            Concrete key to publish on.
+        timeout_s : float
+            Longest wait [s].
+
+        Returns
+        -------
+        bool
+            True if a matching subscriber exists, False on timeout.
+        """
+        publisher = self._publisher(key, False)
+        matched = threading.Event()
+        listener = publisher.declare_matching_listener(
+            lambda status: matched.set() if status.matching else None
+        )
+        try:
+            return matched.wait(timeout_s)
+        finally:
+            listener.undeclare()
+
+    # ------------------------------------------------------------ subscribing
+
+    def _count_drop(self, key: str, reason: str) -> None:
+        with self._lock:
+            self._dropped += 1
+        logger.warning("dropped message on %s: %s", key, reason)
+
+    def subscribe(
+        self,
+        key_expr: str,
+        callback: MessageCallback,
+        msg_type: type[Message] | None = None,
+    ) -> Subscription:
+        """Call ``callback(message)`` for every valid message on ``key_expr``.
+
+        Parameters
+        ----------
+        key_expr : str
+            Key or key expression, e.g. ``keys.wildcard("robot", "state")``.
+        callback : callable
+            Receives the decoded :class:`~bus.schema.Message`; runs on a Zenoh thread.
+        msg_type : type, optional
+            Expected message type; other types are dropped (and counted). None accepts any.
+
+        Returns
+        -------
+        Subscription
+            Handle to stop the subscription.
+        """
+        if msg_type is not None and msg_type not in schema.MESSAGE_TYPES.values():
+            raise ValueError(f"msg_type must be a bus.schema message type, got {msg_type!r}")
+        if not callable(callback):
+            raise ValueError("callback must be callable")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            try:
+                message = schema.decode(sample.payload.to_bytes())
+            except MessageError as error:
+                self._count_drop(key, str(error))
+                return
+            if msg_type is not None and type(message) is not msg_type:
+                self._count_drop(
+                    key, f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}"
+                )
+                return
+            try:
+                callback(message)
+            except Exception:  # never raise into Zenoh's thread
+                with self._lock:
+                    self._callback_errors += 1
+                logger.exception("subscriber callback for %s raised", key)
+
+        return self._declare(key_expr, on_sample)
+
+    def tap(self, key_expr: str, callback: TapCallback) -> Subscription:
+        """Call ``callback(key, payload, receive_time_ns)`` for every raw sample, valid or not.
+
+        Parameters
+        ----------
+        key_expr : str
+            E.g. ``keys.everything()``.
+        callback : callable
+            ``(key: str, payload: bytes, receive_time_ns: int) -> None``; exceptions are logged
+            and counted in :attr:`callback_errors`.
+        """
+        if not callable(callback):
+            raise ValueError("callback must be callable")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            receive_time_ns = time.time_ns()
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            key = str(sample.key_expr)
+            try:
+                callback(key, sample.payload.to_bytes(), receive_time_ns)
+            except Exception:  # never raise into Zenoh's thread
+                with self._lock:
+                    self._callback_errors += 1
+                logger.exception("tap callback for %s raised", key)
+
+        return self._declare(key_expr, on_sample)
+
+    def _declare(self, key_expr: str, on_sample: Callable[[zenoh.Sample], None]) -> Subscription:
+        try:
+            key = zenoh.KeyExpr(key_expr)
+        except zenoh.ZError as error:
+            raise ValueError(f"invalid key expression {key_expr!r}: {error}") from None
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("bus is closed")
+            subscription = Subscription(self._session.declare_subscriber(key, on_sample), key_expr)
+            self._subscriptions.append(subscription)
+        return subscription

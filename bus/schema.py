@@ -1,0 +1,860 @@
+"""The versioned binary message format every process of the stack speaks.
+
+A message is one Zenoh payload: a small header followed by named numpy arrays sent as raw
+little-endian bytes. Nothing numeric is ever text-encoded except the few scalars of the
+metadata; decoding a megabyte of arrays makes views into the payload (``np.frombuffer``),
+not copies.
+
+Byte layout (format version 1, all integers little-endian)
+-----------------------------------------------------------
+::
+
+    offset      size  field
+    0           4     magic, the ASCII bytes b"PDMP"
+    4           2     u16 format version (this module: FORMAT_VERSION = 1)
+    6           2     u16 type version (version of the message type named below)
+    8           8     f64 stamp [s], simulation time (finite, >= 0)
+    16          2     u16 N, length of the type name
+    18          4     u32 J, length of the metadata
+    22          N     type name, ASCII, e.g. b"RobotState"
+    22+N        J     metadata, UTF-8 JSON object (no NaN/Infinity), see below
+    22+N+J      P     zero padding so that the array section starts at a multiple of 8
+    D = 22+N+J+P      array section: the arrays one after the other, in the order listed in the
+                      metadata, each C-ordered and zero-padded to a multiple of 8 bytes
+
+The metadata object has exactly two members::
+
+    {"fields": {<name>: <JSON value>, ...},                  # the message's non-array fields
+     "arrays": [{"name": str, "dtype": "<f8", "shape": [int, ...]}, ...]}
+
+Array ``i`` occupies ``prod(shape_i) * itemsize`` bytes at offset ``D + sum_{j<i} pad8(nbytes_j)``;
+the payload ends exactly after the padded last array (trailing bytes are an error). Every array
+of format version 1 has dtype ``"<f8"`` (IEEE-754 float64, little-endian). The encoder writes
+the JSON compactly (separators ``,`` and ``:``, no ASCII escaping, fields in declaration
+order); a decoder must accept any valid JSON.
+
+Message types (type version 1 each)
+-----------------------------------
+``Clock``, ``Obstacles``, ``RobotState``, ``Trajectory``, ``Command``, ``Heartbeat``, ``Phase``,
+``MissionStatus``: frozen dataclasses that validate every field on construction, on
+:func:`encode` and on :func:`decode` (which constructs). Positions and velocities are in the
+world frame W (z up) in SI units; quaternions are ``[x, y, z, w]`` and rotate the body frame B
+into W. Arrays of decoded messages are read-only views into the payload.
+
+Every failure raises :class:`MessageError` (a ``ValueError``) whose text names the field or the
+part of the payload at fault: bad magic, unknown type, unsupported version, truncated payload,
+wrong shape or dtype, non-finite value.
+
+Compatibility rule: a change to a type's fields bumps its ``TYPE_VERSION``; a change to the
+envelope above bumps ``FORMAT_VERSION``. A decoder accepts only the versions it knows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
+from typing import Any, ClassVar, Final
+
+import numpy as np
+
+from bus import keys
+
+MAGIC: Final = b"PDMP"
+FORMAT_VERSION: Final = 1
+MESSAGE_ENCODING: Final = "pdmp-bin/1"
+"""Name of this wire format, e.g. for MCAP channels and Zenoh encodings."""
+
+ARRAY_DTYPE: Final = "<f8"
+ALIGNMENT: Final = 8
+
+_PREFIX: Final = struct.Struct("<4sHHdHI")  # magic, format v., type v., stamp, N, J
+
+COMMAND_KINDS: Final = ("position", "velocity", "hold")
+HEARTBEAT_STATUSES: Final = ("starting", "ok", "holding", "stale", "error", "stopping")
+MISSION_STATES: Final = ("idle", "running", "paused", "succeeded", "failed", "aborted")
+
+QUATERNION_NORM_TOLERANCE: Final = 1e-4
+
+
+class MessageError(ValueError):
+    """A message could not be encoded, decoded or constructed; the text says why."""
+
+
+# ---------------------------------------------------------------- field checks
+
+
+def _real(value: Any, field_name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise MessageError(f"{field_name} must be a real number, got {type(value).__name__}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise MessageError(f"{field_name} must be finite, got {number}")
+    return number
+
+
+def _stamp(value: Any, field_name: str) -> float:
+    number = _real(value, field_name)
+    if number < 0.0:
+        raise MessageError(f"{field_name} must be >= 0 s of simulation time, got {number}")
+    return number
+
+
+def _integer(value: Any, field_name: str, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise MessageError(f"{field_name} must be an int, got {type(value).__name__}")
+    number = int(value)
+    if number < minimum:
+        raise MessageError(f"{field_name} must be >= {minimum}, got {number}")
+    return number
+
+
+def _text(value: Any, field_name: str, allow_empty: bool = True) -> str:
+    if not isinstance(value, str):
+        raise MessageError(f"{field_name} must be a str, got {type(value).__name__}")
+    if not allow_empty and not value:
+        raise MessageError(f"{field_name} must not be empty")
+    return value
+
+
+def _identifier(value: Any, field_name: str) -> str:
+    """An id that also has to be a valid key chunk (robot ids become keys)."""
+    try:
+        return keys.validate_part(value, field_name)
+    except ValueError as error:
+        raise MessageError(str(error)) from None
+
+
+def _choice(value: Any, field_name: str, allowed: tuple[str, ...]) -> str:
+    _text(value, field_name)
+    if value not in allowed:
+        raise MessageError(f"{field_name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def _names(value: Any, field_name: str) -> tuple[str, ...]:
+    if isinstance(value, str) or not isinstance(value, list | tuple):
+        raise MessageError(f"{field_name} must be a list of str, got {type(value).__name__}")
+    names = tuple(
+        _text(name, f"{field_name}[{i}]", allow_empty=False) for i, name in enumerate(value)
+    )
+    return names
+
+
+def _canonical_json(value: Any, field_name: str) -> Any:
+    """Return ``value`` as plain JSON types (dict with str keys, list, str, finite numbers)."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return _real(value, field_name)
+    if isinstance(value, np.ndarray):
+        return _canonical_json(value.tolist(), field_name)
+    if isinstance(value, list | tuple):
+        return [_canonical_json(item, f"{field_name}[{i}]") for i, item in enumerate(value)]
+    if isinstance(value, Mapping):
+        canonical = {}
+        for name, item in value.items():
+            if not isinstance(name, str):
+                raise MessageError(f"{field_name} keys must be str, got {name!r}")
+            canonical[name] = _canonical_json(item, f"{field_name}[{name!r}]")
+        return canonical
+    raise MessageError(f"{field_name} must be JSON-able, got {type(value).__name__}")
+
+
+def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """A finite float64 array of the given shape (``None`` = any length on that axis).
+
+    Arrays that already are float64 are kept as they are (no copy), so decoded views stay views.
+    """
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError) as error:
+        raise MessageError(f"{field_name} must be an array of numbers: {error}") from None
+    if array.dtype.kind not in "iuf":
+        raise MessageError(f"{field_name} must hold real numbers, got dtype {array.dtype}")
+    if array.dtype != np.float64:
+        array = array.astype(np.float64)
+    if array.ndim != len(shape) or any(
+        expected is not None and actual != expected
+        for actual, expected in zip(array.shape, shape, strict=True)
+    ):
+        expected_text = (
+            "("
+            + ", ".join("n" if s is None else str(s) for s in shape)
+            + (",)" if len(shape) == 1 else ")")
+        )
+        raise MessageError(f"{field_name} must have shape {expected_text}, got {array.shape}")
+    if not np.isfinite(array).all():
+        raise MessageError(f"{field_name} must be finite (no NaN or inf)")
+    return array
+
+
+def _arrays_equal(first: Any, second: Any) -> bool:
+    if isinstance(first, np.ndarray) or isinstance(second, np.ndarray):
+        return (
+            isinstance(first, np.ndarray)
+            and isinstance(second, np.ndarray)
+            and first.shape == second.shape
+            and bool(np.array_equal(first, second))
+        )
+    return first == second
+
+
+# ---------------------------------------------------------------- message types
+
+
+@dataclass(frozen=True, eq=False)
+class Message:
+    """Base of every message type: naming, versioning, validation and field layout.
+
+    Subclasses set ``TYPE_NAME``, ``TYPE_VERSION``, ``ARRAYS`` (array field name -> shape, with
+    ``None`` for a free axis) and implement :meth:`validate`, which normalizes fields in place
+    and raises :class:`MessageError`.
+    """
+
+    TYPE_NAME: ClassVar[str] = ""
+    TYPE_VERSION: ClassVar[int] = 1
+    STAMP_FIELD: ClassVar[str] = "stamp"
+    ARRAYS: ClassVar[Mapping[str, tuple[int | None, ...]]] = MappingProxyType({})
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Check (and normalize) every field; raise :class:`MessageError` on the first fault."""
+        raise NotImplementedError
+
+    @property
+    def stamp_s(self) -> float:
+        """Simulation time [s] the message refers to (the header stamp)."""
+        return getattr(self, self.STAMP_FIELD)
+
+    def _set(self, name: str, value: Any) -> None:
+        # Frozen dataclass: normalization during validation writes through object.
+        object.__setattr__(self, name, value)
+
+    def _field(self, name: str) -> str:
+        return f"{self.TYPE_NAME}.{name}"
+
+    @classmethod
+    def scalar_field_names(cls) -> tuple[str, ...]:
+        """Names of the fields carried in the metadata JSON (neither stamp nor array)."""
+        return tuple(
+            f.name for f in fields(cls) if f.name != cls.STAMP_FIELD and f.name not in cls.ARRAYS
+        )
+
+    def scalar_fields(self) -> dict[str, Any]:
+        """The metadata fields as plain JSON values."""
+        values = {}
+        for name in self.scalar_field_names():
+            value = getattr(self, name)
+            values[name] = list(value) if isinstance(value, tuple) else value
+        return values
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The array fields, in wire order."""
+        return {name: getattr(self, name) for name in self.ARRAYS}
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(
+            _arrays_equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # mutable arrays inside
+
+
+@dataclass(frozen=True, eq=False)
+class Clock(Message):
+    """Simulation clock tick.
+
+    Attributes
+    ----------
+    sim_time_s : float
+        Simulation time [s], >= 0; also the header stamp.
+    step : int
+        Index of the simulation step, >= 0.
+    """
+
+    TYPE_NAME: ClassVar[str] = "Clock"
+    STAMP_FIELD: ClassVar[str] = "sim_time_s"
+
+    sim_time_s: float
+    step: int
+
+    def validate(self) -> None:
+        self._set("sim_time_s", _stamp(self.sim_time_s, self._field("sim_time_s")))
+        self._set("step", _integer(self.step, self._field("step")))
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles(Message):
+    """Environment observation: the obstacles currently known.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s] of the observation.
+    obstacles : list of dict
+        One JSON-able spec per obstacle, in the world frame W, e.g.
+        ``{"box": {"center": [x, y, z], "half_size": [hx, hy, hz]}}`` [m]. Each spec is a
+        non-empty dict with str keys; numbers must be finite. Interpretation of the specs
+        belongs to the scenarios.
+    """
+
+    TYPE_NAME: ClassVar[str] = "Obstacles"
+
+    stamp: float
+    obstacles: list[dict[str, Any]]
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        name = self._field("obstacles")
+        if not isinstance(self.obstacles, list | tuple):
+            raise MessageError(
+                f"{name} must be a list of dict, got {type(self.obstacles).__name__}"
+            )
+        specs = []
+        for i, spec in enumerate(self.obstacles):
+            if not isinstance(spec, Mapping) or not spec:
+                raise MessageError(f"{name}[{i}] must be a non-empty dict, got {spec!r}")
+            specs.append(_canonical_json(spec, f"{name}[{i}]"))
+        self._set("obstacles", specs)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotState(Message):
+    """Ground-truth state of one robot, as a motion-capture system would report it.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s].
+    robot_id : str
+        Robot identifier (a valid key chunk).
+    position_m : ndarray, shape (3,)
+        Base position in the world frame W [m].
+    quaternion_xyzw : ndarray, shape (4,)
+        Base orientation, unit quaternion ``[x, y, z, w]`` rotating B into W.
+    velocity_m_s : ndarray, shape (3,)
+        Base linear velocity in W [m/s].
+    angular_velocity_rad_s : ndarray, shape (3,)
+        Base angular velocity in W [rad/s].
+    joint_positions_rad : ndarray, shape (n,)
+        Joint positions [rad] (n may be 0), in the robot model's joint order.
+    """
+
+    TYPE_NAME: ClassVar[str] = "RobotState"
+    ARRAYS: ClassVar[Mapping[str, tuple[int | None, ...]]] = MappingProxyType(
+        {
+            "position_m": (3,),
+            "quaternion_xyzw": (4,),
+            "velocity_m_s": (3,),
+            "angular_velocity_rad_s": (3,),
+            "joint_positions_rad": (None,),
+        }
+    )
+
+    stamp: float
+    robot_id: str
+    position_m: np.ndarray
+    quaternion_xyzw: np.ndarray
+    velocity_m_s: np.ndarray
+    angular_velocity_rad_s: np.ndarray
+    joint_positions_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
+        for name, shape in self.ARRAYS.items():
+            self._set(name, _array(getattr(self, name), self._field(name), shape))
+        norm = float(np.linalg.norm(self.quaternion_xyzw))
+        if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise MessageError(
+                f"{self._field('quaternion_xyzw')} must have unit norm, got norm {norm:.6g}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory(Message):
+    """A trajectory the planner sends to one robot, sampled at a fixed period.
+
+    Sample k is at time ``t_k = t0_s + k * dt_s`` (simulation time), k = 0..T-1.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s] at which the plan was made.
+    robot_id : str
+        Robot that must follow it.
+    plan_id : int
+        Counter of the planner's plans (>= 0); a new plan supersedes older ones.
+    phase : str
+        Name of the (seg-PDMP) phase this trajectory belongs to, e.g. ``"approach"``.
+    t0_s : float
+        Simulation time [s] of the first sample.
+    dt_s : float
+        Sampling period [s], > 0.
+    state_names : list of str
+        Name of each of the n state variables (unique), e.g. ``["x_o", "y_o", ...]``.
+    positions : ndarray, shape (T, n)
+        Positions of the state variables (SI units of each variable), T >= 1, n >= 1.
+    velocities : ndarray, shape (T, n)
+        Their time derivatives.
+    """
+
+    TYPE_NAME: ClassVar[str] = "Trajectory"
+    ARRAYS: ClassVar[Mapping[str, tuple[int | None, ...]]] = MappingProxyType(
+        {
+            "positions": (None, None),
+            "velocities": (None, None),
+        }
+    )
+
+    stamp: float
+    robot_id: str
+    plan_id: int
+    phase: str
+    t0_s: float
+    dt_s: float
+    state_names: list[str]
+    positions: np.ndarray
+    velocities: np.ndarray
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
+        self._set("plan_id", _integer(self.plan_id, self._field("plan_id")))
+        self._set("phase", _text(self.phase, self._field("phase"), allow_empty=False))
+        self._set("t0_s", _real(self.t0_s, self._field("t0_s")))
+        dt_s = _real(self.dt_s, self._field("dt_s"))
+        if dt_s <= 0.0:
+            raise MessageError(f"{self._field('dt_s')} must be > 0, got {dt_s}")
+        self._set("dt_s", dt_s)
+        names = list(_names(self.state_names, self._field("state_names")))
+        if len(set(names)) != len(names):
+            raise MessageError(f"{self._field('state_names')} must be unique, got {names}")
+        self._set("state_names", names)
+        n = len(names)
+        if n == 0:
+            raise MessageError(f"{self._field('state_names')} must name at least one variable")
+        positions = _array(self.positions, self._field("positions"), (None, n))
+        velocities = _array(self.velocities, self._field("velocities"), (None, n))
+        if positions.shape[0] == 0:
+            raise MessageError(f"{self._field('positions')} must have at least one sample")
+        if velocities.shape != positions.shape:
+            raise MessageError(
+                f"{self._field('velocities')} must have the shape of positions "
+                f"{positions.shape}, got {velocities.shape}"
+            )
+        self._set("positions", positions)
+        self._set("velocities", velocities)
+
+    @property
+    def times_s(self) -> np.ndarray:
+        """Sample times ``t0_s + k dt_s`` [s], shape (T,)."""
+        return self.t0_s + self.dt_s * np.arange(self.positions.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class Command(Message):
+    """A set-point an agent sends to its robot's driver.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s].
+    robot_id : str
+        Robot the command is for.
+    kind : str
+        ``"position"`` (values are target positions), ``"velocity"`` (target velocities) or
+        ``"hold"`` (keep the current pose; values may be empty or the pose to hold).
+    values : ndarray, shape (n,)
+        The set-point, in the driver's variable order and SI units; n >= 1 unless ``"hold"``.
+    """
+
+    TYPE_NAME: ClassVar[str] = "Command"
+    ARRAYS: ClassVar[Mapping[str, tuple[int | None, ...]]] = MappingProxyType(
+        {
+            "values": (None,),
+        }
+    )
+
+    stamp: float
+    robot_id: str
+    kind: str
+    values: np.ndarray
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
+        self._set("kind", _choice(self.kind, self._field("kind"), COMMAND_KINDS))
+        values = _array(self.values, self._field("values"), (None,))
+        if self.kind != "hold" and values.shape[0] == 0:
+            raise MessageError(f"{self._field('values')} must not be empty for kind {self.kind!r}")
+        self._set("values", values)
+
+
+@dataclass(frozen=True, eq=False)
+class Heartbeat(Message):
+    """Liveness and status of a node (agent or planner).
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s].
+    node : str
+        Name of the node (a valid key chunk), e.g. ``"r1"`` or ``"main"``.
+    status : str
+        One of :data:`HEARTBEAT_STATUSES`: ``"starting"``, ``"ok"``, ``"holding"`` (holding
+        position safely), ``"stale"`` (its input went stale), ``"error"``, ``"stopping"``.
+    detail : str
+        Free text for humans (may be empty).
+    """
+
+    TYPE_NAME: ClassVar[str] = "Heartbeat"
+
+    stamp: float
+    node: str
+    status: str
+    detail: str = ""
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("node", _identifier(self.node, self._field("node")))
+        self._set("status", _choice(self.status, self._field("status"), HEARTBEAT_STATUSES))
+        self._set("detail", _text(self.detail, self._field("detail")))
+
+
+@dataclass(frozen=True, eq=False)
+class Phase(Message):
+    """The phase a planner has decided, within its planned phase sequence.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s] of the decision.
+    planner_id : str
+        Planner that decided (a valid key chunk).
+    phase : str
+        Name of the current phase; equals ``sequence[index]``.
+    index : int
+        Position of the current phase in ``sequence``.
+    sequence : list of str
+        The planned phase sequence (phases may repeat, e.g. one ``"avoid"`` per obstacle).
+    """
+
+    TYPE_NAME: ClassVar[str] = "Phase"
+
+    stamp: float
+    planner_id: str
+    phase: str
+    index: int
+    sequence: list[str]
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("planner_id", _identifier(self.planner_id, self._field("planner_id")))
+        self._set("phase", _text(self.phase, self._field("phase"), allow_empty=False))
+        sequence = list(_names(self.sequence, self._field("sequence")))
+        self._set("index", _integer(self.index, self._field("index")))
+        if self.index >= len(sequence):
+            raise MessageError(
+                f"{self._field('index')} must be < len(sequence) = {len(sequence)}, "
+                f"got {self.index}"
+            )
+        if sequence[self.index] != self.phase:
+            raise MessageError(
+                f"{self._field('phase')} {self.phase!r} must equal sequence[{self.index}] "
+                f"= {sequence[self.index]!r}"
+            )
+        self._set("sequence", sequence)
+
+
+@dataclass(frozen=True, eq=False)
+class MissionStatus(Message):
+    """Mission control and status.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s].
+    state : str
+        One of :data:`MISSION_STATES`.
+    summary : dict
+        JSON-able details (str keys, finite numbers), e.g. ``{"phases_done": 3}``.
+    """
+
+    TYPE_NAME: ClassVar[str] = "MissionStatus"
+
+    stamp: float
+    state: str
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
+        self._set("state", _choice(self.state, self._field("state"), MISSION_STATES))
+        if not isinstance(self.summary, Mapping):
+            raise MessageError(
+                f"{self._field('summary')} must be a dict, got {type(self.summary).__name__}"
+            )
+        self._set("summary", _canonical_json(self.summary, self._field("summary")))
+
+
+MESSAGE_TYPES: Final[Mapping[str, type[Message]]] = MappingProxyType(
+    {
+        cls.TYPE_NAME: cls
+        for cls in (
+            Clock,
+            Obstacles,
+            RobotState,
+            Trajectory,
+            Command,
+            Heartbeat,
+            Phase,
+            MissionStatus,
+        )
+    }
+)
+"""Every message type by its wire name."""
+
+STREAM_TYPES: Final[Mapping[tuple[str, str], type[Message]]] = MappingProxyType(
+    {
+        ("sim", "clock"): Clock,
+        ("sim", "obstacles"): Obstacles,
+        ("robot", "state"): RobotState,
+        ("robot", "trajectory"): Trajectory,
+        ("robot", "command"): Command,
+        ("robot", "heartbeat"): Heartbeat,
+        ("planner", "phase"): Phase,
+        ("planner", "heartbeat"): Heartbeat,
+        ("mission", "status"): MissionStatus,
+    }
+)
+"""The message type each (entity, stream) of ``bus.keys.STREAMS`` carries."""
+
+
+def message_type_for_key(key: str) -> type[Message]:
+    """The message type a concrete key carries, e.g. ``RobotState`` for ``pdmp/robot/r1/state``.
+
+    Raises
+    ------
+    ValueError
+        If ``key`` is not a valid key of ``bus.keys``.
+    """
+    parts = keys.parse_key(key)
+    return STREAM_TYPES[(parts.entity, parts.stream)]
+
+
+# ---------------------------------------------------------------- encode / decode
+
+
+def _padding(length: int) -> int:
+    return -length % ALIGNMENT
+
+
+def encode(message: Message) -> bytes:
+    """Serialize a message to the wire format described in the module docstring.
+
+    Parameters
+    ----------
+    message : Message
+        An instance of one of :data:`MESSAGE_TYPES`; it is validated again (its arrays may
+        have been modified since construction).
+
+    Returns
+    -------
+    bytes
+        The payload.
+
+    Raises
+    ------
+    MessageError
+        If the message is not a known type or a field is invalid.
+    """
+    cls = type(message)
+    if MESSAGE_TYPES.get(getattr(cls, "TYPE_NAME", "")) is not cls:
+        raise MessageError(f"cannot encode {cls.__name__}: not a message type of bus.schema")
+    message.validate()
+    arrays = [
+        (name, np.ascontiguousarray(array, dtype=ARRAY_DTYPE))
+        for name, array in message.arrays().items()
+    ]
+    metadata = {
+        "fields": message.scalar_fields(),
+        "arrays": [
+            {"name": name, "dtype": ARRAY_DTYPE, "shape": list(array.shape)}
+            for name, array in arrays
+        ],
+    }
+    metadata_bytes = json.dumps(
+        metadata, allow_nan=False, ensure_ascii=False, separators=(",", ":")
+    ).encode("utf-8")
+    name_bytes = cls.TYPE_NAME.encode("ascii")
+    head = (
+        _PREFIX.pack(
+            MAGIC,
+            FORMAT_VERSION,
+            cls.TYPE_VERSION,
+            message.stamp_s,
+            len(name_bytes),
+            len(metadata_bytes),
+        )
+        + name_bytes
+        + metadata_bytes
+    )
+    pieces: list[Any] = [head, bytes(_padding(len(head)))]
+    for _, array in arrays:
+        pieces.append(array.reshape(-1))  # buffer protocol: one copy, into the join
+        pieces.append(bytes(_padding(array.nbytes)))
+    return b"".join(pieces)
+
+
+def _reject_constant(constant: str) -> None:
+    raise MessageError(f"metadata must not contain {constant}")
+
+
+def _parse_metadata(raw: memoryview, type_name: str) -> tuple[dict[str, Any], list[Any]]:
+    try:
+        metadata = json.loads(bytes(raw).decode("utf-8"), parse_constant=_reject_constant)
+    except UnicodeDecodeError as error:
+        raise MessageError(f"{type_name} metadata is not UTF-8: {error}") from None
+    except json.JSONDecodeError as error:
+        raise MessageError(f"{type_name} metadata is not valid JSON: {error}") from None
+    if not isinstance(metadata, dict) or set(metadata) != {"fields", "arrays"}:
+        raise MessageError(
+            f"{type_name} metadata must be an object with exactly 'fields' and 'arrays'"
+        )
+    if not isinstance(metadata["fields"], dict):
+        raise MessageError(f"{type_name} metadata 'fields' must be an object")
+    if not isinstance(metadata["arrays"], list):
+        raise MessageError(f"{type_name} metadata 'arrays' must be a list")
+    return metadata["fields"], metadata["arrays"]
+
+
+def _array_layout(descriptors: list[Any], cls: type[Message]) -> list[tuple[str, tuple[int, ...]]]:
+    """Check the array descriptors against the type's array fields; return (name, shape)."""
+    layout = []
+    for i, descriptor in enumerate(descriptors):
+        if not isinstance(descriptor, dict) or set(descriptor) != {"name", "dtype", "shape"}:
+            raise MessageError(
+                f"{cls.TYPE_NAME} array descriptor {i} must have exactly name, dtype, shape"
+            )
+        name, dtype, shape = descriptor["name"], descriptor["dtype"], descriptor["shape"]
+        if name not in cls.ARRAYS:
+            raise MessageError(f"{cls.TYPE_NAME} has no array field {name!r}")
+        if dtype != ARRAY_DTYPE:
+            raise MessageError(
+                f"{cls.TYPE_NAME}.{name} must have dtype {ARRAY_DTYPE!r}, got {dtype!r}"
+            )
+        if not isinstance(shape, list) or not all(
+            isinstance(size, int) and not isinstance(size, bool) and size >= 0 for size in shape
+        ):
+            raise MessageError(
+                f"{cls.TYPE_NAME}.{name} shape must be a list of ints >= 0, got {shape!r}"
+            )
+        if len(shape) != len(cls.ARRAYS[name]):
+            raise MessageError(
+                f"{cls.TYPE_NAME}.{name} must have {len(cls.ARRAYS[name])} dimensions, "
+                f"got shape {tuple(shape)}"
+            )
+        layout.append((name, tuple(shape)))
+    names = [name for name, _ in layout]
+    if names != list(cls.ARRAYS):
+        raise MessageError(
+            f"{cls.TYPE_NAME} arrays must be {list(cls.ARRAYS)} in this order, got {names}"
+        )
+    return layout
+
+
+def decode(payload: bytes | bytearray | memoryview) -> Message:
+    """Parse a payload back into its message, validating everything.
+
+    Parameters
+    ----------
+    payload : bytes or bytearray or memoryview
+        One message in the wire format of the module docstring.
+
+    Returns
+    -------
+    Message
+        The message; its arrays are read-only views into ``payload`` (no copy), so keep the
+        payload alive as long as the arrays are (they hold a reference to it).
+
+    Raises
+    ------
+    MessageError
+        Bad magic, unsupported format or type version, unknown type, truncated or overlong
+        payload, malformed metadata, wrong array names, dtypes or shapes, invalid fields.
+    """
+    if not isinstance(payload, bytes | bytearray | memoryview):
+        raise MessageError(f"payload must be bytes, got {type(payload).__name__}")
+    view = memoryview(payload).cast("B")
+    size = len(view)
+    head = bytes(view[: len(MAGIC)])
+    if head != MAGIC[: len(head)]:
+        raise MessageError(f"bad magic: expected {MAGIC!r}, got {head!r}")
+    if size < _PREFIX.size:
+        raise MessageError(
+            f"truncated payload: {size} bytes, the header alone needs {_PREFIX.size}"
+        )
+    _, format_version, type_version, stamp, name_length, metadata_length = _PREFIX.unpack_from(
+        view, 0
+    )
+    if format_version != FORMAT_VERSION:
+        raise MessageError(
+            f"unsupported format version {format_version} (this decoder knows {FORMAT_VERSION})"
+        )
+    metadata_start = _PREFIX.size + name_length
+    head_end = metadata_start + metadata_length
+    if size < head_end:
+        raise MessageError(f"truncated payload: {size} bytes, the header needs {head_end}")
+    try:
+        type_name = bytes(view[_PREFIX.size : metadata_start]).decode("ascii")
+    except UnicodeDecodeError:
+        raise MessageError("message type name is not ASCII") from None
+    cls = MESSAGE_TYPES.get(type_name)
+    if cls is None:
+        raise MessageError(f"unknown message type {type_name!r}; known: {sorted(MESSAGE_TYPES)}")
+    if type_version != cls.TYPE_VERSION:
+        raise MessageError(
+            f"unsupported version {type_version} of message type {type_name} "
+            f"(this decoder knows {cls.TYPE_VERSION})"
+        )
+    scalar_values, descriptors = _parse_metadata(view[metadata_start:head_end], type_name)
+    expected_fields = set(cls.scalar_field_names())
+    if set(scalar_values) != expected_fields:
+        missing = sorted(expected_fields - set(scalar_values))
+        extra = sorted(set(scalar_values) - expected_fields)
+        raise MessageError(f"{type_name} fields mismatch: missing {missing}, unexpected {extra}")
+    layout = _array_layout(descriptors, cls)
+
+    itemsize = np.dtype(ARRAY_DTYPE).itemsize
+    offset = head_end + _padding(head_end)
+    spans = []
+    for name, shape in layout:
+        nbytes = math.prod(shape) * itemsize
+        spans.append((name, shape, offset))
+        offset += nbytes + _padding(nbytes)
+    if size < offset:
+        raise MessageError(f"truncated payload: {size} bytes, {type_name} needs {offset}")
+    if size > offset:
+        raise MessageError(f"{size - offset} unexpected trailing bytes after {type_name}")
+    arrays = {
+        name: np.frombuffer(view, dtype=ARRAY_DTYPE, count=math.prod(shape), offset=start).reshape(
+            shape
+        )
+        for name, shape, start in spans
+    }
+    try:
+        return cls(**{cls.STAMP_FIELD: stamp}, **scalar_values, **arrays)
+    except MessageError:
+        raise
+    except (TypeError, ValueError) as error:
+        raise MessageError(f"{type_name} could not be built: {error}") from None

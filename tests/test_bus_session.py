@@ -1,0 +1,338 @@
+"""Session configuration, and real Zenoh traffic: in-process peers, a router with clients,
+three OS processes with no router, and a subscriber that survives garbage."""
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import textwrap
+import threading
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from bus import keys, schema
+from bus.node import ZENOH_ENCODING, Bus
+from bus.session import (
+    DEFAULT_PEER_PORT,
+    default_config_dict,
+    describe,
+    free_loopback_port,
+    parse_endpoints,
+    session_config,
+)
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "zenoh"
+WAIT_S = 10.0  # upper bound for a message to arrive; never reached when things work
+
+
+def state(robot_id: str = "r1", stamp: float = 1.0) -> schema.RobotState:
+    return schema.RobotState(
+        stamp,
+        robot_id,
+        [1.0, 2.0, 3.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+        [0.1, 0.2],
+    )
+
+
+# ------------------------------------------------------------------ configuration
+
+
+def test_default_is_router_less_loopback_peer_without_multicast():
+    summary = describe(session_config(environ={}))
+    assert summary == {
+        "mode": "peer",
+        "connect": [f"tcp/127.0.0.1:{DEFAULT_PEER_PORT}"],
+        "listen": [f"tcp/127.0.0.1:{DEFAULT_PEER_PORT}#exit_on_failure=false", "tcp/127.0.0.1:0"],
+        "multicast": False,
+    }
+
+
+def test_shipped_peer_file_equals_the_built_in_default():
+    from_file = zenoh.Config.from_file(str(CONFIGS / "peer.json5"))
+    built_in = zenoh.Config.from_json5(json.dumps(default_config_dict()))
+    for key in ("mode", "connect", "listen", "scouting/multicast", "scouting/gossip"):
+        assert json.loads(from_file.get_json(key)) == json.loads(built_in.get_json(key)), key
+
+
+def test_client_and_router_files_are_pure_configuration():
+    client = describe(session_config(CONFIGS / "client.json5", environ={}))
+    assert client == {
+        "mode": "client",
+        "connect": ["tcp/zenoh:7447"],
+        "listen": [],
+        "multicast": False,
+    }
+    router = zenoh.Config.from_file(str(CONFIGS / "router.json5"))
+    assert describe(router)["mode"] == "router"
+    assert describe(router)["listen"] == ["tcp/0.0.0.0:7447"]
+    assert describe(router)["multicast"] is False
+
+
+def test_environment_variables_and_their_precedence(tmp_path):
+    environ = {"PDMP_ZENOH_PEER_PORT": "17001"}
+    assert describe(session_config(environ=environ))["connect"] == ["tcp/127.0.0.1:17001"]
+    assert describe(session_config(peer_port=17002, environ=environ))["connect"] == [
+        "tcp/127.0.0.1:17002"
+    ]
+
+    environ = {
+        "PDMP_ZENOH_MODE": "client",
+        "PDMP_ZENOH_CONNECT": "tcp/127.0.0.1:7447, tcp/127.0.0.1:7449",
+    }
+    summary = describe(session_config(environ=environ))
+    assert summary["mode"] == "client"
+    assert summary["connect"] == ["tcp/127.0.0.1:7447", "tcp/127.0.0.1:7449"]
+    # Arguments win over the environment.
+    summary = describe(session_config(mode="peer", connect="tcp/127.0.0.1:9", environ=environ))
+    assert (summary["mode"], summary["connect"]) == ("peer", ["tcp/127.0.0.1:9"])
+
+    environ = {"PDMP_ZENOH_LISTEN": "tcp/127.0.0.1:7500"}
+    assert describe(session_config(environ=environ))["listen"] == ["tcp/127.0.0.1:7500"]
+
+    # A file named by PDMP_ZENOH_CONFIG; its mode is used unless overridden.
+    config_file = tmp_path / "mine.json5"
+    config_file.write_text(
+        '{mode: "client", connect: {endpoints: ["tcp/127.0.0.1:7600"]},'
+        " scouting: {multicast: {enabled: false}}}"
+    )
+    environ = {"PDMP_ZENOH_CONFIG": str(config_file)}
+    assert describe(session_config(environ=environ)) == {
+        "mode": "client",
+        "connect": ["tcp/127.0.0.1:7600"],
+        "listen": [],
+        "multicast": False,
+    }
+    assert describe(session_config(mode="peer", environ=environ))["mode"] == "peer"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "environ", "reason"),
+    [
+        ({"mode": "router"}, {}, "mode argument: unknown Zenoh mode 'router'"),
+        ({}, {"PDMP_ZENOH_MODE": "banana"}, "PDMP_ZENOH_MODE: unknown Zenoh mode 'banana'"),
+        ({"connect": "127.0.0.1:7447"}, {}, "connect argument: endpoint '127.0.0.1:7447'"),
+        ({}, {"PDMP_ZENOH_LISTEN": "tcp/127.0.0.1:1,"}, "PDMP_ZENOH_LISTEN: endpoint ''"),
+        ({"connect": []}, {}, "connect argument: no endpoint given"),
+        ({"path": "missing.json5"}, {}, "path argument: Zenoh config file 'missing.json5'"),
+        ({}, {"PDMP_ZENOH_CONFIG": "nowhere.json5"}, "PDMP_ZENOH_CONFIG: Zenoh config file"),
+        ({}, {"PDMP_ZENOH_PEER_PORT": "seven"}, "PDMP_ZENOH_PEER_PORT: port must be an integer"),
+        ({"peer_port": 70000}, {}, "peer port must be an int in 1..65535"),
+    ],
+)
+def test_invalid_configuration_is_rejected_with_its_source(kwargs, environ, reason):
+    with pytest.raises(ValueError) as error:
+        session_config(**kwargs, environ=environ)
+    assert reason in str(error.value)
+
+
+def test_router_mode_file_and_client_without_router_are_rejected(tmp_path):
+    router_file = CONFIGS / "router.json5"
+    with pytest.raises(ValueError, match="unknown Zenoh mode 'router'"):
+        session_config(router_file, environ={})
+    bare_client = tmp_path / "bare.json5"
+    bare_client.write_text('{mode: "client"}')
+    with pytest.raises(ValueError, match="client mode needs a router endpoint"):
+        session_config(bare_client, environ={})
+    broken = tmp_path / "broken.json5"
+    broken.write_text("{mode: ")
+    with pytest.raises(ValueError, match="cannot load Zenoh config"):
+        session_config(broken, environ={})
+
+
+def test_parse_endpoints():
+    assert parse_endpoints(" tcp/127.0.0.1:1 ,udp/127.0.0.1:2", "x") == [
+        "tcp/127.0.0.1:1",
+        "udp/127.0.0.1:2",
+    ]
+    assert parse_endpoints(["tcp/[::1]:7447"], "x") == ["tcp/[::1]:7447"]
+
+
+# ------------------------------------------------------------------ live traffic
+
+
+def test_two_in_process_peers_exchange_a_message():
+    port = free_loopback_port()
+    received, arrived = [], threading.Event()
+    with (
+        Bus(session_config(peer_port=port, environ={})) as sender,
+        Bus(session_config(peer_port=port, environ={})) as receiver,
+    ):
+        receiver.subscribe(
+            keys.wildcard("robot", "state"),
+            lambda message: (received.append(message), arrived.set()),
+            schema.RobotState,
+        )
+        assert sender.wait_for_subscribers(keys.robot_state("r1"), WAIT_S)
+        sender.publish(keys.robot_state("r1"), state())
+        assert arrived.wait(WAIT_S)
+    assert received == [state()]
+    assert receiver.dropped == 0
+
+
+def test_clients_talk_through_a_router_configured_by_file():
+    port = free_loopback_port()
+    router_config = zenoh.Config.from_file(str(CONFIGS / "router.json5"))
+    router_config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    endpoint = f"tcp/127.0.0.1:{port}"
+    received, arrived = [], threading.Event()
+    with (
+        zenoh.open(router_config),
+        Bus(session_config(CONFIGS / "client.json5", connect=endpoint, environ={})) as one,
+        Bus(session_config(mode="client", connect=endpoint, environ={})) as two,
+    ):
+        assert (
+            describe(session_config(mode="client", connect=endpoint, environ={}))["mode"]
+            == "client"
+        )
+        two.subscribe(
+            keys.planner_phase("main"), lambda message: (received.append(message), arrived.set())
+        )
+        phase = schema.Phase(2.0, "main", "grasp", 1, ["approach", "grasp"])
+        assert one.wait_for_subscribers(keys.planner_phase("main"), WAIT_S)
+        one.publish(keys.planner_phase("main"), phase)
+        assert arrived.wait(WAIT_S)
+    assert received == [phase]
+
+
+PROCESS_SCRIPT = textwrap.dedent("""
+    import json, sys, threading, time
+    from bus import keys, schema
+    from bus.node import Bus
+    from bus.session import session_config
+
+    name, others = sys.argv[1], set(sys.argv[2].split(","))
+    seen, lock = {}, threading.Lock()
+
+    def on_heartbeat(message):
+        if message.node == name:
+            return  # a session also receives its own publications
+        with lock:
+            seen[message.node] = set(message.detail.split(",")) - {""}
+
+    def done():  # every other process has itself seen everyone else
+        with lock:
+            return all(seen.get(o, set()) >= (others | {name}) - {o} for o in others)
+
+    with Bus(session_config()) as bus:
+        bus.subscribe(keys.wildcard("robot", "heartbeat"), on_heartbeat, schema.Heartbeat)
+        deadline, linger, step = time.monotonic() + 30.0, 10, 0
+        while time.monotonic() < deadline and linger > 0:
+            with lock:
+                detail = ",".join(sorted(set(seen) - {name}))
+            bus.publish(keys.robot_heartbeat(name),
+                        schema.Heartbeat(float(step), name, "ok", detail))
+            step += 1
+            if done():
+                linger -= 1  # keep publishing a little so the others see our full list
+            time.sleep(0.05)
+        with lock:
+            print(json.dumps({n: sorted(s) for n, s in seen.items()}), flush=True)
+        print("dropped", bus.dropped, flush=True)
+""")
+
+
+def test_three_os_processes_find_each_other_without_a_router():
+    names = ["planner", "r1", "r2"]
+    environ = dict(os.environ, PDMP_ZENOH_PEER_PORT=str(free_loopback_port()))
+    for variable in (
+        "PDMP_ZENOH_CONFIG",
+        "PDMP_ZENOH_CONNECT",
+        "PDMP_ZENOH_LISTEN",
+        "PDMP_ZENOH_MODE",
+    ):
+        environ.pop(variable, None)
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-c", PROCESS_SCRIPT, name, ",".join(set(names) - {name})],
+            env=environ,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name in reversed(names)  # start order is irrelevant by design
+    ]
+    outputs = []
+    try:
+        for process in processes:
+            stdout, stderr = process.communicate(timeout=60)
+            assert process.returncode == 0, stderr
+            outputs.append(stdout.splitlines())
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.kill()
+    for name, lines in zip(reversed(names), outputs, strict=True):
+        seen = json.loads(lines[0])
+        others = sorted(set(names) - {name})
+        assert sorted(seen) == others, (name, seen)
+        for other in others:  # each process saw every other one's complete view
+            assert seen[other] == sorted(set(names) - {other})
+        assert lines[1] == "dropped 0"
+
+
+def test_subscriber_survives_garbage_wrong_types_and_versions(caplog):
+    port = free_loopback_port()
+    key = keys.robot_state("r1")
+    received, arrived = [], threading.Event()
+
+    def on_state(message):
+        received.append(message)
+        if message.stamp >= 2.0:
+            arrived.set()
+        if message.stamp == 1.5:
+            raise RuntimeError("a buggy callback")
+
+    good = schema.encode(state())
+    wrong_version = good[:6] + (9).to_bytes(2, "little") + good[8:]
+    heartbeat = schema.encode(schema.Heartbeat(1.0, "r1", "ok"))
+    with caplog.at_level(logging.WARNING, logger="bus.node"):
+        with (
+            Bus(session_config(peer_port=port, environ={})) as sender,
+            Bus(session_config(peer_port=port, environ={})) as receiver,
+        ):
+            receiver.subscribe(key, on_state, schema.RobotState)
+            assert sender.wait_for_subscribers(key, WAIT_S)
+            sender.publish_raw(key, b"not a message at all")
+            sender.publish_raw(key, good[: len(good) // 2])
+            sender.publish_raw(key, wrong_version)
+            sender.publish_raw(key, heartbeat)
+            sender.publish(key, state(stamp=1.5))  # its callback raises
+            sender.publish(key, state(stamp=2.0))
+            assert arrived.wait(WAIT_S)
+            dropped, callback_errors = receiver.dropped, receiver.callback_errors
+    assert [message.stamp for message in received] == [1.5, 2.0]
+    assert (dropped, callback_errors) == (4, 1)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 4
+    assert all(key in text for text in warnings)
+    assert "bad magic" in warnings[0]
+    assert "truncated payload" in warnings[1]
+    assert "unsupported version 9 of message type RobotState" in warnings[2]
+    assert "expected RobotState, got Heartbeat" in warnings[3]
+
+
+def test_publish_checks_the_key_and_sets_the_stack_encoding():
+    port = free_loopback_port()
+    encodings, arrived = [], threading.Event()
+    with Bus(session_config(peer_port=port, environ={})) as bus:
+        with pytest.raises(ValueError, match="carries RobotState, got Heartbeat"):
+            bus.publish(keys.robot_state("r1"), schema.Heartbeat(0.0, "r1", "ok"))
+        with pytest.raises(ValueError, match="unknown"):
+            bus.publish("pdmp/robot/r1/phase", state())
+        with pytest.raises(ValueError, match="must be concrete"):
+            bus.publish_raw("pdmp/robot/*/state", b"")
+        with pytest.raises(ValueError, match="invalid key expression"):
+            bus.subscribe("pdmp//x", print)
+        bus.session.declare_subscriber(
+            keys.robot_state("r1"),
+            lambda sample: (encodings.append(str(sample.encoding)), arrived.set()),
+        )
+        bus.publish(keys.robot_state("r1"), state())
+        assert arrived.wait(WAIT_S)
+    assert encodings == [str(zenoh.Encoding(ZENOH_ENCODING))]
