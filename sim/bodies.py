@@ -19,6 +19,7 @@ from sim.rotations import (
     quaternion_conjugate_xyzw,
     yaw_from_quaternion_xyzw,
 )
+from sim.validation import finite_vector
 
 # Load every model with its URDF inertias (PyBullet otherwise recomputes them from the collision
 # shapes) and with true cylinders (otherwise meshed, which makes wheels roll on polygons).
@@ -259,3 +260,50 @@ def set_collisions_between(
 def all_link_indices(client_id: int, body_id: int) -> list[int]:
     """Indices of every link of a body, base (-1) included."""
     return [-1, *range(p.getNumJoints(body_id, physicsClientId=client_id))]
+
+
+class ArmedRobotMixin:
+    """State readout and arm-target checks shared by the robot models that carry an arm.
+
+    Expects ``name``, ``client_id``, ``body_id``, ``arm_joint_indices``,
+    ``end_effector_link_index``, ``ARM_JOINT_NAMES`` and ``properties.arm_joints``.
+    """
+
+    name: str
+    client_id: int
+    body_id: int
+    arm_joint_indices: list[int]
+    end_effector_link_index: int
+    ARM_JOINT_NAMES: tuple[str, ...]
+
+    def state(self, time_s: float) -> BodyState:
+        """Ground-truth state (base frame, world axes) stamped with ``time_s``."""
+        position, orientation, velocity, angular_velocity = base_frame_state(self.client_id,
+                                                                            self.body_id)
+        joint_states = p.getJointStates(self.body_id, self.arm_joint_indices,
+                                        physicsClientId=self.client_id)
+        return BodyState(
+            name=self.name,
+            time_s=float(time_s),
+            position_m=position,
+            quaternion_xyzw=orientation,
+            linear_velocity_mps=velocity,
+            angular_velocity_radps=angular_velocity,
+            joint_positions_rad=np.array([state[0] for state in joint_states]),
+            joint_velocities_radps=np.array([state[1] for state in joint_states]),
+        )
+
+    def end_effector_position_m(self) -> np.ndarray:
+        """Grasp point (gripper frame origin), world frame, shape (3,) [m]."""
+        return link_frame_position(self.client_id, self.body_id, self.end_effector_link_index)
+
+    def _checked_arm_targets(self, joint_positions_rad: np.ndarray) -> np.ndarray:
+        targets = finite_vector(joint_positions_rad, len(self.ARM_JOINT_NAMES),
+                                 "arm joint_positions_rad")
+        for target, joint in zip(targets, self.properties.arm_joints, strict=True):
+            if not joint.lower_rad <= target <= joint.upper_rad:
+                raise ValueError(
+                    f"{self.name}: target {target} rad of {joint.name} is outside "
+                    f"[{joint.lower_rad}, {joint.upper_rad}]"
+                )
+        return targets

@@ -22,10 +22,9 @@ import pybullet as p
 
 from sim.bodies import (
     URDF_LOAD_FLAGS,
-    BodyState,
+    ArmedRobotMixin,
     base_frame_state,
     joint_indices_by_name,
-    link_frame_position,
     link_indices_by_name,
 )
 from sim.models import HEXACOPTER_ARM_URDF, model_path
@@ -409,7 +408,7 @@ def arm_tip_offset_m(
     )
 
 
-class Hexacopter:
+class Hexacopter(ArmedRobotMixin):
     """A hexacopter with a 2-DoF arm in a PyBullet world.
 
     Control interface, called at the control rate: :meth:`set_position_target` (position,
@@ -644,38 +643,6 @@ class Hexacopter:
         yaw_torque = float(self._yaw_torque_per_thrust @ self._rotor_thrusts)
         p.applyExternalTorque(self.body_id, -1, (yaw_torque * body_z).tolist(), p.WORLD_FRAME,
                               physicsClientId=self.client_id)
-
-    def state(self, time_s: float) -> BodyState:
-        """Ground-truth state (base frame, world axes) stamped with ``time_s``."""
-        position, orientation, velocity, angular_velocity = base_frame_state(self.client_id,
-                                                                            self.body_id)
-        joint_states = p.getJointStates(self.body_id, self.arm_joint_indices,
-                                        physicsClientId=self.client_id)
-        return BodyState(
-            name=self.name,
-            time_s=float(time_s),
-            position_m=position,
-            quaternion_xyzw=orientation,
-            linear_velocity_mps=velocity,
-            angular_velocity_radps=angular_velocity,
-            joint_positions_rad=np.array([state[0] for state in joint_states]),
-            joint_velocities_radps=np.array([state[1] for state in joint_states]),
-        )
-
-    def end_effector_position_m(self) -> np.ndarray:
-        """Grasp point (gripper frame origin), world frame, shape (3,) [m]."""
-        return link_frame_position(self.client_id, self.body_id, self.end_effector_link_index)
-
-    def _checked_arm_targets(self, joint_positions_rad: np.ndarray) -> np.ndarray:
-        targets = finite_vector(joint_positions_rad, len(self.ARM_JOINT_NAMES),
-                                 "arm joint_positions_rad")
-        for target, joint in zip(targets, self.properties.arm_joints, strict=True):
-            if not joint.lower_rad <= target <= joint.upper_rad:
-                raise ValueError(
-                    f"{self.name}: target {target} rad of {joint.name} is outside "
-                    f"[{joint.lower_rad}, {joint.upper_rad}]"
-                )
-        return targets
 
     def _command_arm(self) -> None:
         targets = self._arm_targets.copy()

@@ -14,10 +14,8 @@ import pybullet as p
 
 from sim.bodies import (
     URDF_LOAD_FLAGS,
-    BodyState,
-    base_frame_state,
+    ArmedRobotMixin,
     joint_indices_by_name,
-    link_frame_position,
     link_indices_by_name,
 )
 from sim.models import PIONEER_ARM_URDF, model_path
@@ -67,7 +65,7 @@ def wheel_speeds_from_twist(
     return speeds
 
 
-class PioneerArm:
+class PioneerArm(ArmedRobotMixin):
     """A differential-drive base with a 4-DoF arm in a PyBullet world.
 
     Control interface, called at the control rate: :meth:`set_velocity_command` (forward speed
@@ -180,38 +178,6 @@ class PioneerArm:
         states = p.getJointStates(self.body_id, self.wheel_joint_indices,
                                   physicsClientId=self.client_id)
         return np.array([state[1] for state in states])
-
-    def state(self, time_s: float) -> BodyState:
-        """Ground-truth state (base frame, world axes) stamped with ``time_s``."""
-        position, orientation, velocity, angular_velocity = base_frame_state(self.client_id,
-                                                                            self.body_id)
-        joint_states = p.getJointStates(self.body_id, self.arm_joint_indices,
-                                        physicsClientId=self.client_id)
-        return BodyState(
-            name=self.name,
-            time_s=float(time_s),
-            position_m=position,
-            quaternion_xyzw=orientation,
-            linear_velocity_mps=velocity,
-            angular_velocity_radps=angular_velocity,
-            joint_positions_rad=np.array([state[0] for state in joint_states]),
-            joint_velocities_radps=np.array([state[1] for state in joint_states]),
-        )
-
-    def end_effector_position_m(self) -> np.ndarray:
-        """Grasp point (gripper frame origin), world frame, shape (3,) [m]."""
-        return link_frame_position(self.client_id, self.body_id, self.end_effector_link_index)
-
-    def _checked_arm_targets(self, joint_positions_rad: np.ndarray) -> np.ndarray:
-        targets = finite_vector(joint_positions_rad, len(self.ARM_JOINT_NAMES),
-                                "arm joint_positions_rad")
-        for target, joint in zip(targets, self.properties.arm_joints, strict=True):
-            if not joint.lower_rad <= target <= joint.upper_rad:
-                raise ValueError(
-                    f"{self.name}: target {target} rad of {joint.name} is outside "
-                    f"[{joint.lower_rad}, {joint.upper_rad}]"
-                )
-        return targets
 
     def _command_arm(self) -> None:
         p.setJointMotorControlArray(
