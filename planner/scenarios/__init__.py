@@ -13,6 +13,7 @@ __all__ = ["SCENARIOS", "load_scenario", "DemoSet", "Evaluation", "Scenario"]
 # name -> (module, scenario class, config class)
 SCENARIOS: dict[str, tuple[str, str, str]] = {
     "hurdle-2d": ("planner.scenarios.hurdle2d", "Hurdle2D", "HurdleConfig"),
+    "tracks": ("planner.scenarios.tracks", "Tracks", "TracksConfig"),
 }
 
 
