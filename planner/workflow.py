@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from planner.demo_cache import default_cache_dir
-from planner.model_io import ModelFileError, load_model, save_model
-from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from planner.model_io import ModelFileError
+from planner.primitive import PlanResult
 from planner.scenarios import DemoSet, Evaluation, Scenario
 
 __all__ = [
@@ -58,77 +58,60 @@ def default_model_path(scenario: Scenario) -> Path:
     return default_cache_dir() / f"model-{scenario.name}-{scenario.config_hash[:12]}.npz"
 
 
-def env_params_of(scenario: Scenario, demos: DemoSet) -> np.ndarray:
-    """(M, k) environment parameters of the demonstrations."""
-    return np.array([scenario.features(env) for env in demos.envs], dtype=float)
-
-
 def learn(
     scenario: Scenario,
     out: Path | None = None,
     cache_dir: Path | None = None,
     progress: bool = True,
-) -> tuple[GeneralizedPrimitive, Path, dict[str, Any]]:
-    """Generate (or load) the demonstrations, fit the primitive and save it.
+) -> tuple[Any, Path, dict[str, Any]]:
+    """Generate (or load) the demonstrations, fit the scenario's planner and save it.
 
-    Returns the primitive, the model path and a report.
+    Returns the planner, the model path and a report.
     """
     cache_dir = default_cache_dir() if cache_dir is None else cache_dir
     started = time.perf_counter()
     demos = scenario.demonstrations(cache_dir, progress=progress)
     demo_s = time.perf_counter() - started
     started = time.perf_counter()
-    primitive = learn_primitive(
-        demos.times, demos.positions, env_params_of(scenario, demos),
-        **scenario.primitive_settings(),
-    )
+    planner = scenario.learn_planner(demos)
     learn_ms = (time.perf_counter() - started) * 1e3
     out = default_model_path(scenario) if out is None else Path(out)
-    save_model(
-        out, primitive, scenario.name, scenario.config_hash, list(scenario.state_names),
-        list(scenario.env_param_names),
-        extra={"demo_envs": [scenario.env_to_json(e) for e in demos.envs]},
-    )
+    extra = {"demo_envs": [scenario.env_to_json(env) for env in demos.envs]}
+    scenario.save_planner(out, planner, extra)
     report = {
         "scenario": scenario.name,
         "model": str(out),
         "demos": len(demos),
-        "styles_per_dim": primitive.pdmp.styles_per_dim_,
-        "n_styles": primitive.pdmp.n_styles,
+        **scenario.describe_planner(planner),
         "demo_time_s": demo_s,
         "learn_ms": learn_ms,
     }
-    return primitive, out, report
+    return planner, out, report
 
 
 def load_or_learn(
     scenario: Scenario, model: Path | None, progress: bool = True
-) -> tuple[GeneralizedPrimitive, Path, bool]:
+) -> tuple[Any, Path, bool]:
     """Load ``model`` (or the default model); learn when no model was named and none is cached.
 
-    Returns the primitive, its path and whether it was learned just now. A named model that does
+    Returns the planner, its path and whether it was learned just now. A named model that does
     not match the scenario or its config raises :class:`ModelFileError`.
     """
     if model is not None:
-        primitive, _ = load_model(model, scenario.name, scenario.config_hash)
-        return primitive, Path(model), False
+        return scenario.load_planner(Path(model)), Path(model), False
     path = default_model_path(scenario)
     if path.exists():
         try:
-            primitive, _ = load_model(path, scenario.name, scenario.config_hash)
-            return primitive, path, False
+            return scenario.load_planner(path), path, False
         except ModelFileError:
             pass  # stale or damaged cache: learn again below
-    primitive, path, _ = learn(scenario, path, progress=progress)
-    return primitive, path, True
+    planner, path, _ = learn(scenario, path, progress=progress)
+    return planner, path, True
 
 
-def plan_environment(
-    scenario: Scenario, primitive: GeneralizedPrimitive, env: Any
-) -> PlannedEnvironment:
-    """Plan in one environment and evaluate the result."""
-    q0, goal = scenario.start_goal(env)
-    result = primitive.plan(scenario.features(env), q0, goal)
+def plan_environment(scenario: Scenario, planner: Any, env: Any) -> PlannedEnvironment:
+    """Plan in one environment with the scenario's planner and evaluate the result."""
+    result = scenario.plan_with(planner, env)
     evaluation = scenario.evaluate(env, result.positions)
     in_range = not (result.gp_variance > scenario.max_gp_variance)
     return PlannedEnvironment(env, result, evaluation, in_range)
@@ -144,7 +127,7 @@ def demo_lengths(scenario: Scenario, demos: DemoSet) -> np.ndarray:
 
 def validate(
     scenario: Scenario,
-    primitive: GeneralizedPrimitive,
+    planner: Any,
     n_envs: int,
     seed: int,
     progress: bool = True,
@@ -157,7 +140,7 @@ def validate(
     rng = np.random.default_rng(seed)
     envs = scenario.sample_environments(n_envs, rng)
     planned = [
-        plan_environment(scenario, primitive, env)
+        plan_environment(scenario, planner, env)
         for env in tqdm(envs, desc=f"validate {scenario.name}", disable=not progress, unit="env")
     ]
     clearances = np.array([p.evaluation.clearance_m for p in planned])
@@ -185,6 +168,7 @@ def validate(
         "flagged_out_of_range": int(sum(not p.in_range for p in planned)),
         "failures": [scenario.env_to_json(p.env) for p in planned if not p.evaluation.success][:20],
     }
+    report.update(scenario.summarize_validation(planned))
     return report, planned
 
 

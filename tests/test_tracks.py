@@ -316,14 +316,14 @@ def test_the_planner_hooks_save_load_and_plan(scenario: Tracks, seg, tmp_path):
 
 
 def test_the_generic_workflow_learns_and_plans(scenario: Tracks, tmp_path):
-    """Before the workflow knows the planner hooks it fits a single PDMP (the PDMP-4
-    baseline, demonstrated order only); with ``workflow.has_planner_hooks`` it runs the
-    seg-PDMP for any order."""
+    """The generic workflow goes through the scenario's planner hooks: it learns, saves,
+    loads and plans the seg-PDMP, for the demonstrated order and for a recombined one."""
     from planner import workflow
 
     planner, path, report = workflow.learn(scenario, tmp_path / "model.npz", tmp_path,
                                            progress=False)
     assert report["demos"] == 4 and path.exists()
+    assert sorted(report["phases"]) == ["P", "S", "U"]
     (mission,) = scenario.parse_environments({"courses": [
         {"course": "P", "curvature": 1.0, "direction": "left"},
         {"course": "S", "curvature": 0.6, "direction": "left"},
@@ -331,18 +331,11 @@ def test_the_generic_workflow_learns_and_plans(scenario: Tracks, tmp_path):
     recombined = scenario.recombined_missions()[0]
     planned = workflow.plan_environment(scenario, planner, mission)
     assert planned.evaluation == scenario.evaluate(mission, planned.result.positions)
-    if hasattr(workflow, "has_planner_hooks"):
-        assert sorted(report["phases"]) == ["P", "S", "U"]
-        loaded, _, learned_now = workflow.load_or_learn(scenario, path, progress=False)
-        np.testing.assert_allclose(planned.result.positions,
-                                   scenario.plan_with(loaded, mission).positions, atol=1e-12)
-        assert workflow.plan_environment(scenario, planner, recombined).evaluation.success
-        return
-    q0, goal = scenario.start_goal(mission)
-    np.testing.assert_allclose(planned.result.positions, plan_single_pdmp(
-        planner, scenario.features(mission), q0, goal, False).positions)
-    with pytest.raises(ValueError, match="use the seg-PDMP"):
-        workflow.plan_environment(scenario, planner, recombined)
+    loaded, _, learned_now = workflow.load_or_learn(scenario, path, progress=False)
+    assert not learned_now
+    np.testing.assert_allclose(planned.result.positions,
+                               scenario.plan_with(loaded, mission).positions, atol=1e-12)
+    assert workflow.plan_environment(scenario, planner, recombined).evaluation.success
 
 
 def test_pdmp_compare_tracks_reports_table_5_2(capsys, tmp_path, monkeypatch):

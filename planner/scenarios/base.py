@@ -92,6 +92,51 @@ class Scenario(abc.ABC):
     def evaluate(self, env: Any, positions: np.ndarray) -> Evaluation:
         """Clearance, goal error, length and success of a trajectory (K + 1, N) in ``env``."""
 
+    # --------------------------------------------------------------- planner hooks
+    # The workflow learns, stores and plans only through these; a scenario whose planner is not
+    # one generalizing PDMP (one per homotopy class, a seg-PDMP) overrides them.
+    def learn_planner(self, demos: DemoSet) -> Any:
+        """Fit the scenario's online planner to its demonstrations (default: one PDMP + GPR)."""
+        from planner.primitive import learn_primitive
+
+        env_params = np.array([self.features(env) for env in demos.envs], dtype=float)
+        return learn_primitive(demos.times, demos.positions, env_params,
+                               **self.primitive_settings())
+
+    def plan_with(self, planner: Any, env: Any) -> Any:
+        """Plan one environment with a learned planner; returns a ``PlanResult``."""
+        q0, goal = self.start_goal(env)
+        return planner.plan(self.features(env), q0, goal)
+
+    def save_planner(self, path: Path, planner: Any, extra: dict[str, Any] | None = None) -> Path:
+        """Write a learned planner to one model file."""
+        from planner.model_io import save_model
+
+        return save_model(path, planner, self.name, self.config_hash, list(self.state_names),
+                          list(self.env_param_names), extra=extra)
+
+    def load_planner(self, path: Path) -> Any:
+        """Read a model file of this scenario and config (``ModelFileError`` otherwise)."""
+        from planner.model_io import load_model
+
+        return load_model(path, self.name, self.config_hash)[0]
+
+    def describe_planner(self, planner: Any) -> dict[str, Any]:
+        """Figures of a learned planner for the ``learn`` report."""
+        if hasattr(planner, "pdmp"):
+            return {"styles_per_dim": planner.pdmp.styles_per_dim_,
+                    "n_styles": planner.pdmp.n_styles}
+        for name in ("describe", "summary"):
+            if callable(getattr(planner, name, None)):
+                described = getattr(planner, name)()
+                if isinstance(described, dict):
+                    return described
+        return {}
+
+    def summarize_validation(self, planned: list[Any]) -> dict[str, Any]:
+        """Scenario-specific figures added to the ``validate`` report (default: none)."""
+        return {}
+
     def primitive_settings(self) -> dict[str, Any]:
         """Keyword arguments of :func:`planner.primitive.learn_primitive` from the config."""
         settings = self.config.primitive
