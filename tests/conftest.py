@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
-import pytest
+# Small matrix products thrash OpenBLAS's thread pool on a busy 2-core machine (10x slower
+# suites seen); must be set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+import pytest  # noqa: E402
 
 matplotlib.use("Agg")
 

@@ -8,10 +8,18 @@ Demonstrations come from a real trajectory optimizer: minimum acceleration energ
 length (kinetic-energy) term over ``n_knots`` samples uniform in time, with fixed ends at rest and
 the constraint that every knot keeps ``clearance`` from the hurdle (signed distance to the
 rectangle), solved by SLSQP (scipy) from an initial guess that goes over the hurdle.
+
+Unsafe sets (thesis 4.3.1, :mod:`planner.safety`) can be added as constraints: every knot and
+segment midpoint, with its finite-difference velocity, keeps ``unsafe_clearance`` from each set.
+A planar obstacle over ``(x, y)`` (a disk, a 2-D box) can be passed over or under; the side is
+taken from a reference motion (``initial_guess``: the demonstration a new one continues from), so
+a family of demonstrations stays in one homotopy class, and the initial guess is bent to that side.
+The optional ``[safety]`` table (:class:`planner.management.SafetyConfig`) declares the sets.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,9 +29,16 @@ from scipy.optimize import minimize
 
 from planner.config import to_plain
 from planner.demo_cache import load_demos, save_demos
+from planner.management import SafetyConfig
+from planner.safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
 
-__all__ = ["HurdleConfig", "Hurdle2D", "rectangle_sdf", "optimize_hurdle_path"]
+__all__ = ["HurdleConfig", "Hurdle2D", "rectangle_sdf", "optimize_hurdle_path", "STATE_NAMES"]
+
+#: state variables of the point robot, world frame, metres
+STATE_NAMES = ("x", "y")
+#: how far below the ground (y = 0) the hurdle reaches for the optimizer and the unsafe check, m
+GROUND_DEPTH = 10.0
 
 
 def _check_pair(values: tuple[float, float], name: str) -> None:
@@ -109,11 +124,13 @@ class HurdleConfig:
     demonstrations: DemoSettings
     primitive: PrimitiveSettings
     validation: ValidationSettings
-    safety: dict[str, Any] | None = None
+    safety: SafetyConfig | None = None
 
     def __post_init__(self) -> None:
         if self.scenario != "hurdle-2d":
             raise ValueError(f"scenario: expected 'hurdle-2d', got {self.scenario!r}")
+        if self.safety is not None:
+            self.safety.sets(STATE_NAMES)  # every state name must be x, y, x_dot or y_dot
 
 
 def rectangle_sdf(points: np.ndarray, center: np.ndarray, half_size: np.ndarray) -> np.ndarray:
@@ -144,6 +161,78 @@ def _rectangle_sdf_gradient(
     return sign * np.where(inside[:, None], grad_in, grad_out)
 
 
+def _planar_extent(unsafe_set: UnsafeSet, x: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """Bottom and top (P,) of a planar obstacle over ``(x, y)`` above each ``x`` (NaN outside),
+    or None when the set is not a disk or box over exactly the positions ``x, y``."""
+    if isinstance(unsafe_set, Ball) and unsafe_set.inside or (
+            isinstance(unsafe_set, Cylinder) and unsafe_set.dims == 2):
+        order = {name: i for i, name in enumerate(unsafe_set.states)}
+        if set(order) != set(STATE_NAMES):
+            return None
+        cx, cy = unsafe_set.center[order["x"]], unsafe_set.center[order["y"]]
+        half = np.sqrt(np.maximum(unsafe_set.radius**2 - (x - cx) ** 2, 0.0))
+        inside = np.abs(x - cx) < unsafe_set.radius
+        return np.where(inside, cy - half, np.nan), np.where(inside, cy + half, np.nan)
+    if isinstance(unsafe_set, Box) and set(unsafe_set.states) == set(STATE_NAMES):
+        order = {name: i for i, name in enumerate(unsafe_set.states)}
+        low, high = np.asarray(unsafe_set.lower), np.asarray(unsafe_set.upper)
+        ix, iy = order["x"], order["y"]
+        inside = (x >= low[ix]) & (x <= high[ix])
+        return np.where(inside, low[iy], np.nan), np.where(inside, high[iy], np.nan)
+    return None
+
+
+def _passes_over(unsafe_set: UnsafeSet, path: np.ndarray) -> bool | None:
+    """Whether ``path`` (T, 2) passes over the planar obstacle (None: not planar / not reached)."""
+    extent = _planar_extent(unsafe_set, path[:, 0])
+    if extent is None:
+        return None
+    bottom, top = extent
+    reached = ~np.isnan(bottom)
+    if not np.any(reached):
+        return None
+    middle = 0.5 * (bottom[reached] + top[reached])
+    return bool(np.mean(path[reached, 1] - middle) >= 0.0)
+
+
+def _bend_guess(guess: np.ndarray, unsafe_sets: Sequence[UnsafeSet], margin: float,
+                reference: np.ndarray | None) -> np.ndarray:
+    """Push the initial guess over or under each planar obstacle, on the reference's side."""
+    guess = guess.copy()
+    for unsafe_set in unsafe_sets:
+        extent = _planar_extent(unsafe_set, guess[:, 0])
+        if extent is None:
+            continue
+        over = _passes_over(unsafe_set, guess if reference is None else reference)
+        if over is None:
+            over = _passes_over(unsafe_set, guess)
+        if over is None:
+            continue
+        bottom, top = extent
+        reached = ~np.isnan(bottom)
+        if over:
+            guess[reached, 1] = np.maximum(guess[reached, 1], top[reached] + 2.0 * margin)
+        else:
+            guess[reached, 1] = np.minimum(guess[reached, 1], bottom[reached] - 2.0 * margin)
+    return guess
+
+
+def _sample_operators(n_knots: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities at the knots and segment midpoints as linear maps of the knots.
+
+    Returns two (2 n_knots - 1, n_knots) matrices; knot velocities are central differences (0 at
+    the two ends, where the path is at rest), midpoint velocities the segment's difference.
+    """
+    eye = np.eye(n_knots)
+    positions = np.vstack([eye, 0.5 * (eye[:-1] + eye[1:])])
+    central = np.zeros((n_knots, n_knots))
+    rows = np.arange(1, n_knots - 1)
+    central[rows, rows + 1] = 0.5 / dt
+    central[rows, rows - 1] = -0.5 / dt
+    velocities = np.vstack([central, (eye[1:] - eye[:-1]) / dt])
+    return positions, velocities
+
+
 def optimize_hurdle_path(
     start: np.ndarray,
     goal: np.ndarray,
@@ -154,6 +243,9 @@ def optimize_hurdle_path(
     duration: float,
     n_knots: int,
     length_weight: float = 1.0,
+    unsafe_sets: Sequence[UnsafeSet] = (),
+    unsafe_clearance: float = 0.0,
+    initial_guess: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-acceleration path over the hurdle, by SLSQP.
 
@@ -161,18 +253,33 @@ def optimize_hurdle_path(
     with ``q[0] = q[1] = start`` and ``q[-2] = q[-1] = goal`` (rest at both ends) and
     ``sdf(q[k]) >= clearance`` for every knot and every segment midpoint.
 
+    Parameters
+    ----------
+    unsafe_sets : extra unsafe sets over ``x, y, x_dot, y_dot``; every knot and midpoint (with its
+        finite-difference velocity) keeps the set's own ``clearance``, else ``unsafe_clearance``,
+        from each.
+    initial_guess : (T, 2) a reference path; planar obstacles are passed on its side.
+
     Returns
     -------
     times : (n_knots,) seconds.
     positions : (n_knots, 2) metres.
+
+    Raises
+    ------
+    RuntimeError when the optimizer ends with a constraint violated.
     """
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     dt = duration / (n_knots - 1)
     times = np.linspace(0.0, duration, n_knots)
     n_free = n_knots - 4
-    center = np.array([hurdle_x, height / 2.0])
-    half = np.array([half_width, height / 2.0])
+    # the hurdle stands on the ground: with unsafe sets (whose detours could slip a path under
+    # it) it reaches GROUND_DEPTH below y = 0; without them the problem is the original one, so
+    # the scenario's own demonstrations (and their cache) stay bit for bit the same
+    depth = GROUND_DEPTH if unsafe_sets else 0.0
+    center = np.array([hurdle_x, (height - depth) / 2.0])
+    half = np.array([half_width, (height + depth) / 2.0])
 
     # initial guess: a smooth bump over the hurdle on a min-jerk x profile
     u = times / duration
@@ -180,6 +287,20 @@ def optimize_hurdle_path(
     guess = start + (goal - start) * blend[:, None]
     bump = np.exp(-0.5 * ((guess[:, 0] - hurdle_x) / max(0.6, 3 * half_width)) ** 2)
     guess[:, 1] += (height + 2.0 * clearance) * bump
+    reference = None if initial_guess is None else np.asarray(initial_guess, dtype=float)[:, :2]
+    guess = _bend_guess(guess, unsafe_sets, max(unsafe_clearance, 0.02), reference)
+    sample_ops = _sample_operators(n_knots, dt)
+    set_columns = [resolve_states(unsafe_set.states, STATE_NAMES, f"unsafe_sets[{i}].states")
+                   for i, unsafe_set in enumerate(unsafe_sets)]
+    for unsafe_set, (columns, velocity) in zip(unsafe_sets, set_columns, strict=True):
+        # the ends are fixed and at rest: inside a set, no path can be safe
+        for label, point in (("start", start), ("goal", goal)):
+            state = np.where(velocity, 0.0, point[columns])
+            if unsafe_set.signed_distance(state[None])[0] <= 0.0:
+                raise RuntimeError(
+                    f"hurdle optimizer: the {label} {point.tolist()} (at rest) lies in unsafe "
+                    f"set {unsafe_set.label!r}; no demonstration can avoid it"
+                )
 
     second = np.zeros((n_knots - 2, n_knots))
     for k in range(n_knots - 2):
@@ -222,13 +343,44 @@ def optimize_hurdle_path(
         jac[n_knots + mids, mids + 1] = 0.5 * grad[n_knots:]
         return jac[:, free, :].reshape(len(points), -1)
 
+    def set_states(q: np.ndarray, index: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        columns, velocity = set_columns[index]
+        operators = [sample_ops[1] if v else sample_ops[0] for v in velocity]
+        states = np.column_stack([op @ q[:, c] for op, c in zip(operators, columns,
+                                                                  strict=True)])
+        return states, operators
+
+    margins = [unsafe_clearance if unsafe_set.clearance is None else unsafe_set.clearance
+               for unsafe_set in unsafe_sets]
+
+    def unsafe_constraint(z: np.ndarray) -> np.ndarray:
+        q = full(z)
+        return np.concatenate([
+            unsafe_set.signed_distance(set_states(q, i)[0]) - margins[i]
+            for i, unsafe_set in enumerate(unsafe_sets)])
+
+    def unsafe_jacobian(z: np.ndarray) -> np.ndarray:
+        q = full(z)
+        blocks = []
+        for i, unsafe_set in enumerate(unsafe_sets):
+            states, operators = set_states(q, i)
+            grad = unsafe_set.signed_distance_gradient(states)  # (S, m)
+            jac = np.zeros((len(states), n_knots, 2))
+            for j, (op, column) in enumerate(zip(operators, set_columns[i][0], strict=True)):
+                jac[:, :, column] += grad[:, j:j + 1] * op
+            blocks.append(jac[:, free, :].reshape(len(states), -1))
+        return np.vstack(blocks)
+
+    constraints = [{"type": "ineq", "fun": constraint, "jac": constraint_jacobian}]
+    if unsafe_sets:
+        constraints.append({"type": "ineq", "fun": unsafe_constraint, "jac": unsafe_jacobian})
     result = minimize(
         objective,
         guess[free].ravel(),
         jac=True,
         method="SLSQP",
-        constraints=[{"type": "ineq", "fun": constraint, "jac": constraint_jacobian}],
-        options={"maxiter": 500, "ftol": 1e-10},
+        constraints=constraints,
+        options={"maxiter": 1000 if unsafe_sets else 500, "ftol": 1e-10},
     )
     path = full(result.x)
     worst = float(np.min(constraint(result.x)))
@@ -237,6 +389,17 @@ def optimize_hurdle_path(
             f"hurdle optimizer failed for height {height}: clearance violated by {-worst:.3g} m "
             f"({result.message})"
         )
+    if unsafe_sets:
+        # the clearance is a safety margin: a sliver of it may go (SLSQP's iteration limit on
+        # long detours), the set itself may not be touched
+        violation = unsafe_constraint(result.x)
+        allowed = np.concatenate([np.full(2 * n_knots - 1, max(1e-6, 0.1 * m)) for m in margins])
+        if np.any(violation < -allowed):
+            worst = float(np.min(violation))
+            raise RuntimeError(
+                f"hurdle optimizer failed for height {height}: an unsafe set's clearance is "
+                f"violated by {-worst:.3g} ({result.message})"
+            )
     return times, path
 
 
@@ -244,7 +407,7 @@ class Hurdle2D(Scenario):
     """The hurdle-2d scenario; environments are ``{"height": h}``."""
 
     name = "hurdle-2d"
-    state_names = ("x", "y")
+    state_names = STATE_NAMES
     env_param_names = ("height",)
 
     def __init__(self, config: HurdleConfig, config_path: Path) -> None:
@@ -290,11 +453,40 @@ class Hurdle2D(Scenario):
                 envs.append({"height": height})
         return envs
 
+    def environment_range(self, count: int, method: str = "grid",
+                          seed: int = 0) -> list[dict[str, float]]:
+        """``count`` heights over the whole range: a uniform grid or a seeded uniform sample."""
+        if count < 2:
+            raise ValueError(f"count: need at least 2 environments, got {count}")
+        low, high = self.config.hurdle.height_range
+        if method == "grid":
+            heights = np.linspace(low, high, count)
+        elif method == "sample":
+            heights = np.sort(np.random.default_rng(seed).uniform(low, high, count))
+        else:
+            raise ValueError(f"method: expected 'grid' or 'sample', got {method!r}")
+        return [{"height": float(h)} for h in heights]
+
     def features(self, env: dict[str, float]) -> np.ndarray:
         return np.array([env["height"]], dtype=float)
 
     def start_goal(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
         return self.start.copy(), self.goal.copy()
+
+    def environment_unsafe_sets(self, env: dict[str, float]) -> list[UnsafeSet]:
+        """The hurdle of ``env`` grown by ``[validation] min_clearance``, as an unsafe box.
+
+        It reaches ``GROUND_DEPTH`` below the ground, like the optimizer's. A box, so slightly
+        conservative at the corners (the grown rectangle is rounded there);
+        used by :mod:`planner.management` to check generalized motions against the
+        environment's own obstacle, exactly at every sampled step.
+        """
+        center, half = self.hurdle_box(env)
+        grown = half + self.config.validation.min_clearance
+        lower = center - grown
+        lower[1] = -GROUND_DEPTH  # standing on the ground: nothing passes under it
+        return [Box(states=STATE_NAMES, lower=tuple(lower), upper=tuple(center + grown),
+                    name="hurdle")]
 
     def hurdle_box(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """Centre (2,) and half size (2,) of the hurdle rectangle."""
@@ -308,15 +500,36 @@ class Hurdle2D(Scenario):
     def demo_environments(self) -> list[dict[str, float]]:
         return [{"height": float(h)} for h in self.config.demonstrations.heights]
 
-    def make_demonstration(self, env: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """One optimal demonstration in ``env``: times (T,), positions (T, 2)."""
+    def unsafe_sets(self) -> list[UnsafeSet]:
+        """The unsafe sets of the config's ``[safety]`` table (none without one)."""
+        return [] if self.config.safety is None else self.config.safety.sets(self.state_names)
+
+    def make_demonstration(
+        self,
+        env: dict[str, float],
+        unsafe_sets: Sequence[UnsafeSet] = (),
+        initial_guess: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One optimal demonstration in ``env``: times (T,), positions (T, 2).
+
+        With ``unsafe_sets`` the path keeps ``[safety] generator_clearance`` from each; planar
+        obstacles are passed on the side ``initial_guess`` (T', 2) passes them (the generator of
+        :class:`planner.management.ManagedScenario`).
+        """
         demo = self.config.demonstrations
+        safety = self.config.safety
+        unsafe_clearance = (SafetyConfig().generator_clearance if safety is None
+                            else safety.generator_clearance)
         return optimize_hurdle_path(
             self.start, self.goal, self.config.hurdle.x, self.config.hurdle.half_width,
             env["height"], demo.clearance, demo.duration, demo.n_knots, demo.length_weight,
+            unsafe_sets=tuple(unsafe_sets), unsafe_clearance=unsafe_clearance if unsafe_sets
+            else 0.0, initial_guess=initial_guess,
         )
 
     def demonstrations(self, cache_dir: Path | None, progress: bool = True) -> DemoSet:
+        """The config's demonstrations; with ``[safety] constrain_demonstrations`` they keep out
+        of the unsafe sets, each continuing from the previous one (one homotopy class)."""
         from planner.config import config_hash
 
         settings = {
@@ -325,6 +538,11 @@ class Hurdle2D(Scenario):
             "half_width": self.config.hurdle.half_width,
             "demonstrations": to_plain(self.config.demonstrations),
         }
+        constrained = self.config.safety is not None and self.config.safety.constrain_demonstrations
+        unsafe_sets = self.unsafe_sets() if constrained else []
+        if constrained:
+            settings["unsafe_sets"] = unsafe_sets_to_json(unsafe_sets)
+            settings["generator_clearance"] = self.config.safety.generator_clearance
         settings_hash = config_hash(settings)
         path = None
         if cache_dir is not None:
@@ -340,7 +558,8 @@ class Hurdle2D(Scenario):
         from tqdm import tqdm
 
         for env in tqdm(envs, desc="hurdle-2d demonstrations", disable=not progress, unit="demo"):
-            t, q = self.make_demonstration(env)
+            reference = positions[-1] if constrained and positions else None
+            t, q = self.make_demonstration(env, unsafe_sets, reference)
             times.append(t)
             positions.append(q)
         if path is not None:
