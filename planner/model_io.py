@@ -8,6 +8,12 @@ Layout: a NumPy ``.npz`` (zip) archive with
   name, dtype, shape and bytes), ``created_utc`` and free-form ``extra``.
 * ``pdmp.*``, ``style_map.*``, ``duration_map.*`` — the arrays of each part.
 
+A :class:`planner.classified.ClassifiedPrimitive` (one primitive per homotopy class) is stored the
+same way with every part of class ``i`` under the prefix ``class<i>.`` (``class0.pdmp.*`` ...) and
+``meta["classified"]`` (``labels``, ``decision``, ``scaled_dims``, ``scales``,
+``settle_fraction``, ``timing_dims``, ``timing_scales``); loading such a file
+returns a ClassifiedPrimitive.
+
 Files are written to a temporary sibling and renamed into place, so a crash never leaves a
 half-written model. Loading checks the format name and version, the array hash (a truncated or
 corrupted file is refused), and optionally that the model belongs to the expected scenario and
@@ -27,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.classified import ClassifiedPrimitive
 from planner.mapping import GPRMapping
 from planner.pdmp import PDMP
 from planner.primitive import GeneralizedPrimitive
@@ -58,28 +65,52 @@ def _arrays_hash(arrays: dict[str, np.ndarray]) -> str:
     return digest.hexdigest()
 
 
+def _primitive_arrays(primitive: GeneralizedPrimitive, prefix: str = "") -> dict[str, np.ndarray]:
+    """The named arrays of one primitive, each name prefixed by ``prefix``."""
+    arrays: dict[str, np.ndarray] = {}
+    for name, value in primitive.pdmp.to_arrays().items():
+        arrays[f"{prefix}pdmp.{name}"] = value
+    _, style_arrays = _mapping_arrays(primitive.style_mapping)
+    for name, value in style_arrays.items():
+        arrays[f"{prefix}style_map.{name}"] = value
+    if primitive.duration_mapping is not None:
+        for name, value in _mapping_arrays(primitive.duration_mapping)[1].items():
+            arrays[f"{prefix}duration_map.{name}"] = value
+    arrays[f"{prefix}primitive.env_params_train"] = primitive.env_params_train
+    arrays[f"{prefix}primitive.grid"] = np.array([primitive.duration_s, primitive.n_steps],
+                                                 dtype=float)
+    return arrays
+
+
 def save_model(
     path: str | Path,
-    primitive: GeneralizedPrimitive,
+    primitive: GeneralizedPrimitive | ClassifiedPrimitive,
     scenario: str,
     config_hash: str,
     state_names: list[str],
     env_param_names: list[str],
     extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Write ``primitive`` to ``path`` atomically; returns the path."""
+    """Write ``primitive`` (one, or one per class) to ``path`` atomically; returns the path."""
     path = Path(path)
-    arrays: dict[str, np.ndarray] = {}
-    for name, value in primitive.pdmp.to_arrays().items():
-        arrays[f"pdmp.{name}"] = value
-    kind, style_arrays = _mapping_arrays(primitive.style_mapping)
-    for name, value in style_arrays.items():
-        arrays[f"style_map.{name}"] = value
-    if primitive.duration_mapping is not None:
-        for name, value in _mapping_arrays(primitive.duration_mapping)[1].items():
-            arrays[f"duration_map.{name}"] = value
-    arrays["primitive.env_params_train"] = primitive.env_params_train
-    arrays["primitive.grid"] = np.array([primitive.duration_s, primitive.n_steps], dtype=float)
+    classified = None
+    if isinstance(primitive, ClassifiedPrimitive):
+        arrays = {}
+        for index, member in enumerate(primitive.primitives.values()):
+            arrays.update(_primitive_arrays(member, f"class{index}."))
+        kind = _mapping_arrays(next(iter(primitive.primitives.values())).style_mapping)[0]
+        classified = {
+            "labels": list(primitive.labels),
+            "decision": primitive.decision,
+            "scaled_dims": list(primitive.scaled_dims),
+            "scales": [float(a) for a in primitive.scales],
+            "settle_fraction": primitive.settle_fraction,
+            "timing_dims": list(primitive.timing_dims),
+            "timing_scales": [float(b) for b in primitive.timing_scales],
+        }
+    else:
+        arrays = _primitive_arrays(primitive)
+        kind = _mapping_arrays(primitive.style_mapping)[0]
     meta = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -92,6 +123,8 @@ def save_model(
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "extra": extra or {},
     }
+    if classified is not None:
+        meta["classified"] = classified
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
@@ -126,8 +159,8 @@ def _read(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
 
 def load_model(
     path: str | Path, scenario: str | None = None, config_hash: str | None = None
-) -> tuple[GeneralizedPrimitive, dict[str, Any]]:
-    """Read a model file; returns the primitive and its metadata.
+) -> tuple[GeneralizedPrimitive | ClassifiedPrimitive, dict[str, Any]]:
+    """Read a model file; returns the primitive (or the per-class primitives) and its metadata.
 
     Raises :class:`ModelFileError` for another format or version, a corrupted or truncated file,
     or (when given) a different ``scenario`` or ``config_hash``.
@@ -156,19 +189,29 @@ def load_model(
     def part(prefix: str) -> dict[str, np.ndarray]:
         return {k[len(prefix) + 1:]: v for k, v in arrays.items() if k.startswith(prefix + ".")}
 
-    try:
-        pdmp = PDMP.from_arrays(part("pdmp"))
-        style_mapping = GPRMapping.from_arrays(part("style_map"))
-        duration_part = part("duration_map")
+    def primitive_at(prefix: str) -> GeneralizedPrimitive:
+        pdmp = PDMP.from_arrays(part(prefix + "pdmp"))
+        style_mapping = GPRMapping.from_arrays(part(prefix + "style_map"))
+        duration_part = part(prefix + "duration_map")
         duration_mapping = GPRMapping.from_arrays(duration_part) if duration_part else None
-        grid = arrays["primitive.grid"]
-        primitive = GeneralizedPrimitive(
-            pdmp, style_mapping, arrays["primitive.env_params_train"], float(grid[0]),
+        grid = arrays[prefix + "primitive.grid"]
+        if style_mapping.alpha_.shape[1] != pdmp.n_styles:
+            raise ModelFileError(f"{path}: mapping outputs do not match the PDMP's style length")
+        return GeneralizedPrimitive(
+            pdmp, style_mapping, arrays[prefix + "primitive.env_params_train"], float(grid[0]),
             int(grid[1]), duration_mapping,
         )
-    except (KeyError, ValueError, IndexError) as error:
-        raise ModelFileError(f"{path}: incomplete model ({error})") from None
-    if style_mapping.alpha_.shape[1] != pdmp.n_styles:
-        raise ModelFileError(f"{path}: mapping outputs do not match the PDMP's style length")
-    return primitive, meta
 
+    try:
+        classified = meta.get("classified")
+        if classified is None:
+            return primitive_at(""), meta
+        members = {str(label): primitive_at(f"class{index}.")
+                   for index, label in enumerate(classified["labels"])}
+        return ClassifiedPrimitive(members, classified["decision"], classified["scaled_dims"],
+                                   classified["scales"], classified["settle_fraction"],
+                                   classified["timing_dims"], classified["timing_scales"]), meta
+    except (KeyError, ValueError, IndexError, TypeError) as error:
+        if isinstance(error, ModelFileError):
+            raise
+        raise ModelFileError(f"{path}: incomplete model ({error})") from None

@@ -14,6 +14,7 @@ __all__ = ["SCENARIOS", "load_scenario", "DemoSet", "Evaluation", "Scenario"]
 SCENARIOS: dict[str, tuple[str, str, str]] = {
     "hurdle-2d": ("planner.scenarios.hurdle2d", "Hurdle2D", "HurdleConfig"),
     "tracks": ("planner.scenarios.tracks", "Tracks", "TracksConfig"),
+    "aerial-transport": ("planner.scenarios.aerial.scenario", "AerialTransport", "AerialConfig"),
 }
 
 

@@ -11,6 +11,11 @@ family       the seeded random single-box environment family, with held-out excl
 planning     OMPL set-up, one-shot demonstration plans, the baseline runner, path existence.
 demos        the 24 Table-3.2 demonstration environments, path -> trajectory, avoidance labels,
              parallel generation and the on-disk cache (a committed set lives in ``data/``).
+scenario     the :class:`AerialTransport` scenario of the generic workflow: its config, one
+             GPR-generalized PDMP per homotopy class, the swept-clearance collision model, the
+             time-reversed fallback, CSV columns and validation figures.
+twin         two obstacles in sequence: the style re-computed after the first is passed.
+plots        3-D figures (thesis Fig. 3.5, 3.7, 4.9); imported on demand (matplotlib).
 
 Configuration ``q = [x_o, y_o, z_o, psi_o, eta11, eta12, eta21]`` (N = 7).
 """
@@ -42,12 +47,16 @@ from planner.scenarios.aerial.geometry import (
     in_collision,
 )
 from planner.scenarios.aerial.planning import has_path, plan_with_ompl
+from planner.scenarios.aerial.scenario import AerialConfig, AerialTransport, swept_clearance
 from planner.scenarios.aerial.settings import AerialSettings, load_settings
+from planner.scenarios.aerial.twin import TwinPlan, plan_twin
 
 __all__ = [
     "AVOIDANCE_CASES",
     "FEATURE_NAMES",
+    "AerialConfig",
     "AerialSettings",
+    "AerialTransport",
     "Box",
     "Cylinder",
     "DemoSet",
@@ -67,6 +76,9 @@ __all__ = [
     "load_settings",
     "parse_environments",
     "plan_with_ompl",
+    "plan_twin",
     "sample_environments",
+    "swept_clearance",
     "time_parameterize",
+    "TwinPlan",
 ]

@@ -1,0 +1,168 @@
+"""Aerial transport: OMPL's optimal planners against the online PDMP plan, side by side.
+
+On ``--envs`` seeded environments of the random family (thesis 3.3.2, Table 3.3), in one run:
+
+* OMPL RRT* and a second asymptotically optimal planner (``--other``, default BIT*) via
+  :func:`planner.scenarios.aerial.planning.plan_with_ompl`: time to the first solution and the
+  best object-centre path length held after 1 s, 5 s and the budget (default 30 s), with the same
+  collision model and margin the online planner must keep;
+* the online plan (:meth:`AerialTransport.plan`: per-class GPR styles, closed form, acceptance
+  by the collision model), its wall time (median of ``--repeats``) and object-centre length.
+
+Modern OMPL finds a first, long path in milliseconds here, so the honest comparison is the time a
+planner needs to reach a path as short as ours: its first recorded best path no longer than ours
+(a run that never gets there counts as the full budget). Printed as medians over the
+environments; the last line is a JSON object:
+
+* ``length_over_rrt30`` — our length over RRT*'s best after the budget (target <= 1.05);
+* ``rrt_match_over_online`` — RRT*'s time to a path no longer than ours over our plan time
+  (target >= 1e4);
+* ``rrt_first_over_online``, ``rrt_first_length_over_ours`` — for the record;
+* the same four for the other planner under ``other``.
+
+    python bench/aerial.py [--budget 30] [--envs 10] [--seed 0] [--other BITstar]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from typing import Any
+
+import numpy as np
+
+from planner.scenarios import load_scenario
+from planner.scenarios.aerial.planning import plan_with_ompl
+from planner.scenarios.aerial.scenario import centre_lengths
+
+
+def time_to_match(run: dict[str, Any], length_m: float) -> float:
+    """Seconds until the planner held a path no longer than ``length_m``; its budget if never."""
+    for elapsed, _, length in run["history"]:
+        if length <= length_m + 1e-9:
+            return float(elapsed)
+    return float(run["budget_s"])
+
+
+def compare(run: dict[str, Any], our_length: float, online_s: float) -> dict[str, float]:
+    best = run["final_length_m"]
+    return {
+        "length_over_rrt30": our_length / best if run["solved"] else math.nan,
+        "rrt_match_over_online": time_to_match(run, our_length) / online_s,
+        "rrt_first_over_online": (run["time_to_first_s"] / online_s if run["solved"]
+                                  else math.nan),
+        "rrt_first_length_over_ours": (run["first_length_m"] / our_length if run["solved"]
+                                       else math.nan),
+    }
+
+
+def _plain(value: Any) -> Any:
+    """JSON-safe: NaN and inf become None, numpy scalars floats."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _median(values: list[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return statistics.median(finite) if finite else math.nan
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=30.0, help="OMPL seconds per planner")
+    parser.add_argument("--envs", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=30, help="online plan repetitions")
+    parser.add_argument("--other", default="BITstar", choices=["BITstar", "InformedRRTstar"],
+                        help="the second asymptotically optimal OMPL planner")
+    args = parser.parse_args()
+    if args.budget <= 0 or args.envs < 1 or args.repeats < 1:
+        parser.error("--budget, --envs and --repeats must be positive")
+
+    from ompl import util as ou
+
+    ou.RNG.setSeed(1000 + args.seed)
+    scenario = load_scenario("aerial-transport")
+    primitive = scenario.learn_planner(scenario.demonstrations(None, progress=False))
+    envs = scenario.sample_environments(args.envs, np.random.default_rng(args.seed))
+    checkpoints = sorted({c for c in (1.0, 5.0) if c < args.budget} | {args.budget})
+    margin = scenario.config.classes.accept_margin_m
+    resolution = scenario.config.demonstrations.motion_resolution_m
+    rows = []
+    for index, env in enumerate(envs):
+        result = scenario.plan_with(primitive, env)
+        samples = []
+        for _ in range(args.repeats):
+            started = time.perf_counter()
+            scenario.plan_with(primitive, env)
+            samples.append(time.perf_counter() - started)
+        online_s = statistics.median(samples)
+        ours = float(centre_lengths(result.positions[None])[0])
+        evaluation = scenario.evaluate(env, result.positions)
+        runs = {}
+        for name in ("RRTstar", args.other):
+            runs[name] = plan_with_ompl(env, name, args.budget, checkpoints, scenario.geometry,
+                                        scenario.config.bounds, margin, resolution)
+        row = {
+            "env": index,
+            "online_ms": online_s * 1e3,
+            "our_length_m": ours,
+            "our_clearance_m": evaluation.clearance_m,
+            "class": result.class_label,
+            "variant": result.variant or "forward",
+            "straight_m": scenario.straight_length(env),
+        }
+        for name, run in runs.items():
+            key = "rrt" if name == "RRTstar" else "other"
+            row[f"{key}_first_s"] = run["time_to_first_s"]
+            row[f"{key}_first_length_m"] = run["first_length_m"]
+            row[f"{key}_best_length_m"] = dict(zip([f"{c:g}s" for c in checkpoints],
+                                                   run["best_length_m"], strict=True))
+            row[f"{key}_match_s"] = time_to_match(run, ours)
+            row[key] = compare(run, ours, online_s)
+        rows.append(row)
+        print(f"env {index}: ours {ours:.3f} m in {online_s * 1e3:.2f} ms ({row['class']}, "
+              f"{row['variant']}); RRT* first {row['rrt_first_s']:.3f} s "
+              f"{row['rrt_first_length_m']:.3f} m, best {runs['RRTstar']['final_length_m']:.3f} m,"
+              f" match {row['rrt_match_s']:.2f} s; {args.other} best "
+              f"{runs[args.other]['final_length_m']:.3f} m, match {row['other_match_s']:.2f} s",
+              flush=True)
+
+    def medians(key: str) -> dict[str, float]:
+        return {name: _median([row[key][name] for row in rows])
+                for name in ("length_over_rrt30", "rrt_match_over_online",
+                             "rrt_first_over_online", "rrt_first_length_over_ours")}
+
+    summary: dict[str, Any] = {
+        "envs": args.envs,
+        "seed": args.seed,
+        "budget_s": args.budget,
+        "margin_m": margin,
+        **medians("rrt"),
+        "other": {"planner": args.other, **medians("other")},
+        "online_ms_median": _median([row["online_ms"] for row in rows]),
+        "our_length_m_median": _median([row["our_length_m"] for row in rows]),
+        "rrt_best_length_m_median": _median([row["rrt_best_length_m"][f"{args.budget:g}s"]
+                                             for row in rows]),
+        "all_ours_collision_free": all(row["our_clearance_m"] >= 0.0 for row in rows),
+        "targets": {"length_over_rrt30": "<= 1.05", "rrt_match_over_online": ">= 1e4"},
+    }
+    summary["met"] = {
+        "length_over_rrt30": bool(summary["length_over_rrt30"] <= 1.05),
+        "rrt_match_over_online": bool(summary["rrt_match_over_online"] >= 1e4),
+    }
+    print(json.dumps(_plain({**summary, "rows": rows})))
+
+
+if __name__ == "__main__":
+    main()

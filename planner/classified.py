@@ -1,0 +1,455 @@
+"""Homotopy-class-aware generalization (DESIGN.md §1.3): decide the class, then regress within it.
+
+Demonstrations that pass an obstacle on different sides (over, left, right) are different
+homotopy classes. One regression over all of them interpolates between a left and a right pass
+and drives straight through the obstacle. :class:`ClassifiedPrimitive` keeps one
+:class:`planner.primitive.GeneralizedPrimitive` per class, each learned from that class's
+demonstrations only; the classes share nothing but the interface. Online it never mixes styles
+of two classes: every candidate motion is the output of exactly one class's primitive.
+
+Candidates
+----------
+For a class ``c`` with predicted style ``s_c(r)`` the closed form gives
+``q_c = Phi_c s_c + Psi_c`` (:mod:`planner.rollout`). Two groups of state variables may be
+scaled: ``scaled_dims`` (those that carry the avoidance, e.g. the lateral, vertical and yaw
+coordinates) by ``alpha`` and ``timing_dims`` (e.g. the travel coordinate, whose forcing term
+shapes *when* the motion advances) by ``beta``. With ``b_c`` the style with both groups' slices
+set to zero (for those variables the motion is then the straight spring-damper path from start to
+goal), ``a_c`` the class style's avoidance slices and ``t_c`` its timing slices, the candidates of
+the class are
+
+.. math::
+
+    s_c(\\alpha, \\beta) = b_c + \\alpha a_c + \\beta t_c, \\qquad
+    q_c(\\alpha, \\beta) = \\Phi_c b_c + \\Psi_c + \\alpha \\Phi_c a_c + \\beta \\Phi_c t_c
+
+(the motion is affine in the style: three matrix-vector products per class, then one vector
+operation per candidate). ``alpha = beta = 1`` is the regression's own style; ``alpha < 1``
+shrinks the avoidance (``alpha = 0``: none at all, Table 3.2's case 6), ``alpha > 1`` widens it
+beyond the demonstrated magnitudes; ``beta != 1`` advances or delays the travel against the
+avoidance (an obstacle nearer the start than any demonstrated one). The search runs in two stages:
+``beta = 1`` with every ``alpha`` first, the other ``beta`` only if nothing was accepted.
+
+Decision
+--------
+The scenario supplies the acceptance check ``margin(positions) -> float`` (accepted when
+``>= 0``, e.g. the collision model's clearance minus a margin) and a batch cost
+``cost(positions (B, K + 1, N)) -> (B,)`` (e.g. a path length).
+
+* ``decision = "shortest"``: within a stage all candidates of all classes are sorted by cost and
+  checked in that order; the first accepted one, i.e. the shortest motion the collision model
+  accepts, is the plan. Only the candidates cheaper than the answer are checked.
+* ``decision = "classifier"``: the classes are ordered by the distance of the request to each
+  class's centroid of normalized environment parameters (nearest centroid); within the first class
+  that has an accepted candidate the cheapest accepted one is the plan (a farther class is tried
+  only when no candidate of a nearer one is accepted).
+
+Without an acceptance check the nearest-centroid class and ``alpha = 1`` are used. When no
+candidate is accepted the plan is the candidate with the largest margin, marked
+``accepted = False``.
+
+Time grid
+---------
+A plan runs to ``(1 + settle_fraction) tau`` so that the spring-damper settles on the goal. With
+``n_steps`` samples the discrete system depends on ``dt / tau`` only, so a fresh start at rest
+reuses one closed form per class for every ``tau`` (times scale with ``tau``, velocities with
+``1 / tau``); a re-plan part-way (``start_time_s > 0``) builds its own.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.checks import as_vector, check_positive
+from planner.primitive import GeneralizedPrimitive, PlanResult
+from planner.rollout import ClosedForm
+
+__all__ = ["DECISIONS", "ClassifiedPlanResult", "ClassifiedPrimitive", "path_length_cost"]
+
+#: How a :class:`ClassifiedPrimitive` chooses among its classes.
+DECISIONS = ("shortest", "classifier")
+
+Margin = Callable[[np.ndarray], float]
+Cost = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ClassifiedPlanResult(PlanResult):
+    """A :class:`planner.primitive.PlanResult` plus the class decision.
+
+    Attributes
+    ----------
+    class_label : the class whose primitive made the motion.
+    scale : ``alpha``, the factor on the class's avoidance style (1 = the regression's style).
+    timing_scale : ``beta``, the factor on the class's timing style.
+    variant : how the motion was made, if not directly ("" = a rollout from the start; a
+        scenario may name others, e.g. "reversed").
+    accepted : whether the acceptance check accepted the motion (True when there was no check).
+    margin : the acceptance margin of the motion (NaN without a check).
+    n_checked : how many candidates the acceptance check evaluated.
+    start_time_s : time within the primitive of the first sample (> 0 for a re-plan).
+    """
+
+    class_label: str = ""
+    scale: float = 1.0
+    timing_scale: float = 1.0
+    variant: str = ""
+    accepted: bool = True
+    margin: float = float("nan")
+    n_checked: int = 0
+    start_time_s: float = 0.0
+
+
+def path_length_cost(positions: np.ndarray) -> np.ndarray:
+    """Default batch cost: length of each polyline in the full state space.
+
+    Parameters
+    ----------
+    positions : (B, K + 1, N) candidate trajectories.
+
+    Returns
+    -------
+    (B,) ``sum_k ||q_{k+1} - q_k||``.
+    """
+    steps = np.diff(np.asarray(positions, dtype=float), axis=1)
+    return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
+
+
+@dataclass(frozen=True)
+class _ClassCandidates:
+    """The affine family of one class: ``q(alpha, beta) = q_base + alpha dq_avoid + beta dq_time``
+    (each (K + 1, N)), with the styles it is made of ((L,) each)."""
+
+    label: str
+    base_style: np.ndarray
+    avoid_style: np.ndarray
+    timing_style: np.ndarray
+    positions_base: np.ndarray
+    positions_avoid: np.ndarray
+    positions_timing: np.ndarray
+    closed: ClosedForm
+    time_scale: float
+    duration_s: float
+    inputs: tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
+    gp_variance: float
+
+    def style(self, alpha: float, beta: float) -> np.ndarray:
+        return self.base_style + alpha * self.avoid_style + beta * self.timing_style
+
+    def positions(self, alpha: float, beta: float) -> np.ndarray:
+        return self.positions_base + alpha * self.positions_avoid + beta * self.positions_timing
+
+    def batch(self, pairs: np.ndarray, dims: Sequence[int] | slice = slice(None)) -> np.ndarray:
+        """(B, K + 1, D) positions of (B, 2) ``(alpha, beta)`` pairs, state variables ``dims``."""
+        return (self.positions_base[None, :, dims]
+                + pairs[:, 0, None, None] * self.positions_avoid[None, :, dims]
+                + pairs[:, 1, None, None] * self.positions_timing[None, :, dims])
+
+
+class ClassifiedPrimitive:
+    """One generalizing primitive per homotopy class and the rule that picks one (module doc).
+
+    Parameters
+    ----------
+    primitives : class label -> primitive learned from that class's demonstrations only; all must
+        share the number of state variables and of environment parameters.
+    decision : ``"shortest"`` or ``"classifier"`` (module docstring).
+    scaled_dims : indices of the state variables whose style slices are scaled by ``alpha``.
+    scales : the ``alpha`` values tried (non-negative, at least one); must contain 1.
+    timing_dims : indices of the state variables whose style slices are scaled by ``beta``.
+    timing_scales : the ``beta`` values of the second stage (finite; 1 is always included).
+    settle_fraction : a plan runs to ``(1 + settle_fraction) tau`` so the spring-damper settles
+        on the goal (at ``t = tau`` the phase is 0.01 and the motion still lags the goal when the
+        request's start-goal offsets differ from the demonstrations').
+    """
+
+    def __init__(
+        self,
+        primitives: Mapping[str, GeneralizedPrimitive],
+        decision: str = "shortest",
+        scaled_dims: Sequence[int] = (),
+        scales: Sequence[float] = (1.0,),
+        settle_fraction: float = 0.0,
+        timing_dims: Sequence[int] = (),
+        timing_scales: Sequence[float] = (1.0,),
+    ) -> None:
+        if not primitives:
+            raise ValueError("primitives: need at least one class")
+        for label, primitive in primitives.items():
+            if not isinstance(label, str) or not label:
+                raise ValueError(f"primitives: class labels must be non-empty strings, got "
+                                 f"{label!r}")
+            if not isinstance(primitive, GeneralizedPrimitive):
+                raise ValueError(f"primitives[{label!r}]: expected a GeneralizedPrimitive, got "
+                                 f"{type(primitive).__name__}")
+        first = next(iter(primitives.values()))
+        n_dims, n_env = first.pdmp.n_dims, first.n_env_params
+        for label, primitive in primitives.items():
+            if primitive.pdmp.n_dims != n_dims:
+                raise ValueError(f"primitives[{label!r}]: {primitive.pdmp.n_dims} state variables,"
+                                 f" the others have {n_dims}")
+            if primitive.n_env_params != n_env:
+                raise ValueError(f"primitives[{label!r}]: {primitive.n_env_params} environment "
+                                 f"parameters, the others have {n_env}")
+        if decision not in DECISIONS:
+            raise ValueError(f"decision: expected one of {list(DECISIONS)}, got {decision!r}")
+        dims = [int(d) for d in scaled_dims]
+        if len(set(dims)) != len(dims) or any(not 0 <= d < n_dims for d in dims):
+            raise ValueError(f"scaled_dims: expected distinct indices in [0, {n_dims}), got "
+                             f"{list(scaled_dims)!r}")
+        timing = [int(d) for d in timing_dims]
+        if len(set(timing)) != len(timing) or any(not 0 <= d < n_dims for d in timing):
+            raise ValueError(f"timing_dims: expected distinct indices in [0, {n_dims}), got "
+                             f"{list(timing_dims)!r}")
+        if set(timing) & set(dims):
+            raise ValueError("timing_dims: must not overlap scaled_dims")
+        timing_values = as_vector(timing_scales, "timing_scales")
+        scale_values = as_vector(scales, "scales")
+        if scale_values.size == 0 or np.any(scale_values < 0.0):
+            raise ValueError(f"scales: expected non-negative values, got {list(scales)!r}")
+        if not np.any(np.isclose(scale_values, 1.0, rtol=0.0, atol=1e-12)):
+            raise ValueError("scales: must contain 1 (the regression's own style)")
+        if not (np.isfinite(settle_fraction) and 0.0 <= settle_fraction <= 1.0):
+            raise ValueError(f"settle_fraction: must be in [0, 1], got {settle_fraction!r}")
+        self.primitives = dict(primitives)
+        self.settle_fraction = float(settle_fraction)
+        self.decision = decision
+        self.scaled_dims = tuple(dims)
+        self.scales = np.unique(scale_values) if dims else np.array([1.0])
+        self.timing_dims = tuple(timing)
+        self.timing_scales = (np.unique(np.concatenate([timing_values, [1.0]])) if timing
+                              else np.array([1.0]))
+        self._closed_forms: dict[tuple[str, float, float, int], ClosedForm] = {}
+        self._reference_forms: dict[tuple[str, int], ClosedForm] = {}
+        # nearest-centroid classifier on environment parameters normalized over all classes
+        pooled = np.vstack([p.env_params_train for p in self.primitives.values()])
+        self._feature_mean = pooled.mean(axis=0)
+        spread = pooled.std(axis=0)
+        self._feature_scale = np.where(spread > 1e-12 * (1.0 + np.abs(self._feature_mean)),
+                                       spread, 1.0)
+        for label, primitive in self.primitives.items():
+            # build the shared closed forms now, not in the first online plan
+            self._closed_form(label, primitive.duration_s, 0.0, primitive.n_steps, True)
+        self._centroids = np.stack([
+            ((p.env_params_train - self._feature_mean) / self._feature_scale).mean(axis=0)
+            for p in self.primitives.values()
+        ])
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The class labels, in the order given."""
+        return tuple(self.primitives)
+
+    @property
+    def n_env_params(self) -> int:
+        return next(iter(self.primitives.values())).n_env_params
+
+    @property
+    def n_dims(self) -> int:
+        return next(iter(self.primitives.values())).pdmp.n_dims
+
+    def describe(self) -> dict[str, object]:
+        """Per-class sizes, for reports: demonstrations, ``L_n`` per variable, ``L``."""
+        return {
+            "classes": {
+                label: {"demos": p.pdmp.n_demos, "styles_per_dim": p.pdmp.styles_per_dim_,
+                        "n_styles": p.pdmp.n_styles}
+                for label, p in self.primitives.items()
+            },
+            "decision": self.decision,
+            "scaled_dims": list(self.scaled_dims),
+            "scales": self.scales.tolist(),
+            "timing_dims": list(self.timing_dims),
+            "timing_scales": self.timing_scales.tolist(),
+            "settle_fraction": self.settle_fraction,
+        }
+
+    # ---------------------------------------------------------------- classifier
+    def class_order(self, env_params: np.ndarray) -> list[str]:
+        """Classes from the nearest centroid to the farthest, for one request (k,).
+
+        Distance: Euclidean in environment parameters standardized over all demonstrations.
+        """
+        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        point = (env_params - self._feature_mean) / self._feature_scale
+        distances = np.linalg.norm(self._centroids - point, axis=1)
+        return [self.labels[i] for i in np.argsort(distances, kind="stable")]
+
+    # ---------------------------------------------------------------- planning
+    def _closed_form(
+        self, label: str, duration_s: float, start_time_s: float, n_steps: int, at_rest: bool
+    ) -> tuple[ClosedForm, float]:
+        """The closed form for a plan and the factor ``duration_s / closed.duration_s``.
+
+        A fresh start at rest reuses one closed form per class: with ``dt = T / (n_steps - 1)``
+        the discrete system depends on ``dt / tau`` only (``c1 dt^2 = a1 (dt / tau)^2``,
+        ``c2 dt = a2 dt / tau``, ``chi = exp(-a_chi t / tau)``), so the positions per sample are
+        the same for every ``tau``; times scale by the factor and velocities by its inverse.
+        """
+        primitive = self.primitives[label]
+        end_fraction = 1.0 + self.settle_fraction
+        if start_time_s == 0.0 and at_rest:
+            key = (label, n_steps)
+            if key not in self._reference_forms:
+                self._reference_forms[key] = ClosedForm(
+                    primitive.pdmp, primitive.duration_s, n_steps, 0.0,
+                    end_fraction * primitive.duration_s)
+            reference = self._reference_forms[key]
+            return reference, duration_s / reference.duration_s
+        key = (label, round(duration_s, 9), round(start_time_s, 9), n_steps)
+        if key not in self._closed_forms:
+            if len(self._closed_forms) > 32:
+                self._closed_forms.clear()
+            self._closed_forms[key] = ClosedForm(primitive.pdmp, duration_s, n_steps,
+                                                 start_time_s, end_fraction * duration_s)
+        return self._closed_forms[key], 1.0
+
+    def _candidates(
+        self,
+        label: str,
+        env_params: np.ndarray,
+        q0: np.ndarray,
+        goal: np.ndarray,
+        start_time_s: float,
+        q_init: np.ndarray | None,
+        qd_init: np.ndarray | None,
+        duration_s: float | None,
+        n_steps: int | None,
+    ) -> _ClassCandidates:
+        primitive = self.primitives[label]
+        prediction = primitive.style_for(env_params)
+        style = np.asarray(prediction.mean, dtype=float)
+        duration = primitive.duration_for(env_params) if duration_s is None else duration_s
+        at_rest = qd_init is None or not np.any(np.asarray(qd_init, dtype=float))
+        closed, time_scale = self._closed_form(
+            label, float(duration), start_time_s,
+            primitive.n_steps if n_steps is None else n_steps, at_rest)
+        slices = primitive.pdmp.style_slices()
+        avoid = np.zeros_like(style)
+        timing = np.zeros_like(style)
+        for dim in self.scaled_dims:
+            avoid[slices[dim]] = style[slices[dim]]
+        for dim in self.timing_dims:
+            timing[slices[dim]] = style[slices[dim]]
+        base = style - avoid - timing
+        positions_base = closed.positions(base, q0, goal, q_init, qd_init)
+        # the style-dependent part only: Psi belongs to the base
+        positions_avoid = (closed.phi_positions_2d @ avoid).reshape(positions_base.shape)
+        positions_timing = (closed.phi_positions_2d @ timing).reshape(positions_base.shape)
+        variance = float("nan") if prediction.variance is None else float(prediction.variance)
+        return _ClassCandidates(label, base, avoid, timing, positions_base, positions_avoid,
+                                positions_timing, closed, time_scale, float(duration),
+                                (q0, goal, q_init, qd_init), variance)
+
+    def plan(
+        self,
+        env_params: np.ndarray,
+        q0: np.ndarray,
+        goal: np.ndarray,
+        margin: Margin | None = None,
+        cost: Cost | None = None,
+        start_time_s: float = 0.0,
+        q_init: np.ndarray | None = None,
+        qd_init: np.ndarray | None = None,
+        duration_s: float | None = None,
+        n_steps: int | None = None,
+        cost_dims: Sequence[int] | None = None,
+    ) -> ClassifiedPlanResult:
+        """Plan for one environment without blending classes (module docstring).
+
+        Parameters
+        ----------
+        env_params : (k,) environment parameters ``r``.
+        q0, goal : (N,) start and goal of the primitive.
+        margin : acceptance check, positions (K + 1, N) -> float, accepted when >= 0; None: no
+            check (nearest-centroid class, ``alpha = 1``).
+        cost : batch cost, (B, K + 1, D) -> (B,); default :func:`path_length_cost`.
+        cost_dims : the D state variables the cost sees (default all N); fewer is faster.
+        start_time_s : re-plan part-way: time within the primitive of the first sample; with
+            ``q_init``/``qd_init`` (N,) the current state (default ``q0`` at rest).
+        duration_s : execution time ``tau``; default each class's own prediction. A re-plan should
+            pass the running motion's ``tau`` so its phase continues.
+        n_steps : samples of the trajectory; default the primitives' own.
+
+        Returns
+        -------
+        :class:`ClassifiedPlanResult`.
+        """
+        started = time.perf_counter()
+        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        if not 0.0 <= float(start_time_s):
+            raise ValueError(f"start_time_s: must be >= 0, got {start_time_s!r}")
+        if duration_s is not None:
+            check_positive(duration_s, "duration_s")
+        if n_steps is not None and int(n_steps) < 2:
+            raise ValueError(f"n_steps: need at least 2 samples, got {n_steps!r}")
+        order = self.class_order(env_params)
+        families = {label: self._candidates(label, env_params, q0, goal, float(start_time_s),
+                                            q_init, qd_init, duration_s,
+                                            None if n_steps is None else int(n_steps))
+                    for label in (order if margin is not None else order[:1])}
+        cost = path_length_cost if cost is None else cost
+        dims: Sequence[int] | slice = slice(None) if cost_dims is None else [
+            int(d) for d in cost_dims]
+        if cost_dims is not None and (not dims or any(not 0 <= d < self.n_dims for d in dims)):
+            raise ValueError(f"cost_dims: expected indices in [0, {self.n_dims}), got "
+                             f"{list(cost_dims)!r}")
+
+        if margin is None:
+            return self._result(families[order[0]], 1.0, 1.0, True, float("nan"), 0, started)
+
+        alphas = self.scales
+        second = self.timing_scales[~np.isclose(self.timing_scales, 1.0, rtol=0.0, atol=1e-12)]
+        stages = [np.column_stack([alphas, np.ones_like(alphas)])]
+        if second.size:
+            stages.append(np.array([(a, b) for b in second for a in alphas]))
+        best: tuple[float, str, float, float] | None = None
+        checked = 0
+        for pairs in stages:
+            # (class rank, cost, class, alpha, beta) in the order they are checked
+            entries: list[tuple[int, float, str, float, float]] = []
+            for rank, label in enumerate(order):
+                costs = as_vector(cost(families[label].batch(pairs, dims)), "cost(positions)",
+                                  len(pairs))
+                group = rank if self.decision == "classifier" else 0
+                entries += [(group, float(c), label, float(a), float(b))
+                            for c, (a, b) in zip(costs, pairs, strict=True)]
+            entries.sort(key=lambda entry: (entry[0], entry[1]))
+            for _, _, label, alpha, beta in entries:
+                checked += 1
+                value = float(margin(families[label].positions(alpha, beta)))
+                if value >= 0.0:
+                    return self._result(families[label], alpha, beta, True, value, checked,
+                                        started)
+                if best is None or value > best[0]:
+                    best = (value, label, alpha, beta)
+        assert best is not None  # at least one class and one scale
+        value, label, alpha, beta = best
+        return self._result(families[label], alpha, beta, False, value, checked, started)
+
+    def _result(self, family: _ClassCandidates, alpha: float, beta: float, accepted: bool,
+                margin: float, n_checked: int, started: float) -> ClassifiedPlanResult:
+        style = family.style(alpha, beta)
+        closed = family.closed
+        velocities = closed.velocities(style, *family.inputs) / family.time_scale
+        return ClassifiedPlanResult(
+            times=closed.times * family.time_scale,
+            positions=family.positions(alpha, beta),
+            velocities=velocities,
+            style=style,
+            gp_variance=family.gp_variance,
+            duration_s=family.duration_s,
+            plan_time_ms=(time.perf_counter() - started) * 1e3,
+            class_label=family.label,
+            scale=float(alpha),
+            timing_scale=float(beta),
+            accepted=bool(accepted),
+            margin=float(margin),
+            n_checked=int(n_checked),
+            start_time_s=float(closed.start_time_s * family.time_scale),
+        )

@@ -1,0 +1,1242 @@
+"""The aerial-transport scenario (thesis 3.3.2, 4.3.2) behind the generic workflow.
+
+Two hexacopters with 2-DoF arms carry a rigid bar; ``q = [x_o, y_o, z_o, psi_o, eta11, eta12,
+eta21]`` (N = 7, world frame: x from start to goal, y left, z up; metres, radians). Environments
+are the JSON objects of :mod:`.environment` (start and goal poses, boxes and cylinders); their
+k = 8 features are the primary obstacle's edges in the travel frame and the end yaws.
+
+Generalization (DESIGN.md §1.3)
+-------------------------------
+The 24 OMPL demonstrations (:mod:`.demos`) pass their obstacle over, left or right: three
+homotopy classes. One GPR over all of them would blend a left and a right pass into a motion
+through the obstacle, so :meth:`AerialTransport.learn_planner` learns one
+:class:`planner.primitive.GeneralizedPrimitive` per class and wraps them in a
+:class:`planner.classified.ClassifiedPrimitive`. Online (:meth:`AerialTransport.plan`) every
+class proposes its regressed motion and the same motion with its avoidance (the y, z and yaw
+style slices) scaled by ``alpha`` from ``[classes] scales``; the shortest candidate whose swept
+clearance (:func:`swept_clearance`) is at least ``accept_margin_m``, with the object centre inside
+the planning bounds, is the plan. Two fallbacks cover obstacles outside the demonstrated
+distances: when no candidate is accepted, the travel (x) style is scaled by ``beta`` from
+``[classes] timing_scales`` (an obstacle nearer the start than any demonstrated one); and then,
+with ``reversed_fallback``, the mirrored environment is planned and its motion run backwards
+(:meth:`AerialTransport.plan_reversed`: an obstacle near the goal becomes one near the start).
+
+Demonstration management (thesis 4.3.2)
+---------------------------------------
+:meth:`AerialTransport.with_cylinder` is the world with the ``[cylinder]``;
+:meth:`AerialTransport.manage_demonstrations` runs :func:`planner.management.manage_demonstrations`
+once per class against the ``[safety]`` unsafe sets, with :class:`ClassDemonstrator` as the
+generator (OMPL with the unsafe sets as obstacles, walled into the class and onto the side of the
+set the loop continues from), so classes never mix there either. The demonstrations it plans are
+cached in the package's ``data/`` folder (``aerial-transport-managed-<key>.npz``, failures too).
+
+Collision model
+---------------
+The exact envelope clearance of :mod:`.geometry` at every sample, minus half of the largest
+envelope-point displacement to a neighbouring sample, ``D_k = |p_{k+1} - p_k| + rho |psi_{k+1} -
+psi_k|`` with ``rho = L/2 + r_s``: the signed distance is 1-Lipschitz, so this is a lower bound of
+the clearance of the whole motion interpolated linearly between samples, not only at the samples.
+
+Fixed obstacles
+---------------
+:meth:`AerialTransport.with_fixed_obstacles` returns the scenario in a world with extra obstacles
+present in every environment (thesis 4.3.2: a cylinder near the start that the original
+demonstrations ignore). They take part in every collision check and in the demonstrations planned
+for that world, never in the features (those describe the varying box).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+import zipfile
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from planner.checks import as_matrix
+from planner.classified import ClassifiedPlanResult, ClassifiedPrimitive
+from planner.config import config_hash, to_plain
+from planner.management import (
+    ManagedDemo,
+    ManagementResult,
+    ManagementSettings,
+    SafetyConfig,
+    manage_demonstrations,
+)
+from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from planner.safety import Cylinder as SafetyCylinder
+from planner.safety import UnsafeSet
+from planner.scenarios.aerial.demos import DemoSet as AerialDemoSet
+from planner.scenarios.aerial.demos import (
+    avoidance_label,
+    cache_paths,
+    committed_cache_dir,
+    demo_environments,
+    demo_settings_hash,
+    generate_demonstrations,
+    load_demonstrations,
+    plan_demonstration,
+    save_demonstrations,
+    split_label,
+)
+from planner.scenarios.aerial.environment import (
+    FEATURE_NAMES,
+    features,
+    obstacles_of,
+    parse_environment,
+    parse_environments,
+    pose_of,
+    primary_obstacle,
+)
+from planner.scenarios.aerial.family import sample_environments
+from planner.scenarios.aerial.geometry import (
+    Box,
+    Cylinder,
+    Obstacle,
+    body_positions,
+    envelope_clearance,
+    obstacle_signed_distances,
+    point_box_signed_distance,
+    point_cylinder_signed_distance,
+)
+from planner.scenarios.aerial.planning import has_path
+from planner.scenarios.aerial.settings import (
+    AerialGeometry,
+    AerialSettings,
+    DemoSettings,
+    EnvironmentFamily,
+    PlanningBounds,
+)
+from planner.scenarios.base import DemoSet, Evaluation, Scenario
+
+__all__ = [
+    "STATE_NAMES",
+    "PrimitiveSettings",
+    "ClassSettings",
+    "ValidationSettings",
+    "TwinSettings",
+    "CylinderSettings",
+    "AerialConfig",
+    "AerialTransport",
+    "envelope_steps",
+    "swept_clearance",
+    "swept_clearance_margin",
+    "obstacle_to_json",
+    "centre_lengths",
+    "mirror_states",
+    "mirror_environment",
+    "reverse_trajectory",
+    "ClassManagement",
+    "ClassDemonstrator",
+]
+
+STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
+
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+@dataclasses.dataclass(frozen=True)
+class PrimitiveSettings:
+    """``[primitive]``: the PDMP of each class and its GPR (see :func:`learn_primitive`).
+
+    A plan runs to ``(1 + settle_fraction) tau`` so that the motion settles on the goal.
+    ``energy_threshold`` is higher than the thesis's 0.9: the OMPL demonstrations keep only
+    ``trajectory_margin_m`` (1 cm) of clearance, and at 0.9 the reproduced training motions lose
+    up to 0.2 m of their shape and touch their own obstacles.
+    """
+
+    n_phase_points: int = 401
+    energy_threshold: float = 0.99
+    n_kernels: int = 50
+    basis_fit: Literal["lwr", "least_squares"] = "least_squares"
+    mapping: Literal["gpr"] = "gpr"
+    n_steps: int = 1001
+    settle_fraction: float = 0.25
+    max_gp_variance: float = 0.9
+
+    def __post_init__(self) -> None:
+        _check(0.0 < self.energy_threshold <= 1.0, "energy_threshold: must be in (0, 1]")
+        _check(self.basis_fit in ("lwr", "least_squares"),
+               "basis_fit: expected 'lwr' or 'least_squares'")
+        # model files hold GPR mappings only
+        _check(self.mapping == "gpr", "mapping: only 'gpr' can be saved to a model file")
+        _check(self.n_steps >= 2, f"n_steps: need at least 2, got {self.n_steps}")
+        _check(self.n_phase_points >= 3, f"n_phase_points: need at least 3, got "
+                                         f"{self.n_phase_points}")
+        _check(self.n_kernels >= 2, f"n_kernels: need at least 2, got {self.n_kernels}")
+        _check(0.0 < self.max_gp_variance <= 1.0, "max_gp_variance: must be in (0, 1]")
+        _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
+               f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassSettings:
+    """``[classes]``: homotopy classes and how one is chosen online (module docstring).
+
+    Parameters
+    ----------
+    by : ``"direction"`` (over / left / right) or ``"case"`` (the six cases of Table 3.2).
+    decision : ``"shortest"`` (shortest accepted motion of any class) or ``"classifier"``
+        (nearest centroid first, the next class only if none of its motions is accepted).
+    scaled_states : state names whose style slices carry the avoidance and are scaled.
+    scales : the ``alpha`` values tried for each class (must contain 1).
+    timing_states : state names whose style slices set when the motion advances (``beta``).
+    timing_scales : the ``beta`` values of the second stage, tried when no ``beta = 1`` motion is
+        accepted (an obstacle nearer the start than any demonstrated one).
+    reversed_fallback : when no forward motion is accepted, plan the mirrored environment and
+        reverse the motion in time (:meth:`AerialTransport.plan_reversed`): an obstacle nearer the
+        goal than any demonstrated one becomes one near the start.
+    accept_margin_m : a motion is accepted when its swept clearance is at least this.
+    """
+
+    by: Literal["direction", "case"] = "direction"
+    decision: Literal["shortest", "classifier"] = "shortest"
+    scaled_states: tuple[str, ...] = ("y_o", "z_o", "psi_o")
+    scales: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5,
+                                 4.0, 5.0, 6.0, 8.0)
+    timing_states: tuple[str, ...] = ("x_o",)
+    timing_scales: tuple[float, ...] = (0.5, 0.75, 1.25, 1.5, 2.0)
+    reversed_fallback: bool = True
+    accept_margin_m: float = 0.02
+
+    def __post_init__(self) -> None:
+        _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
+        _check(self.decision in ("shortest", "classifier"),
+               "decision: expected 'shortest' or 'classifier'")
+        for i, name in enumerate(self.scaled_states):
+            _check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
+                                        f"{', '.join(STATE_NAMES)})")
+        _check(len(set(self.scaled_states)) == len(self.scaled_states),
+               "scaled_states: names must be distinct")
+        for i, name in enumerate(self.timing_states):
+            _check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
+            _check(name not in self.scaled_states,
+                   f"timing_states[{i}]: {name!r} is also in scaled_states")
+        for i, value in enumerate(self.timing_scales):
+            _check(math.isfinite(value), f"timing_scales[{i}]: must be finite, got {value!r}")
+        _check(len(self.scales) >= 1, "scales: need at least one value")
+        for i, value in enumerate(self.scales):
+            _check(math.isfinite(value) and value >= 0.0, f"scales[{i}]: must be >= 0, got "
+                                                          f"{value!r}")
+        _check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
+               "scales: must contain 1.0 (the regression's own style)")
+        _check(math.isfinite(self.accept_margin_m) and self.accept_margin_m >= 0.0,
+               f"accept_margin_m: must be >= 0, got {self.accept_margin_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidationSettings:
+    """``[validation]``: success means swept clearance >= ``min_clearance_m`` and the final pose
+    within ``goal_tolerance_m`` of the goal (planning metric ``[x, y, z, (L/2) psi]``)."""
+
+    min_clearance_m: float = 0.0
+    goal_tolerance_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.min_clearance_m) and self.min_clearance_m >= 0.0,
+               f"min_clearance_m: must be >= 0, got {self.min_clearance_m!r}")
+        _check(math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0,
+               f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TwinSettings:
+    """``[twin]``: two boxes in sequence, the second observed after passing the first.
+
+    The first box counts as passed at the first sample where every envelope point is beyond its
+    far edge by ``pass_margin_m`` along the travel direction (object-centre ``s`` exceeds the far
+    edge plus ``L/2 + r_s`` plus this margin); the style is re-computed there.
+    """
+
+    pass_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.pass_margin_m) and self.pass_margin_m >= 0.0,
+               f"pass_margin_m: must be >= 0, got {self.pass_margin_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class CylinderSettings:
+    """``[cylinder]``: the new vertical cylinder near the start (thesis 4.3.2, Fig. 4.7).
+
+    In the cylinder world every environment also holds this cylinder. Its environments start and
+    end where the demonstrations do (``endpoint_y_m``, ``endpoint_z_m``; the yaws still vary): the
+    features describe the box relative to the start, so only with a fixed start do they also fix
+    where the cylinder lies relative to the motion, which a mapping from features to styles needs
+    to keep away from it.
+    """
+
+    center: tuple[float, float] = (-1.5, -1.1)
+    radius_m: float = 0.2
+    z_min_m: float = 0.0
+    z_max_m: float = 2.0
+    endpoint_y_m: tuple[float, float] = (0.0, 0.0)
+    endpoint_z_m: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)  # validates
+        for name in ("endpoint_y_m", "endpoint_z_m"):
+            low, high = getattr(self, name)
+            _check(math.isfinite(low) and math.isfinite(high) and low <= high,
+                   f"{name}: expected [low, high] with low <= high, got {[low, high]!r}")
+
+    def obstacle(self) -> Cylinder:
+        return Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)
+
+
+@dataclasses.dataclass(frozen=True)
+class AerialConfig:
+    """``configs/aerial-transport.toml``: the four sections of :mod:`.settings` plus the ones the
+    scenario adds (``scenario``, ``primitive``, ``classes``, ``validation``, ``twin``,
+    ``cylinder``, ``safety``)."""
+
+    scenario: str
+    geometry: AerialGeometry = dataclasses.field(default_factory=AerialGeometry)
+    bounds: PlanningBounds = dataclasses.field(default_factory=PlanningBounds)
+    environment_family: EnvironmentFamily = dataclasses.field(default_factory=EnvironmentFamily)
+    demonstrations: DemoSettings = dataclasses.field(default_factory=DemoSettings)
+    primitive: PrimitiveSettings = dataclasses.field(default_factory=PrimitiveSettings)
+    classes: ClassSettings = dataclasses.field(default_factory=ClassSettings)
+    validation: ValidationSettings = dataclasses.field(default_factory=ValidationSettings)
+    twin: TwinSettings = dataclasses.field(default_factory=TwinSettings)
+    cylinder: CylinderSettings = dataclasses.field(default_factory=CylinderSettings)
+    safety: SafetyConfig | None = None
+
+    def __post_init__(self) -> None:
+        _check(self.scenario == "aerial-transport",
+               f"scenario: expected 'aerial-transport', got {self.scenario!r}")
+        self.settings()  # the cross-section checks of AerialSettings
+        if self.safety is not None:
+            self.safety.sets(STATE_NAMES)  # every unsafe set names states of q
+
+    def settings(self) -> AerialSettings:
+        """The sections :mod:`.demos`, :mod:`.family` and :mod:`.planning` read."""
+        return AerialSettings(self.geometry, self.bounds, self.environment_family,
+                              self.demonstrations)
+
+
+# ------------------------------------------------------------------------------- collision model
+def envelope_steps(positions: np.ndarray, geometry: AerialGeometry) -> np.ndarray:
+    """Half the largest envelope-point displacement next to each sample.
+
+    Parameters
+    ----------
+    positions : (K + 1, >= 4) trajectory.
+
+    Returns
+    -------
+    (K + 1,) ``h_k = max(D_{k-1}, D_k) / 2`` with ``D_k = |p_{k+1} - p_k| + (L/2 + r_s)
+    |psi_{k+1} - psi_k|`` (module docstring), metres.
+    """
+    positions = np.asarray(positions, dtype=float)
+    if positions.shape[0] < 2:
+        return np.zeros(positions.shape[0])
+    steps = (np.linalg.norm(np.diff(positions[:, :3], axis=0), axis=1)
+             + geometry.reach_m * np.abs(np.diff(positions[:, 3])))
+    padded = np.concatenate([[0.0], steps, [0.0]])
+    return 0.5 * np.maximum(padded[:-1], padded[1:])
+
+
+def swept_clearance(
+    positions: np.ndarray, obstacles: Sequence[Obstacle], geometry: AerialGeometry
+) -> float:
+    """Lower bound of the envelope clearance of the whole interpolated motion, metres.
+
+    ``min_k (c_k - h_k)`` with ``c_k`` the exact clearance at sample k and ``h_k`` from
+    :func:`envelope_steps`; +inf without obstacles. ``positions`` (K + 1, >= 4).
+    """
+    positions = as_matrix(positions, "positions")
+    if not obstacles:
+        return math.inf
+    gaps = envelope_clearance(positions[:, :3], positions[:, 3], obstacles, geometry)
+    return float(np.min(gaps - envelope_steps(positions, geometry)))
+
+
+_COARSE_STRIDE = 10
+
+
+def _point_distance(points: np.ndarray, obstacle: Obstacle) -> np.ndarray:
+    if isinstance(obstacle, Box):
+        return point_box_signed_distance(points, obstacle)
+    return point_cylinder_signed_distance(points, obstacle)
+
+
+def _upper_bounds(centre: np.ndarray, yaw: np.ndarray, obstacle: Obstacle,
+                  geometry: AerialGeometry, at_centre: np.ndarray) -> np.ndarray:
+    """(T,) clearances of envelope parts (both spheres, the centre on the capsule): each is an
+    upper bound of the envelope clearance."""
+    offset = geometry.half_length_m * np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)],
+                                               axis=-1)
+    spheres = np.minimum(_point_distance(centre - offset, obstacle),
+                         _point_distance(centre + offset, obstacle)) - geometry.sphere_radius_m
+    return np.minimum(spheres, at_centre - geometry.capsule_radius_m)
+
+
+def _upper_bound_margin(poses: np.ndarray, obstacles: Sequence[Obstacle],
+                        geometry: AerialGeometry, required_m: float) -> float:
+    """Least upper bound minus ``required_m`` over some poses (P, 4): < 0 proves a rejection."""
+    value = math.inf
+    for obstacle in obstacles:
+        at_centre = _point_distance(poses[:, :3], obstacle)
+        upper = _upper_bounds(poses[:, :3], poses[:, 3], obstacle, geometry, at_centre)
+        value = min(value, float(np.min(upper)) - required_m)
+    return value
+
+
+def swept_clearance_margin(
+    positions: np.ndarray,
+    obstacles: Sequence[Obstacle],
+    geometry: AerialGeometry,
+    required_m: float,
+) -> float:
+    """Fast acceptance value: ``>= 0`` exactly when ``swept_clearance >= required_m``.
+
+    Cheap bounds decide most samples: all of the envelope lies within ``rho = L/2 + r_s`` of the
+    object centre (``sd(centre) - rho`` is a lower bound of the clearance), and the two spheres
+    and the centre itself are parts of the envelope (their clearances are upper bounds). A sample
+    whose upper bound fails rejects the motion at once (the value returned is then an upper bound
+    of the true one, below 0); only samples left undecided get the exact capsule distance.
+
+    Parameters
+    ----------
+    positions : (K + 1, >= 4) trajectory.
+    obstacles : the obstacles to clear.
+    required_m : required swept clearance.
+
+    Returns
+    -------
+    float with the sign of ``min_k(c_k - h_k) - required_m``: when >= 0 a lower bound of it,
+    when < 0 an upper bound (the check stops at the first failing bound).
+    """
+    positions = np.asarray(positions, dtype=float)
+    if not obstacles:
+        return math.inf
+    # most rejected motions fail the upper bounds clearly: try every tenth sample first
+    coarse = positions[::_COARSE_STRIDE, :4]
+    coarse_value = _upper_bound_margin(coarse, obstacles, geometry, required_m)
+    if coarse_value < 0.0:
+        return coarse_value
+    half_steps = envelope_steps(positions, geometry)
+    centre, yaw = positions[:, :3], positions[:, 3]
+    need = required_m + half_steps
+    value = math.inf
+    for obstacle in obstacles:
+        at_centre = _point_distance(centre, obstacle)
+        upper = _upper_bounds(centre, yaw, obstacle, geometry, at_centre)
+        if np.any(upper < need):
+            return float(np.min(upper - need))
+        lower = at_centre - geometry.reach_m
+        undecided = lower < need
+        decided_value = np.min(lower[~undecided] - need[~undecided]) if np.any(~undecided) \
+            else math.inf
+        value = min(value, float(decided_value))
+        if np.any(undecided):
+            exact = obstacle_signed_distances(centre[undecided], yaw[undecided], obstacle,
+                                              geometry).min(axis=1)
+            value = min(value, float(np.min(exact - need[undecided])))
+    return value
+
+
+def centre_lengths(positions: np.ndarray) -> np.ndarray:
+    """Object-centre path lengths of a batch (B, K + 1, >= 3) -> (B,) metres."""
+    steps = np.diff(np.asarray(positions, dtype=float)[..., :3], axis=-2)
+    return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
+
+
+def obstacle_to_json(obstacle: Obstacle) -> dict[str, Any]:
+    """The environment-file object of an obstacle."""
+    if isinstance(obstacle, Box):
+        return {"box": {"center": [float(v) for v in obstacle.center],
+                        "half_size": [float(v) for v in obstacle.half_size]}}
+    return {"cylinder": {"center": [float(v) for v in obstacle.center],
+                         "radius": float(obstacle.radius), "z_min": float(obstacle.z_min),
+                         "z_max": float(obstacle.z_max)}}
+
+
+def mirror_states(states: np.ndarray) -> np.ndarray:
+    """The mirror ``R`` of configurations (or velocities) (T, 7) across the plane ``x = 0``.
+
+    ``x -> -x``, ``psi -> -psi`` (the bar direction ``(cos psi, sin psi)`` mirrors to
+    ``(-cos psi, sin psi)``, which is the bar at ``-psi`` with the two vehicles swapped), and the
+    vehicles' joints swap: ``eta11 <-> eta21``, ``eta12`` unchanged (the flatness tilt of
+    :func:`.geometry.flat_body_tilt` changes sign, and ``eta11 = eta_nom + theta`` while
+    ``eta21 = eta_nom - theta``). ``R`` is linear and its own inverse.
+    """
+    states = np.asarray(states, dtype=float)
+    mirrored = states.copy()
+    mirrored[..., 0] = -states[..., 0]
+    mirrored[..., 3] = -states[..., 3]
+    mirrored[..., 4], mirrored[..., 6] = states[..., 6], states[..., 4]
+    return mirrored
+
+
+def mirror_environment(env: Mapping[str, Any]) -> dict:
+    """The mirrored environment: start and goal swapped, everything mirrored across ``x = 0``."""
+    def pose(values: Sequence[float]) -> list[float]:
+        return [-float(values[0]), float(values[1]), float(values[2]), -float(values[3])]
+
+    mirrored = {"start": pose(env["goal"]), "goal": pose(env["start"]), "obstacles": []}
+    for obstacle in obstacles_of(env):
+        if isinstance(obstacle, Box):
+            centre = (-obstacle.center[0], obstacle.center[1], obstacle.center[2])
+            mirrored["obstacles"].append(obstacle_to_json(Box(centre, obstacle.half_size)))
+        else:
+            centre = (-obstacle.center[0], obstacle.center[1])
+            mirrored["obstacles"].append(obstacle_to_json(
+                Cylinder(centre, obstacle.radius, obstacle.z_min, obstacle.z_max)))
+    return mirrored
+
+
+def reverse_trajectory(
+    positions: np.ndarray, start_state: np.ndarray, window: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror and time-reverse a trajectory, then blend its beginning onto the start at rest.
+
+    Parameters
+    ----------
+    positions : (K + 1, 7) the mirrored-environment motion ``q'``.
+    start_state : (7,) the start of the original motion.
+    window : samples ``W`` of the blend.
+
+    Returns
+    -------
+    positions : (K + 1, 7) ``q_k = R q'_{K-k} + dp h00(k / W) + W dd h10(k / W)`` for ``k < W``
+        (``h00 = 2u^3 - 3u^2 + 1``, ``h10 = u^3 - 2u^2 + u``, cubic Hermite), with
+        ``dp = start - R q'_K`` and ``dd = -(R q'_{K-1} - R q'_K)`` (per-sample displacement):
+        the first sample is the start and the first step is zero, as for a start at rest.
+    correction_rate : (K + 1, 7) the blend's change per sample (divide by ``dt`` for velocity).
+    """
+    reversed_states = mirror_states(np.asarray(positions, dtype=float)[::-1])
+    count = reversed_states.shape[0]
+    window = int(min(max(window, 2), count - 1))
+    offset = np.asarray(start_state, dtype=float) - reversed_states[0]
+    step = -(reversed_states[1] - reversed_states[0])
+    u = np.clip(np.arange(count) / window, 0.0, 1.0)
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    dh00, dh10 = (6 * u**2 - 6 * u) / window, 3 * u**2 - 4 * u + 1
+    inside = (np.arange(count) < window)[:, None]
+    correction = np.where(inside, offset * h00[:, None] + window * step * h10[:, None], 0.0)
+    rate = np.where(inside, offset * dh00[:, None] + step * dh10[:, None], 0.0)
+    return reversed_states + correction, rate
+
+
+# ------------------------------------------------------------------------------- the scenario
+class AerialTransport(Scenario):
+    """aerial-transport: environments are the dicts of :mod:`.environment`.
+
+    Parameters
+    ----------
+    config : the validated config.
+    config_path : where it was read from.
+    fixed_obstacles : obstacles present in every environment (:meth:`with_fixed_obstacles`).
+    """
+
+    name = "aerial-transport"
+    state_names = STATE_NAMES
+    env_param_names = FEATURE_NAMES
+
+    def __init__(
+        self,
+        config: AerialConfig,
+        config_path: Path,
+        fixed_obstacles: Sequence[Obstacle] = (),
+        family: EnvironmentFamily | None = None,
+    ) -> None:
+        super().__init__(config, config_path)
+        settings = config.settings()
+        self.settings = settings if family is None else dataclasses.replace(
+            settings, environment_family=family)
+        self.geometry = config.geometry
+        self.fixed_obstacles: tuple[Obstacle, ...] = tuple(fixed_obstacles)
+        if self.fixed_obstacles or family is not None:
+            # a different world is a different model: the model cache key includes it
+            self.config_hash = config_hash({
+                "config": to_plain(config),
+                "fixed_obstacles": [obstacle_to_json(o) for o in self.fixed_obstacles],
+                "family": to_plain(self.settings.environment_family),
+            })
+
+    def with_fixed_obstacles(
+        self, obstacles: Sequence[Obstacle], family: EnvironmentFamily | None = None
+    ) -> AerialTransport:
+        """This scenario in a world that also holds ``obstacles`` (e.g. the cylinder), optionally
+        with another environment family."""
+        return AerialTransport(self.config, self.config_path,
+                               self.fixed_obstacles + tuple(obstacles),
+                               family or self.settings.environment_family)
+
+    def with_cylinder(self) -> AerialTransport:
+        """The world of thesis 4.3.2: the ``[cylinder]`` is always present and the environments
+        start and end where the demonstrations do (:class:`CylinderSettings`)."""
+        cylinder = self.config.cylinder
+        family = dataclasses.replace(self.settings.environment_family,
+                                     endpoint_y_m=tuple(cylinder.endpoint_y_m),
+                                     endpoint_z_m=tuple(cylinder.endpoint_z_m))
+        return self.with_fixed_obstacles([cylinder.obstacle()], family)
+
+    # --------------------------------------------------------------- environments
+    def parse_environments(self, data: Any, source: str = "environment") -> list[dict]:
+        try:
+            return parse_environments(data, self.geometry, self.config.bounds)
+        except ValueError as error:
+            raise ValueError(f"{source}: {error}") from None
+
+    def env_to_json(self, env: Mapping[str, Any]) -> dict[str, Any]:
+        return json.loads(json.dumps(dict(env)))
+
+    def demo_environments(self) -> list[dict]:
+        """The training environments: the 24 designed ones (:func:`.demos.demo_environments`)."""
+        return demo_environments(self.settings)
+
+    def sample_environments(self, count: int, rng: np.random.Generator) -> list[dict]:
+        """``count`` held-out environments of the family (never a training environment).
+
+        In a world with fixed obstacles a draw is kept only if its start and goal are clear of
+        them and a path is known to exist around all obstacles.
+        """
+        if count < 0:
+            raise ValueError(f"count: must be >= 0, got {count!r}")
+        exclude = self.demo_environments()
+        envs: list[dict] = []
+        while len(envs) < count:
+            batch = sample_environments(rng, count - len(envs), self.settings, exclude=exclude)
+            envs += [env for env in batch if not self.fixed_obstacles or self._feasible(env)]
+        return envs
+
+    def _feasible(self, env: Mapping[str, Any]) -> bool:
+        return self._ends_clear(env) and has_path(
+            self.world_environment(env), self.geometry, self.config.bounds,
+            self.config.environment_family.feasibility_budget_s,
+            self.config.demonstrations.motion_resolution_m)
+
+    def _ends_clear(self, env: Mapping[str, Any]) -> bool:
+        poses = np.stack([pose_of(env, "start"), pose_of(env, "goal")])
+        return bool(np.all(envelope_clearance(poses[:, :3], poses[:, 3], self.fixed_obstacles,
+                                              self.geometry) > 0.0))
+
+    def features(self, env: Mapping[str, Any]) -> np.ndarray:
+        return features(env)
+
+    def start_goal(self, env: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """``q0``, ``g`` (7,): the start and goal poses with the arms in their hover pose."""
+        shoulder, elbow = self.geometry.arm_nominal_joints_rad
+        joints = np.array([shoulder, elbow, shoulder])
+        return (np.concatenate([pose_of(env, "start"), joints]),
+                np.concatenate([pose_of(env, "goal"), joints]))
+
+    def obstacles(self, env: Mapping[str, Any]) -> tuple[Obstacle, ...]:
+        """Every obstacle of ``env`` plus the fixed ones."""
+        return obstacles_of(env) + self.fixed_obstacles
+
+    def world_environment(self, env: Mapping[str, Any]) -> dict:
+        """``env`` with the fixed obstacles written into its obstacle list (for OMPL)."""
+        world = copy.deepcopy(dict(env))
+        world["obstacles"] = list(world["obstacles"]) + [obstacle_to_json(o)
+                                                         for o in self.fixed_obstacles]
+        return world
+
+    # --------------------------------------------------------------- demonstrations
+    def _cached_demonstrations(self) -> AerialDemoSet | None:
+        return load_demonstrations(self.settings, committed_cache_dir())
+
+    def demonstration_set(
+        self,
+        cache_dir: Path | None,
+        progress: bool = True,
+        generate: bool = True,
+        n_workers: int | None = None,
+    ) -> AerialDemoSet:
+        """The 24 OMPL demonstrations with their paths and planner statistics.
+
+        Looked up in the package's committed set, then in ``cache_dir``; planned in parallel (and
+        written to ``cache_dir``) when neither holds them and ``generate`` is set.
+        """
+        demos = self._cached_demonstrations()
+        if demos is None and cache_dir is not None:
+            demos = load_demonstrations(self.settings, cache_dir)
+        if demos is None:
+            if not generate:
+                raise RuntimeError("aerial-transport: no cached demonstrations for these "
+                                   "settings; run `pdmp demos aerial-transport`")
+            demos = generate_demonstrations(self.settings, cache_dir, n_workers, progress)
+        return demos
+
+    def generate_demonstrations(
+        self,
+        cache_dir: Path,
+        n_workers: int | None = None,
+        force: bool = False,
+        progress: bool = True,
+    ) -> dict[str, Any]:
+        """``pdmp demos``: plan the 24 demonstrations with OMPL in parallel and cache them.
+
+        Parameters
+        ----------
+        cache_dir : where the set is written (``aerial-transport-demos-<hash>.npz/.json``).
+        n_workers : processes (None: ``[demonstrations] n_workers``; 0 = all cores).
+        force : plan even if the committed set or ``cache_dir`` already holds these settings.
+
+        Returns
+        -------
+        A report: count, labels per case, whether it came from a cache, the files, planner
+        statistics.
+        """
+        demos = None if force else self._cached_demonstrations()
+        source = "committed" if demos is not None else None
+        if demos is None and not force:
+            demos = load_demonstrations(self.settings, cache_dir)
+            source = "cache" if demos is not None else None
+        if demos is None:
+            demos = generate_demonstrations(self.settings, None, n_workers, progress)
+            save_demonstrations(demos, self.settings, cache_dir)
+            source = "planned"
+        folder = committed_cache_dir() if source == "committed" else cache_dir
+        npz_path, json_path = cache_paths(folder, demos.settings_hash)
+        lengths = [info["length_m"] for info in demos.info]
+        return {
+            "demos": len(demos),
+            "source": source,
+            "files": [str(npz_path), str(json_path)],
+            "settings_hash": demos.settings_hash,
+            "labels": dict(sorted(Counter(demos.labels).items())),
+            "labels_as_designed": demos.labels == demos.intended_labels,
+            "planner": self.config.demonstrations.planner,
+            "budget_s": self.config.demonstrations.budget_s,
+            "solve_time_s_total": float(sum(info["solve_time_s"] for info in demos.info)),
+            "path_length_m": {"min": float(min(lengths)), "max": float(max(lengths))},
+        }
+
+    def write_figures(self, out_dir: Path) -> dict[str, Path]:
+        """Thesis Fig. 3.5, 3.7, 4.7 and 4.9 as PNGs (:func:`.plots.write_figures`)."""
+        from planner.scenarios.aerial.plots import write_figures
+
+        return write_figures(out_dir, self)
+
+    def demonstrations(self, cache_dir: Path | None, progress: bool = True) -> DemoSet:
+        demos = self.demonstration_set(cache_dir, progress)
+        return DemoSet(list(demos.env), list(demos.times), list(demos.states), list(demos.labels))
+
+    def class_of(self, label: str) -> str:
+        """The homotopy class of a demonstration label (``[classes] by``)."""
+        direction, _ = split_label(label)
+        return direction if self.config.classes.by == "direction" else label
+
+    # --------------------------------------------------------------- learning and planning
+    def learn_planner(self, demos: DemoSet) -> ClassifiedPrimitive:
+        """One GPR-generalized PDMP per homotopy class (DESIGN.md §1.3), never blended."""
+        if not demos.labels or len(demos.labels) != len(demos):
+            raise ValueError("demos: every aerial demonstration needs its avoidance label")
+        classes: dict[str, list[int]] = {}
+        for index, label in enumerate(demos.labels):
+            classes.setdefault(self.class_of(label), []).append(index)
+        settings = self.primitive_settings()
+        primitives: dict[str, GeneralizedPrimitive] = {}
+        for label, members in classes.items():
+            if len(members) < 2:
+                raise ValueError(f"demos: class {label!r} has {len(members)} demonstration; a "
+                                 "PDMP needs at least 2")
+            env_params = np.stack([self.features(demos.envs[i]) for i in members])
+            primitives[label] = learn_primitive([demos.times[i] for i in members],
+                                                [demos.positions[i] for i in members],
+                                                env_params, **settings)
+        classes_config = self.config.classes
+        scaled = [STATE_NAMES.index(name) for name in classes_config.scaled_states]
+        timing = [STATE_NAMES.index(name) for name in classes_config.timing_states]
+        return ClassifiedPrimitive(primitives, classes_config.decision, scaled,
+                                   classes_config.scales, self.config.primitive.settle_fraction,
+                                   timing, classes_config.timing_scales)
+
+    def acceptance(self, env: Mapping[str, Any]) -> Callable[[np.ndarray], float]:
+        """The scenario's acceptance check for ``env``: swept clearance >= ``accept_margin_m``."""
+        obstacles = self.obstacles(env)
+        required = self.config.classes.accept_margin_m
+        bounds = self.config.bounds
+        low = np.array([bounds.x_m[0], bounds.y_m[0], bounds.z_m[0]])
+        high = np.array([bounds.x_m[1], bounds.y_m[1], bounds.z_m[1]])
+
+        def margin(positions: np.ndarray) -> float:
+            # the object centre stays inside the planning bounds (z >= z_low keeps the bar above
+            # the floor); the bounds are convex, so samples inside mean the whole motion is
+            centre = positions[:, :3]
+            inside = float(min(np.min(centre - low), np.min(high - centre)))
+            if inside < 0.0:
+                return inside
+            return swept_clearance_margin(positions, obstacles, self.geometry, required)
+
+        return margin
+
+    def plan_with(self, primitive: ClassifiedPrimitive | GeneralizedPrimitive,
+             env: Mapping[str, Any]) -> ClassifiedPlanResult | PlanResult:
+        """Plan ``env``: the shortest accepted motion of any class (module docstring), else (with
+        ``reversed_fallback``) the reversed motion of the mirrored environment."""
+        started = time.perf_counter()
+        q0, goal = self.start_goal(env)
+        if not isinstance(primitive, ClassifiedPrimitive):
+            return primitive.plan(self.features(env), q0, goal)
+        result = primitive.plan(self.features(env), q0, goal, margin=self.acceptance(env),
+                                cost=centre_lengths, cost_dims=(0, 1, 2))
+        if result.accepted or not self.config.classes.reversed_fallback:
+            return result
+        reverse = self.plan_reversed(primitive, env)
+        chosen = reverse if reverse.accepted or reverse.margin > result.margin else result
+        return dataclasses.replace(chosen,
+                                   plan_time_ms=(time.perf_counter() - started) * 1e3)
+
+    def plan_reversed(self, primitive: ClassifiedPrimitive,
+                      env: Mapping[str, Any]) -> ClassifiedPlanResult:
+        """The time reverse of a plan in the mirrored environment (``variant = "reversed"``).
+
+        The scenario is symmetric under the mirror ``x -> -x`` with start and goal swapped
+        (:func:`mirror_environment`); a motion ``q'(t)`` from the mirrored start to the mirrored
+        goal, mirrored back and run backwards, ``q(t) = R q'(T - t)``, goes from the start to the
+        goal through the same free space (``R``: :func:`mirror_states`). Its first sample is the
+        mirrored primitive's last, which lags the goal by millimetres: a cubic Hermite blend over
+        the first ``settle_fraction / (1 + settle_fraction)`` of the samples moves it onto the
+        start at rest (position and velocity exactly the start's, continuous and smooth after).
+        The acceptance check runs on the final motion in ``env``.
+        """
+        started = time.perf_counter()
+        mirrored = mirror_environment(env)
+        q0, goal = self.start_goal(mirrored)
+        start_state, _ = self.start_goal(env)
+        accept = self.acceptance(env)
+        window = self._blend_window(primitive)
+
+        def margin(positions: np.ndarray) -> float:
+            return accept(reverse_trajectory(positions, start_state, window)[0])
+
+        result = primitive.plan(self.features(mirrored), q0, goal, margin=margin,
+                                cost=centre_lengths, cost_dims=(0, 1, 2))
+        positions, correction = reverse_trajectory(result.positions, start_state, window)
+        dt = float(result.times[1] - result.times[0])
+        velocities = -mirror_states(result.velocities[::-1]) + correction / dt
+        return dataclasses.replace(
+            result, positions=positions, velocities=velocities, variant="reversed",
+            plan_time_ms=(time.perf_counter() - started) * 1e3)
+
+    def _blend_window(self, primitive: ClassifiedPrimitive) -> int:
+        steps = next(iter(primitive.primitives.values())).n_steps - 1
+        settle = primitive.settle_fraction
+        return max(2, int(round(steps * max(settle, 0.1) / (1.0 + max(settle, 0.1)))))
+
+    # --------------------------------------------------------------- demonstration management
+    def unsafe_sets(self) -> list[UnsafeSet]:
+        """The ``[safety] unsafe_sets`` in the state variables of ``q``."""
+        if self.config.safety is None or not self.config.safety.unsafe_sets:
+            raise ValueError(f"{self.config_path}: no [safety] unsafe_sets")
+        return self.config.safety.sets(self.state_names)
+
+    def manage_demonstrations(
+        self,
+        demos: DemoSet,
+        unsafe_sets: Sequence[UnsafeSet],
+        settings: ManagementSettings | None = None,
+        constrained: bool = False,
+        progress: bool = False,
+        cache_dirs: Sequence[Path] = (),
+        write_dir: Path | None = None,
+        plan_missing: bool = True,
+    ) -> ClassManagement:
+        """Demonstration management (thesis 4.2) per homotopy class, never across classes.
+
+        Each class runs :func:`planner.management.manage_demonstrations` on its own
+        demonstrations with :class:`ClassDemonstrator` as the generator (OMPL with the unsafe
+        sets as obstacles, forced into the class); the managed class primitives are combined
+        into one :class:`ClassifiedPrimitive` like :meth:`learn_planner`'s.
+
+        Parameters
+        ----------
+        demos : the demonstrations (with their avoidance labels).
+        unsafe_sets : vertical cylinders over ``x_o, y_o, z_o``
+            (:meth:`ClassDemonstrator.obstacles_for`).
+        settings : the loop's settings (default the config's ``[safety.management]``).
+        constrained : whether ``demos`` were made with the unsafe sets.
+        cache_dirs : folders searched for already planned managed demonstrations (the package's
+            ``data/`` is always searched first).
+        write_dir : where newly planned ones are written (None: not kept).
+        plan_missing : plan with OMPL what no cache holds; False makes a missing entry a
+            generator failure instead (tests: never re-plan).
+        """
+        if settings is None:
+            settings = (self.config.safety.management if self.config.safety is not None
+                        else ManagementSettings())
+        by_class: dict[str, list[int]] = {}
+        for index, label in enumerate(demos.labels):
+            by_class.setdefault(self.class_of(label), []).append(index)
+        results: dict[str, ManagementResult] = {}
+        planned: dict[str, int] = {}
+        used: set[str] = set()
+        for label, members in by_class.items():
+            demonstrator = ClassDemonstrator(self, label, [committed_cache_dir(), *cache_dirs],
+                                             write_dir, plan_missing)
+            subset = DemoSet([demos.envs[i] for i in members], [demos.times[i] for i in members],
+                             [demos.positions[i] for i in members],
+                             [demos.labels[i] for i in members])
+            results[label] = manage_demonstrations(demonstrator, subset, unsafe_sets, settings,
+                                                   constrained=constrained, progress=progress)
+            planned[label] = demonstrator.planned
+            used |= demonstrator.used_files
+        classes = self.config.classes
+        primitive = ClassifiedPrimitive(
+            {label: result.primitive for label, result in results.items()}, classes.decision,
+            [STATE_NAMES.index(n) for n in classes.scaled_states], classes.scales,
+            self.config.primitive.settle_fraction,
+            [STATE_NAMES.index(n) for n in classes.timing_states], classes.timing_scales)
+        return ClassManagement(primitive, results, planned, sorted(used))
+
+    # --------------------------------------------------------------- evaluation
+    def evaluate(self, env: Mapping[str, Any], positions: np.ndarray) -> Evaluation:
+        positions = as_matrix(positions, "positions", n_cols=len(STATE_NAMES))
+        gap = swept_clearance(positions, self.obstacles(env), self.geometry)
+        _, goal = self.start_goal(env)
+        weights = np.array([1.0, 1.0, 1.0, self.geometry.half_length_m])
+        goal_error = float(np.linalg.norm((positions[-1, :4] - goal[:4]) * weights))
+        length = float(centre_lengths(positions[None])[0])
+        validation = self.config.validation
+        success = gap >= validation.min_clearance_m and goal_error <= validation.goal_tolerance_m
+        return Evaluation(gap, goal_error, length, bool(success))
+
+    def straight_length(self, env: Mapping[str, Any]) -> float:
+        """Object-centre distance from start to goal, metres."""
+        return float(np.linalg.norm(pose_of(env, "goal")[:3] - pose_of(env, "start")[:3]))
+
+    def summarize_validation(self, planned: Sequence[Any]) -> dict[str, Any]:
+        """Extra validation figures: path length over the straight line, the classes chosen."""
+        ratios = np.array([p.evaluation.path_length_m / self.straight_length(p.env)
+                           for p in planned])
+        results = [p.result for p in planned]
+        labels = Counter(getattr(r, "class_label", "") for r in results)
+        scales = np.array([getattr(r, "scale", 1.0) for r in results])
+        return {
+            "path_over_straight": {"mean": float(ratios.mean()),
+                                   "p50": float(np.median(ratios)),
+                                   "max": float(ratios.max())},
+            "classes_chosen": dict(sorted(labels.items())),
+            "scale": {"at_regression": int(np.sum(np.isclose(scales, 1.0))),
+                      "shrunk": int(np.sum(scales < 1.0 - 1e-9)),
+                      "widened": int(np.sum(scales > 1.0 + 1e-9))},
+            "retimed": int(sum(abs(getattr(r, "timing_scale", 1.0) - 1.0) > 1e-9
+                               for r in results)),
+            "reversed": int(sum(getattr(r, "variant", "") == "reversed" for r in results)),
+            "accepted_rate": float(np.mean([getattr(r, "accepted", True) for r in results])),
+            "checks_per_plan": float(np.mean([getattr(r, "n_checked", 0) for r in results])),
+        }
+
+    def trajectory_columns(self, positions: np.ndarray) -> dict[str, np.ndarray]:
+        """Body positions of both vehicles for the CSV: ``body1_x`` ... ``body2_z`` (T,)."""
+        bodies = body_positions(np.asarray(positions, dtype=float), self.geometry)
+        return {f"body{i + 1}_{axis}": bodies[:, i, a]
+                for i in range(2) for a, axis in enumerate("xyz")}
+
+    def draw_environment(self, ax: Any, env: Mapping[str, Any], color: Any) -> None:
+        """Obstacle footprints in the x-y plane (used by :func:`planner.plotting.plot_plans`)."""
+        from matplotlib.patches import Circle, Rectangle
+
+        for obstacle in self.obstacles(env):
+            if isinstance(obstacle, Box):
+                lower, upper = obstacle.lower, obstacle.upper
+                ax.add_patch(Rectangle((lower[0], lower[1]), upper[0] - lower[0],
+                                       upper[1] - lower[1], facecolor=color, edgecolor="none",
+                                       alpha=0.3, zorder=2))
+            else:
+                ax.add_patch(Circle(tuple(obstacle.center), obstacle.radius, facecolor=color,
+                                    edgecolor="none", alpha=0.3, zorder=2))
+
+
+# ------------------------------------------------------------------------------- management
+@dataclasses.dataclass
+class ClassManagement:
+    """Per-class demonstration management: the managed per-class primitive, each class's
+    :class:`planner.management.ManagementResult`, how many demonstrations OMPL planned (the
+    others came from the cache) and the names of the cache files the generator used."""
+
+    primitive: ClassifiedPrimitive
+    results: dict[str, ManagementResult]
+    planned: dict[str, int] = dataclasses.field(default_factory=dict)
+    cache_files: list[str] = dataclasses.field(default_factory=list)
+
+    @property
+    def demos(self) -> DemoSet:
+        """All managed demonstrations, class after class, with their labels."""
+        envs, times, positions, labels = [], [], [], []
+        for label, result in self.results.items():
+            for record in result.records:
+                envs.append(record.env)
+                times.append(record.times)
+                positions.append(record.positions)
+                labels.append(record.label or label)
+        return DemoSet(envs, times, positions, labels)
+
+    @property
+    def records(self) -> list[ManagedDemo]:
+        return [record for result in self.results.values() for record in result.records]
+
+    def report(self) -> dict[str, Any]:
+        """Per-class counts and the totals (removed, added, unsafe before and after)."""
+        keys = ("removed", "added", "iterations", "initial_unsafe", "final_unsafe",
+                "final_demos", "criterion_s", "generator_s")
+        per_class = {label: {key: result.report[key] for key in keys}
+                     | {"initial_unsafe_demos": len(result.report["initial_unsafe_demos"])}
+                     for label, result in self.results.items()}
+        totals = {key: sum(entry[key] or 0 for entry in per_class.values())
+                  for key in ("removed", "added", "initial_unsafe", "final_unsafe",
+                              "final_demos", "initial_unsafe_demos")}
+        return {"classes": per_class, **totals, "planned": dict(self.planned)}
+
+
+#: half thickness of the slab that closes one side of an unsafe set (thicker than the motion
+#: check's resolution, thin enough to stay clear of the start and goal envelopes)
+_SLAB_HALF_M = 0.05
+
+
+class ClassDemonstrator:
+    """One homotopy class as the management loop sees it (a ``ManagedScenario``).
+
+    Its demonstration generator is the OMPL pipeline of :mod:`.demos` in the environment plus
+    the scenario's fixed obstacles plus the unsafe sets as obstacles (:meth:`obstacles_for`),
+    with walls that leave only this class's passage around the environment's primary box
+    (:meth:`class_walls`), so a new demonstration never joins another class. A demonstration
+    planned before for the same world, class and settings is read from the cache instead.
+
+    Parameters
+    ----------
+    scenario : the aerial scenario (its world: fixed obstacles, environment family).
+    label : the class (``over``, ``left``, ``right``; with ``[classes] by = "case"`` the case).
+    cache_dirs : folders searched for cached managed demonstrations.
+    write_dir : where new ones are written (None: not kept).
+    plan_missing : plan what no cache holds (else a missing entry raises ``RuntimeError``).
+    """
+
+    def __init__(self, scenario: AerialTransport, label: str, cache_dirs: Sequence[Path] = (),
+                 write_dir: Path | None = None, plan_missing: bool = True) -> None:
+        self.scenario = scenario
+        self.label = label
+        self.direction = label.partition("-")[0]
+        if self.direction not in ("over", "left", "right"):
+            raise ValueError(f"label: unknown class {label!r}")
+        self.cache_dirs = [Path(d) for d in cache_dirs]
+        self.write_dir = None if write_dir is None else Path(write_dir)
+        self.plan_missing = bool(plan_missing)
+        self.name = scenario.name
+        self.state_names = scenario.state_names
+        self.planned = 0  # demonstrations planned by OMPL (not from a cache)
+        self.used_files: set[str] = set()  # cache file names read or written
+
+    # the scenario's side of the protocol
+    def features(self, env: Any) -> np.ndarray:
+        return self.scenario.features(env)
+
+    def start_goal(self, env: Any) -> tuple[np.ndarray, np.ndarray]:
+        return self.scenario.start_goal(env)
+
+    def env_to_json(self, env: Any) -> dict[str, Any]:
+        return self.scenario.env_to_json(env)
+
+    def primitive_settings(self) -> dict[str, Any]:
+        return self.scenario.primitive_settings()
+
+    def sample_environments(self, count: int, rng: np.random.Generator) -> list[dict]:
+        return self.scenario.sample_environments(count, rng)
+
+    def environment_range(self, count: int, method: str, seed: int) -> list[dict]:
+        """``count`` environments of the scenario's family (seeded sample); a grid over 8
+        environment parameters is refused."""
+        if method != "sample":
+            raise ValueError(f"sampling: {method!r} over {len(FEATURE_NAMES)} environment "
+                             "parameters is not feasible; use sampling = \"sample\"")
+        return self.scenario.sample_environments(count, np.random.default_rng(seed))
+
+    # the generator
+    def obstacles_for(self, unsafe_sets: Sequence[UnsafeSet], clearance_m: float) -> list[Cylinder]:
+        """Obstacles that keep the object centre ``clearance_m`` out of each unsafe set.
+
+        A set ``||(x_o, y_o) - c|| <= rho`` (times ``z_o in [a, b]``) becomes the vertical
+        cylinder of radius ``rho - r_c + clearance``: the object centre lies on the bar's capsule
+        axis, so a capsule clear of that cylinder keeps the centre at least ``clearance`` outside
+        the set (and the whole envelope out of the cylinder the set was drawn around). It reaches
+        from below the floor to above the ceiling: demonstrations pass beside the set, never over
+        it, so that passing over and passing beside never mix in one class.
+        """
+        radius_c = self.scenario.geometry.capsule_radius_m
+        bounds = self.scenario.config.bounds
+        obstacles = []
+        for index, unsafe_set in enumerate(unsafe_sets):
+            states = tuple(unsafe_set.states)
+            if not isinstance(unsafe_set, SafetyCylinder) or states != ("x_o", "y_o", "z_o"):
+                raise ValueError(f"unsafe_sets[{index}]: the aerial generator takes vertical "
+                                 "cylinders over (x_o, y_o, z_o) only")
+            obstacles.append(Cylinder(tuple(unsafe_set.center),
+                                      unsafe_set.radius - radius_c + clearance_m,
+                                      bounds.z_m[0] - 1.0, bounds.z_m[1] + 1.0))
+        return obstacles
+
+    def _wall(self, lower: Sequence[float], upper: Sequence[float]) -> Box:
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        return Box(tuple(0.5 * (lower + upper)), tuple(0.5 * (upper - lower)))
+
+    def class_walls(self, env: Mapping[str, Any]) -> list[Box]:
+        """Boxes that close every passage around the primary box but this class's.
+
+        ``over``: walls beside and below the box (out to the y bounds, up to its top); ``left``
+        (``right``): the box's column from floor to ceiling and a wall on its right (left). Axis
+        aligned in the world frame (the travel direction of this family is +x).
+        """
+        _, box = primary_obstacle(env)
+        bounds = self.scenario.config.bounds
+        low, high = box.lower, box.upper
+        y_min, y_max = bounds.y_m[0] - 1.0, bounds.y_m[1] + 1.0
+        z_floor, z_top = bounds.z_m[0] - 1.0, bounds.z_m[1] + 1.0
+        if self.direction == "over":
+            walls = [self._wall([low[0], high[1], z_floor], [high[0], y_max, high[2]]),
+                     self._wall([low[0], y_min, z_floor], [high[0], low[1], high[2]])]
+            if low[2] > z_floor:
+                walls.append(self._wall([low[0], low[1], z_floor], [high[0], high[1], low[2]]))
+            return walls
+        column = self._wall([low[0], low[1], z_floor], [high[0], high[1], z_top])
+        if self.direction == "left":
+            return [column, self._wall([low[0], y_min, z_floor], [high[0], low[1], z_top])]
+        return [column, self._wall([low[0], high[1], z_floor], [high[0], y_max, z_top])]
+
+    def side_walls(self, unsafe_sets: Sequence[UnsafeSet], clearance_m: float,
+                   guess: np.ndarray | None) -> list[Box]:
+        """Walls that make a new demonstration pass each unsafe set on ``guess``'s side.
+
+        The side is the sign of ``y_o - c_y`` averaged over the guess's samples within the set's
+        x extent; the other side is closed by a thin slab (``2 * _SLAB_HALF_M`` thick, at the
+        set's x) from the set's centre out to the y bound. Without a guess (or one that never
+        comes near) the generator is free.
+        """
+        if guess is None:
+            return []
+        guess = np.asarray(guess, dtype=float)
+        bounds = self.scenario.config.bounds
+        walls = []
+        for obstacle in self.obstacles_for(unsafe_sets, clearance_m):
+            near = np.abs(guess[:, 0] - obstacle.center[0]) <= obstacle.radius
+            if not np.any(near):
+                continue
+            left = float(np.mean(guess[near, 1] - obstacle.center[1])) >= 0.0
+            x_low, x_high = obstacle.center[0] - _SLAB_HALF_M, obstacle.center[0] + _SLAB_HALF_M
+            y_low, y_high = ((bounds.y_m[0] - 1.0, obstacle.center[1]) if left
+                             else (obstacle.center[1], bounds.y_m[1] + 1.0))
+            walls.append(self._wall([x_low, y_low, bounds.z_m[0] - 1.0],
+                                    [x_high, y_high, bounds.z_m[1] + 1.0]))
+        return walls
+
+    def _world(self, env: Mapping[str, Any], unsafe_sets: Sequence[UnsafeSet],
+               guess: np.ndarray | None) -> dict:
+        clearance = (self.scenario.config.safety.generator_clearance
+                     if self.scenario.config.safety is not None else 0.03)
+        world = self.scenario.world_environment(env)
+        extra = (self.obstacles_for(unsafe_sets, clearance) + self.class_walls(env)
+                 + self.side_walls(unsafe_sets, clearance, guess))
+        world["obstacles"] = list(world["obstacles"]) + [obstacle_to_json(o) for o in extra]
+        world.pop("name", None)
+        return world
+
+    def _key(self, world: Mapping[str, Any]) -> str:
+        plain = {"demonstrations": demo_settings_hash(self.scenario.settings),
+                 "world": json.loads(json.dumps(world)), "class": self.label}
+        text = json.dumps(plain, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def make_demonstration(
+        self,
+        env: Any,
+        unsafe_sets: Sequence[UnsafeSet] = (),
+        initial_guess: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A demonstration of this class in ``env`` that keeps out of ``unsafe_sets``.
+
+        Walls fix the class around the box (:meth:`class_walls`) and, from ``initial_guess``
+        (the nearby demonstration the loop continues from), the side of each unsafe set
+        (:meth:`side_walls`). Raises ``RuntimeError`` when OMPL finds no valid path or the path
+        is not of this class.
+        """
+        world = self._world(env, unsafe_sets, initial_guess)
+        key = self._key(world)
+        self.used_files.add(_managed_demo_path(Path("."), key).name)
+        for folder in self.cache_dirs:
+            cached = _load_managed_demo(folder, key)
+            if isinstance(cached, str):
+                raise RuntimeError(f"{cached} (cached)")
+            if cached is not None:
+                return cached
+        if not self.plan_missing:
+            raise RuntimeError(f"no cached demonstration {key[:16]} and planning is off")
+        try:
+            parse_environment(world, "managed demonstration", self.scenario.geometry,
+                              self.scenario.config.bounds)
+            plan = plan_demonstration(world, self.scenario.settings)
+            self.planned += 1
+            label = avoidance_label(plan["states"], env,
+                                    self.scenario.config.demonstrations.yaw_threshold_rad)
+            if self.scenario.class_of(label) != self.label:
+                raise RuntimeError(f"the demonstration passes {label}, not {self.label}")
+        except (RuntimeError, ValueError) as error:
+            # a failure is a result too: cached, so a re-run does not plan it again
+            if self.write_dir is not None:
+                _save_managed_demo(self.write_dir, key, world, "", None, None, str(error))
+            raise RuntimeError(str(error)) from None
+        if self.write_dir is not None:
+            _save_managed_demo(self.write_dir, key, world, label, plan["times"], plan["states"])
+        return plan["times"], plan["states"]
+
+
+def _managed_demo_path(folder: Path, key: str) -> Path:
+    return Path(folder) / f"aerial-transport-managed-{key[:16]}.npz"
+
+
+def _load_managed_demo(folder: Path, key: str) -> tuple[np.ndarray, np.ndarray] | str | None:
+    """The cached demonstration ``(times, states)``, the cached failure message, or None."""
+    path = _managed_demo_path(folder, key)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            header = json.loads(archive["header"].tobytes().decode())
+            if header.get("key") != key:
+                return None
+            if header.get("error"):
+                return str(header["error"])
+            return np.asarray(archive["times"], dtype=float), np.asarray(archive["states"],
+                                                                         dtype=float)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None
+
+
+def _save_managed_demo(folder: Path, key: str, world: Mapping[str, Any], label: str,
+                       times: np.ndarray | None, states: np.ndarray | None,
+                       error: str = "") -> Path:
+    """Write one managed demonstration (or, with ``error``, the generator's failure)."""
+    path = _managed_demo_path(folder, key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = {"scenario": "aerial-transport", "key": key, "world": world, "label": label,
+              "error": error}
+    arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
+    if times is not None and states is not None:
+        arrays["times"] = np.asarray(times, dtype=float)
+        arrays["states"] = np.asarray(states, dtype=float)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            np.savez_compressed(stream, **arrays)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path

@@ -1,0 +1,123 @@
+"""A new cylinder near the start (thesis 4.3.2): per-class demonstration management.
+
+The original 24 demonstrations ignore the cylinder; the style-space criterion finds the unsafe
+ones, the management loop replaces them with OMPL demonstrations planned with the cylinder (from
+the committed cache: nothing is re-planned here), adds boundary ones, and ends with no unsafe
+style over the environment range; the managed model then plans collision-free with the cylinder.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.safety import PrimitiveSafety
+from planner.scenarios import load_scenario
+from planner.scenarios.aerial.scenario import swept_clearance
+from planner.workflow import validate
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_scenario("aerial-transport").with_cylinder()
+
+
+@pytest.fixture(scope="module")
+def demos(world):
+    return world.demonstrations(None, progress=False)
+
+
+@pytest.fixture(scope="module")
+def managed(world, demos):
+    return world.manage_demonstrations(demos, world.unsafe_sets(), plan_missing=False)
+
+
+def _unsafe_styles(world, primitive, envs):
+    """Environments (count per class) whose regression style enters an unsafe set."""
+    features = np.array([world.features(env) for env in envs])
+    starts = np.array([world.start_goal(env)[0] for env in envs])
+    goals = np.array([world.start_goal(env)[1] for env in envs])
+    counts = {}
+    for label, member in primitive.primitives.items():
+        _, result = PrimitiveSafety(member, world.unsafe_sets(), world.state_names) \
+            .evaluate_environments(features, starts, goals)
+        counts[label] = int(np.sum(~result.safe))
+    return counts
+
+
+def test_the_cylinder_world(world):
+    (cylinder,) = world.fixed_obstacles
+    assert cylinder.center == (-1.5, -1.1) and cylinder.radius == 0.2
+    envs = world.sample_environments(20, np.random.default_rng(1))
+    for env in envs:  # the demonstrations' start and goal, the family's box and yaws
+        assert env["start"][1:3] == [0.0, 1.0] and env["goal"][1:3] == [0.0, 1.0]
+        assert len(env["obstacles"]) == 1  # the cylinder is part of the world, not of the file
+        assert len(world.obstacles(env)) == 2
+    assert len({round(env["start"][3], 6) for env in envs}) == 20
+    assert world.config_hash != load_scenario("aerial-transport").config_hash
+
+
+def test_the_original_demonstrations_ignore_the_cylinder(world, demos, managed):
+    (cylinder,) = world.fixed_obstacles
+    hits = [env["name"] for env, states in zip(demos.envs, demos.positions, strict=True)
+            if swept_clearance(states, [cylinder], world.geometry) < 0.0]
+    assert sorted(hits) == ["right-noyaw-m1-d0", "right-noyaw-m1-d1", "right-yaw-m1-d0",
+                            "right-yaw-m1-d1"]
+    report = managed.report()
+    unsafe = managed.results["right"].report["initial_unsafe_demos"]
+    assert sorted(env["name"] for env in unsafe) == sorted(hits)  # the criterion finds them
+    assert report["classes"]["over"]["initial_unsafe"] == 0
+    assert report["classes"]["left"]["initial_unsafe"] == 0
+    assert report["classes"]["right"]["initial_unsafe"] > 50  # of the 200 of the range
+
+
+def test_management_ends_with_zero_unsafe_styles(world, managed):
+    report = managed.report()
+    assert report["planned"] == {"over": 0, "left": 0, "right": 0}  # all from the cache
+    assert report["final_unsafe"] == 0
+    assert all(entry["final_unsafe"] == 0 for entry in report["classes"].values())
+    right = managed.results["right"].report
+    assert right["removed"] >= 4 and right["added"] >= 4
+    reasons = {entry["reason"] for entry in right["added_demos"]}
+    assert {"replacement", "boundary"} <= reasons
+    # the new demonstrations clear the cylinder and their own box
+    for record in managed.results["right"].records:
+        if record.constrained:
+            assert world.evaluate(record.env, record.positions).clearance_m >= 0.0
+    # the other classes were not touched
+    assert managed.results["over"].report["added"] == 0
+
+
+def test_the_managed_model_plans_collision_free_with_the_cylinder(world, demos, managed):
+    envs = world.sample_environments(100, np.random.default_rng(77))  # not the managed range
+    before = _unsafe_styles(world, world.learn_planner(demos), envs)
+    after = _unsafe_styles(world, managed.primitive, envs)
+    assert before["right"] > 10
+    assert after == {"over": 0, "left": 0, "right": 0}
+    report, planned = validate(world, managed.primitive, 100, seed=78, progress=False)
+    assert report["success_rate"] == 1.0 and report["min_clearance_m"] >= 0.0
+    (cylinder,) = world.fixed_obstacles
+    assert min(swept_clearance(p.result.positions, [cylinder], world.geometry)
+               for p in planned) >= 0.0
+
+
+def test_figure_4_9(world, demos, managed, tmp_path):
+    from planner.scenarios.aerial.plots import plot_demonstrations, plot_management
+
+    original = world.learn_planner(demos)
+    envs = [env for env in demos.envs if env["name"] in ("right-noyaw-m1-d1", "right-yaw-m1-d1")]
+    before, after = [], []
+    for env in envs:
+        q0, goal = world.start_goal(env)
+        before.append(original.primitives["right"].plan(world.features(env), q0, goal).positions)
+        after.append(managed.primitive.primitives["right"].plan(world.features(env), q0,
+                                                                goal).positions)
+    (cylinder,) = world.fixed_obstacles
+    assert all(swept_clearance(q, [cylinder], world.geometry) < 0.0 for q in before)
+    assert all(swept_clearance(q, [cylinder], world.geometry) >= 0.0 for q in after)
+    figure = plot_management(tmp_path / "fig4_9.png", world, envs, before, after)
+    assert figure.stat().st_size > 20_000
+    new = managed.demos
+    figure = plot_demonstrations(tmp_path / "fig4_7.png", world, new.envs, new.positions,
+                                 new.labels)
+    assert figure.stat().st_size > 20_000
