@@ -121,3 +121,24 @@ def test_figure_4_9(world, demos, managed, tmp_path):
     figure = plot_demonstrations(tmp_path / "fig4_7.png", world, new.envs, new.positions,
                                  new.labels)
     assert figure.stat().st_size > 20_000
+
+
+def test_pdmp_safety_command_manages_the_cylinder_case(tmp_path):
+    """`pdmp safety aerial-transport` runs the per-class loop and saves a usable model."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PDMP_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "planner.cli", "safety", "aerial-transport", "--out",
+         str(tmp_path / "managed.npz"), "--validate", "40", "--seed", "5", "--json"],
+        capture_output=True, text=True, timeout=600, env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["final_unsafe"] == 0 and report["removed"] >= 4 and report["added"] >= 4
+    assert report["iterations"] >= 1
+    assert report["validation"]["success_rate"] == 1.0
+    assert (tmp_path / "managed.npz").exists()

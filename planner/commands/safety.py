@@ -56,8 +56,55 @@ def managed_model_path(scenario: Any) -> Path:
     return path.with_name(f"{path.stem}-managed{path.suffix}")
 
 
+def _run_per_class(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """Scenarios with homotopy classes (aerial-transport) manage each class on its own."""
+    if args.plot is not None:
+        raise ValueError(
+            f"--plot: the {scenario.name} management figures come from "
+            f"`pdmp demos {scenario.name} --plot DIR`"
+        )
+    if hasattr(scenario, "with_cylinder") and not scenario.fixed_obstacles:
+        scenario = scenario.with_cylinder()  # thesis 4.3.2: the new cylinder near the start
+    if args.unsafe is not None:
+        unsafe_sets = parse_unsafe_sets(read_json_file(args.unsafe, "--unsafe"),
+                                        scenario.state_names, source=str(args.unsafe))
+    else:
+        unsafe_sets = scenario.unsafe_sets()
+    progress = progress_enabled(args)
+    demos = scenario.demonstrations(default_cache_dir(), progress=progress)
+    result = scenario.manage_demonstrations(demos, unsafe_sets, progress=progress,
+                                            write_dir=default_cache_dir())
+    out = managed_model_path(scenario) if args.out is None else Path(args.out)
+    report = result.report()
+    scenario.save_planner(out, result.primitive, {
+        "managed": True,
+        "demo_envs": [scenario.env_to_json(record.env) for record in result.records],
+        "unsafe_sets": unsafe_sets_to_json(unsafe_sets),
+        "management": {key: report[key] for key in ("removed", "added", "iterations",
+                                                    "final_unsafe")},
+    })
+    output: dict[str, Any] = {
+        "scenario": scenario.name,
+        "model": str(out),
+        "unsafe_sets": [s.label for s in unsafe_sets],
+        **report,
+    }
+    if args.validate > 0:
+        from planner.workflow import validate
+
+        validation, _ = validate(scenario, result.primitive, args.validate, args.seed,
+                                 progress=progress)
+        output["validation"] = {key: validation[key] for key in (
+            "success_rate", "collision_free_rate", "min_clearance_m")}
+        if validation["success_rate"] < 1.0:
+            output["_exit_code"] = 1
+    return output
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     scenario = scenario_from_args(args)
+    if hasattr(scenario, "manage_demonstrations"):
+        return _run_per_class(scenario, args)
     if not isinstance(scenario, ManagedScenario):
         raise ValueError(
             f"scenario {scenario.name!r} has no demonstration generator for the management loop "

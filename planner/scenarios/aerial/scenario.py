@@ -994,6 +994,10 @@ class ClassManagement:
         totals = {key: sum(entry[key] or 0 for entry in per_class.values())
                   for key in ("removed", "added", "initial_unsafe", "final_unsafe",
                               "final_demos", "initial_unsafe_demos")}
+        totals["iterations"] = max((entry["iterations"] or 0 for entry in per_class.values()),
+                                   default=0)  # the classes are managed one after the other
+        for key in ("criterion_s", "generator_s"):
+            totals[key] = float(sum(entry[key] or 0.0 for entry in per_class.values()))
         return {"classes": per_class, **totals, "planned": dict(self.planned)}
 
 
