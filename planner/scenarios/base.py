@@ -11,7 +11,42 @@ import numpy as np
 
 from planner.config import config_hash
 
-__all__ = ["DemoSet", "Evaluation", "Scenario"]
+__all__ = ["DemoSet", "Evaluation", "PrimitiveSettings", "Scenario"]
+
+
+@dataclass(frozen=True)
+class PrimitiveSettings:
+    """``[primitive]`` of a scenario config: the PDMP and its GPR (see ``learn_primitive``).
+
+    Scenarios with other defaults or extra settings subclass it.
+    """
+
+    n_phase_points: int = 201
+    energy_threshold: float = 0.9
+    n_kernels: int = 50
+    basis_fit: str = "lwr"
+    mapping: str = "gpr"
+    n_steps: int = 1001
+    max_gp_variance: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0 < self.energy_threshold <= 1:
+            raise ValueError("energy_threshold: must be in (0, 1]")
+        if self.basis_fit not in ("lwr", "least_squares"):
+            raise ValueError("basis_fit: expected 'lwr' or 'least_squares'")
+        if self.mapping != "gpr":
+            # the linear and LWR mappings stay in planner.mapping for comparisons; model files
+            # hold GPR mappings only
+            raise ValueError(f"mapping: only 'gpr' can be saved to a model file, got "
+                             f"{self.mapping!r}")
+        if self.n_steps < 2:
+            raise ValueError(f"n_steps: need at least 2, got {self.n_steps}")
+        if self.n_phase_points < 3:
+            raise ValueError(f"n_phase_points: need at least 3, got {self.n_phase_points}")
+        if self.n_kernels < 2:
+            raise ValueError(f"n_kernels: need at least 2, got {self.n_kernels}")
+        if not 0 < self.max_gp_variance <= 1:
+            raise ValueError("max_gp_variance: must be in (0, 1]")
 
 
 @dataclass

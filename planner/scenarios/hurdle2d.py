@@ -31,7 +31,7 @@ from planner.config import to_plain
 from planner.demo_cache import load_demos, save_demos
 from planner.management import SafetyConfig
 from planner.safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
-from planner.scenarios.base import DemoSet, Evaluation, Scenario
+from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
 
 __all__ = ["HurdleConfig", "Hurdle2D", "rectangle_sdf", "optimize_hurdle_path", "STATE_NAMES"]
 
@@ -85,29 +85,6 @@ class DemoSettings:
             raise ValueError("duration: must be > 0")
         if self.n_knots < 10:
             raise ValueError("n_knots: need at least 10")
-
-
-@dataclass(frozen=True)
-class PrimitiveSettings:
-    n_phase_points: int = 201
-    energy_threshold: float = 0.9
-    n_kernels: int = 50
-    basis_fit: str = "lwr"
-    mapping: str = "gpr"
-    n_steps: int = 1001
-    max_gp_variance: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not 0 < self.energy_threshold <= 1:
-            raise ValueError("energy_threshold: must be in (0, 1]")
-        if self.basis_fit not in ("lwr", "least_squares"):
-            raise ValueError("basis_fit: expected 'lwr' or 'least_squares'")
-        if self.mapping not in ("gpr", "linear", "lwr"):
-            raise ValueError("mapping: expected 'gpr', 'linear' or 'lwr'")
-        if self.n_steps < 2 or self.n_phase_points < 3 or self.n_kernels < 2:
-            raise ValueError("n_steps: need n_steps >= 2, n_phase_points >= 3, n_kernels >= 2")
-        if not 0 < self.max_gp_variance <= 1:
-            raise ValueError("max_gp_variance: must be in (0, 1]")
 
 
 @dataclass(frozen=True)

@@ -102,7 +102,7 @@ from planner.config import config_hash, to_plain
 from planner.demo_cache import load_demos, save_demos
 from planner.dmp import DMP
 from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
-from planner.scenarios.base import DemoSet, Evaluation, Scenario
+from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
 from planner.segmented import (
     FrameRule,
     MissionPlan,
@@ -238,32 +238,6 @@ class SegmentationSettings:
     level: float = 0.0
     threshold: float = 0.0
     min_phase_s: float = 0.5
-
-
-@dataclass(frozen=True)
-class PrimitiveSettings:
-    """PDMP settings; ``n_kernels`` is per phase (a whole-mission PDMP gets one set per course,
-    so both have the same temporal resolution)."""
-
-    n_phase_points: int = 301
-    energy_threshold: float = 0.9
-    n_kernels: int = 50
-    basis_fit: str = "least_squares"
-    mapping: str = "gpr"
-    n_steps: int = 1501
-    max_gp_variance: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not 0 < self.energy_threshold <= 1:
-            raise ValueError("energy_threshold: must be in (0, 1]")
-        if self.basis_fit not in ("lwr", "least_squares"):
-            raise ValueError("basis_fit: expected 'lwr' or 'least_squares'")
-        if self.mapping not in ("gpr", "linear", "lwr"):
-            raise ValueError("mapping: expected 'gpr', 'linear' or 'lwr'")
-        if self.n_steps < 2 or self.n_phase_points < 3 or self.n_kernels < 2:
-            raise ValueError("n_steps: need n_steps >= 2, n_phase_points >= 3, n_kernels >= 2")
-        if not 0 < self.max_gp_variance <= 1:
-            raise ValueError("max_gp_variance: must be in (0, 1]")
 
 
 @dataclass(frozen=True)

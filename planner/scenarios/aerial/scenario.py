@@ -118,6 +118,7 @@ from planner.scenarios.aerial.settings import (
     PlanningBounds,
 )
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
+from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 
 __all__ = [
     "STATE_NAMES",
@@ -149,7 +150,7 @@ def _check(condition: bool, message: str) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class PrimitiveSettings:
+class PrimitiveSettings(BasePrimitiveSettings):
     """``[primitive]``: the PDMP of each class and its GPR (see :func:`learn_primitive`).
 
     A plan runs to ``(1 + settle_fraction) tau`` so that the motion settles on the goal.
@@ -161,23 +162,14 @@ class PrimitiveSettings:
     n_phase_points: int = 401
     energy_threshold: float = 0.99
     n_kernels: int = 50
-    basis_fit: Literal["lwr", "least_squares"] = "least_squares"
-    mapping: Literal["gpr"] = "gpr"
+    basis_fit: str = "least_squares"
+    mapping: str = "gpr"
     n_steps: int = 1001
     settle_fraction: float = 0.25
     max_gp_variance: float = 0.9
 
     def __post_init__(self) -> None:
-        _check(0.0 < self.energy_threshold <= 1.0, "energy_threshold: must be in (0, 1]")
-        _check(self.basis_fit in ("lwr", "least_squares"),
-               "basis_fit: expected 'lwr' or 'least_squares'")
-        # model files hold GPR mappings only
-        _check(self.mapping == "gpr", "mapping: only 'gpr' can be saved to a model file")
-        _check(self.n_steps >= 2, f"n_steps: need at least 2, got {self.n_steps}")
-        _check(self.n_phase_points >= 3, f"n_phase_points: need at least 3, got "
-                                         f"{self.n_phase_points}")
-        _check(self.n_kernels >= 2, f"n_kernels: need at least 2, got {self.n_kernels}")
-        _check(0.0 < self.max_gp_variance <= 1.0, "max_gp_variance: must be in (0, 1]")
+        super().__post_init__()
         _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
                f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
 
