@@ -1,0 +1,255 @@
+"""What one robot's agent decides, as a pure state machine (no Zenoh, no clock of its own).
+
+The agent runs on *sim time*: every ground-truth state it receives is stamped with the
+simulation (or mocap) time, and every decision uses that stamp, never the wall clock. For each
+state it returns exactly one set-point command (so a simulator in lockstep gets one answer per
+control step), stamped with the state's time:
+
+- ``ok``: tracking. A new set-point is computed at the control rate (``control_hz``); states in
+  between are answered with the held set-point.
+- ``holding``: the planner's heartbeat is stale (older than ``planner_timeout_s`` of sim time,
+  or its status is not ``ok``), there is no trajectory yet, or the trajectory ended more than
+  ``trajectory_timeout_s`` ago. The pose at the moment holding began is latched and held:
+  aerial robots hover there, ground robots stop. Tracking resumes only on a trajectory planned
+  *after* holding began, with the planner alive again (never back onto the stale plan).
+
+Heartbeats say which, and why, as compact JSON in their ``detail``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.controllers import (
+    AerialSetpointController,
+    GroundPIController,
+    GroundPIGains,
+    TrajectoryBuffer,
+    robot_kind_of,
+    yaw_of,
+)
+from bus import schema
+from drivers.base import HoldSetpoint, aerial_command, ground_command, hold_command
+
+__all__ = ["ROBOT_KINDS", "AgentSettings", "AgentStep", "Agent"]
+
+ROBOT_KINDS = ("auto", "aerial", "ground")
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """Settings of one agent.
+
+    Attributes
+    ----------
+    robot_id : str
+        The robot (a valid key chunk).
+    kind : str
+        ``"aerial"``, ``"ground"`` or ``"auto"`` (from the trajectory's variable names).
+    control_hz : float
+        Rate of new set-points [Hz, sim time].
+    planner_timeout_s : float
+        The planner is stale when its newest heartbeat is older than this [s, sim time].
+    trajectory_timeout_s : float
+        Hold when the trajectory ended more than this ago [s, sim time].
+    heartbeat_period_s : float
+        Period of routine heartbeats [s, sim time] (status changes are sent at once).
+    ground_gains : GroundPIGains
+    aerial_lookahead_s : float
+        See :class:`agents.controllers.AerialSetpointController`.
+    """
+
+    robot_id: str
+    kind: str = "auto"
+    control_hz: float = 100.0
+    planner_timeout_s: float = 0.1
+    trajectory_timeout_s: float = 1.0
+    heartbeat_period_s: float = 0.1
+    ground_gains: GroundPIGains = field(default_factory=GroundPIGains)
+    aerial_lookahead_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.robot_id, str) or not self.robot_id:
+            raise ValueError(f"AgentSettings.robot_id must be a non-empty str, "
+                             f"got {self.robot_id!r}")
+        if self.kind not in ROBOT_KINDS:
+            raise ValueError(f"AgentSettings.kind must be one of {list(ROBOT_KINDS)}, "
+                             f"got {self.kind!r}")
+        for name in ("control_hz", "planner_timeout_s", "trajectory_timeout_s",
+                     "heartbeat_period_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                    math.isfinite(value) and value > 0.0):
+                raise ValueError(f"AgentSettings.{name} must be a number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class AgentStep:
+    """The agent's answer to one state.
+
+    Attributes
+    ----------
+    command : bus.schema.Command
+        The set-point for the driver, stamped with the state's time.
+    heartbeat : bus.schema.Heartbeat or None
+        A heartbeat to publish now (status change or routine), else None.
+    """
+
+    command: schema.Command
+    heartbeat: schema.Heartbeat | None
+
+
+class Agent:
+    """Track the planner's trajectory for one robot; hold when anything goes stale.
+
+    Parameters
+    ----------
+    settings : AgentSettings
+    """
+
+    def __init__(self, settings: AgentSettings) -> None:
+        self.settings = settings
+        self.buffer = TrajectoryBuffer(settings.robot_id)
+        self.kind: str | None = None if settings.kind == "auto" else settings.kind
+        self.ground = GroundPIController(settings.ground_gains)
+        self.aerial = AerialSetpointController(settings.aerial_lookahead_s)
+        self.status = "starting"
+        self.reason = "no state yet"
+        self.planner_stamp = -math.inf
+        self.planner_status = ""
+        self.hold: HoldSetpoint | None = None
+        self.hold_since_s = -math.inf
+        self.rejected = 0
+        self.tracking_error_m = 0.0
+        self.max_tracking_error_m = 0.0
+        self._setpoint_command: schema.Command | None = None
+        self._last_control_s = -math.inf
+        self._next_heartbeat_s = -math.inf
+
+    # ------------------------------------------------------------ inputs
+    def on_trajectory(self, trajectory: schema.Trajectory) -> bool:
+        """Offer a trajectory; returns whether it is now the one tracked.
+
+        A trajectory for another robot, or whose variables do not fit the robot kind, is
+        refused and counted in :attr:`rejected` (never raises).
+        """
+        try:
+            kind = robot_kind_of(trajectory.state_names)
+        except ValueError:
+            self.rejected += 1
+            return False
+        if trajectory.robot_id != self.settings.robot_id or (
+                self.kind is not None and kind != self.kind):
+            self.rejected += 1
+            return False
+        if self.kind is None:
+            self.kind = kind
+        return self.buffer.offer(trajectory)
+
+    def on_planner_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
+        """Note the planner's liveness (the newest stamp wins)."""
+        if heartbeat.stamp >= self.planner_stamp:
+            self.planner_stamp = heartbeat.stamp
+            self.planner_status = heartbeat.status
+
+    # ------------------------------------------------------------ decision
+    def planner_fresh(self, now_s: float) -> bool:
+        """Whether the newest planner heartbeat is within ``planner_timeout_s`` of ``now_s``."""
+        return now_s - self.planner_stamp <= self.settings.planner_timeout_s + 1e-9
+
+    def _tracking_allowed(self, now_s: float) -> tuple[bool, str]:
+        timeout = self.settings.planner_timeout_s
+        if self.planner_stamp == -math.inf:
+            return False, "waiting for the planner"
+        if now_s - self.planner_stamp > timeout + 1e-9:
+            return False, (f"planner heartbeat stale: last at {self.planner_stamp:.3f} s, "
+                           f"now {now_s:.3f} s")
+        if self.planner_status != "ok":
+            return False, f"planner status {self.planner_status!r}"
+        trajectory = self.buffer.trajectory
+        if trajectory is None:
+            return False, "no trajectory yet"
+        if self.hold is not None and trajectory.stamp < self.hold_since_s:
+            return False, "waiting for a trajectory planned after the hold"
+        if now_s > self.buffer.end_time_s + self.settings.trajectory_timeout_s:
+            return False, f"trajectory ended at {self.buffer.end_time_s:.3f} s"
+        return True, "tracking"
+
+    def on_state(self, state: schema.RobotState) -> AgentStep:
+        """Answer one ground-truth state with a set-point (and maybe a heartbeat).
+
+        Parameters
+        ----------
+        state : bus.schema.RobotState
+            Must be this robot's (others raise ``ValueError``).
+        """
+        if state.robot_id != self.settings.robot_id:
+            raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
+                             f"{self.settings.robot_id!r}")
+        now = state.stamp
+        yaw = yaw_of(state.quaternion_xyzw)
+        allowed, reason = self._tracking_allowed(now)
+        previous = self.status
+        if not allowed:
+            if self.hold is None:
+                self.hold = HoldSetpoint(np.array(state.position_m), yaw)
+                self.hold_since_s = now
+            command = hold_command(now, self.settings.robot_id, self.hold)
+            self.status = "holding"
+            self._setpoint_command = None
+        else:
+            if self.hold is not None:
+                self.hold = None
+                self.ground.reset()
+                self._last_control_s = -math.inf
+            command = self._track(state, yaw, now)
+            self.status = "ok"
+        self.reason = reason
+        heartbeat = None
+        if self.status != previous or now >= self._next_heartbeat_s:
+            heartbeat = self.heartbeat(now)
+            self._next_heartbeat_s = now + self.settings.heartbeat_period_s
+        return AgentStep(command, heartbeat)
+
+    def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
+        desired = self.buffer.sample(now)
+        self.tracking_error_m = float(np.linalg.norm(
+            desired.positions[: 3 if self.kind == "aerial" else 2]
+            - state.position_m[: 3 if self.kind == "aerial" else 2]))
+        self.max_tracking_error_m = max(self.max_tracking_error_m, self.tracking_error_m)
+        period = 1.0 / self.settings.control_hz
+        due = now - self._last_control_s >= period - 1e-9
+        if not due and self._setpoint_command is not None:
+            command = self._setpoint_command
+            return schema.Command(now, command.robot_id, command.kind, command.values)
+        dt = 0.0 if self._last_control_s == -math.inf else now - self._last_control_s
+        self._last_control_s = now
+        if self.kind == "aerial":
+            command = aerial_command(now, self.settings.robot_id, self.aerial.update(self.buffer,
+                                                                                    now))
+        else:
+            command = ground_command(now, self.settings.robot_id,
+                                     self.ground.update(desired, state.position_m, yaw, dt))
+        self._setpoint_command = command
+        return command
+
+    def heartbeat(self, now_s: float, dropped: int = 0) -> schema.Heartbeat:
+        """The agent's heartbeat now: status and a JSON detail (reason, plan, errors)."""
+        trajectory = self.buffer.trajectory
+        detail = {
+            "reason": self.reason,
+            "plan_id": None if trajectory is None else trajectory.plan_id,
+            "plan_stamp": None if trajectory is None else trajectory.stamp,
+            "phase": None if trajectory is None else trajectory.phase,
+            "tracking_error_m": round(self.tracking_error_m, 6),
+            "max_tracking_error_m": round(self.max_tracking_error_m, 6),
+            "hold_since_s": None if self.hold is None else self.hold_since_s,
+            "rejected": self.rejected,
+            "dropped": dropped,
+        }
+        return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,
+                                json.dumps(detail, separators=(",", ":")))

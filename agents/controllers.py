@@ -1,0 +1,312 @@
+"""Trajectory following: the trajectory buffer and the controllers an agent runs at its rate.
+
+- :class:`TrajectoryBuffer`: the newest plan from the planner, sampled at any time by linear
+  interpolation.
+- :class:`GroundPIController`: the thesis's PI controller for a differential-drive base
+  (thesis 2.3.2), on a control point ahead of the axle so that a unicycle can follow a position
+  reference exactly (input-output linearization).
+- :class:`AerialSetpointController`: position, velocity and heading set-points for an aerial
+  robot whose autopilot closes the position loop (PX4 offboard, or the simulator's cascaded
+  controller).
+
+All positions are in the world frame W (z up), SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bus import schema
+from drivers.base import AerialSetpoint, GroundSetpoint
+
+__all__ = [
+    "GROUND_STATE_NAMES",
+    "AERIAL_STATE_NAMES",
+    "DesiredState",
+    "TrajectoryBuffer",
+    "GroundPIGains",
+    "GroundPIController",
+    "AerialSetpointController",
+    "robot_kind_of",
+    "yaw_of",
+]
+
+GROUND_STATE_NAMES = ("x", "y", "heading")
+"""Trajectory variables of a ground robot: base position [m] and heading [rad] in W."""
+
+AERIAL_STATE_NAMES = ("x", "y", "z", "yaw", "eta_1", "eta_2")
+"""Trajectory variables of an aerial robot: base position [m], heading [rad] and arm joints
+relative to a level body [rad]."""
+
+
+def robot_kind_of(state_names: list[str] | tuple[str, ...]) -> str:
+    """``"aerial"`` or ``"ground"`` from a trajectory's variable names.
+
+    Raises
+    ------
+    ValueError
+        If the names are neither :data:`AERIAL_STATE_NAMES` nor :data:`GROUND_STATE_NAMES`.
+    """
+    names = tuple(state_names)
+    if names == AERIAL_STATE_NAMES:
+        return "aerial"
+    if names == GROUND_STATE_NAMES:
+        return "ground"
+    raise ValueError(
+        f"trajectory state_names {list(names)} are neither aerial {list(AERIAL_STATE_NAMES)} "
+        f"nor ground {list(GROUND_STATE_NAMES)}"
+    )
+
+
+def yaw_of(quaternion_xyzw: np.ndarray) -> float:
+    """Heading of the body x axis about world z [rad] from a quaternion ``[x, y, z, w]``.
+
+    ``psi = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))``.
+    """
+    x, y, z, w = (float(v) for v in quaternion_xyzw)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@dataclass(frozen=True)
+class DesiredState:
+    """The reference at one instant.
+
+    Attributes
+    ----------
+    time_s : float
+        Simulation time [s].
+    positions : ndarray, shape (n,)
+        Reference of each trajectory variable.
+    velocities : ndarray, shape (n,)
+        Their rates.
+    accelerations : ndarray, shape (n,)
+        Rates of the velocities: ``(v_{k+1} - v_k) / dt`` of the segment holding ``time_s``.
+    finished : bool
+        ``time_s`` is past the last sample (positions are the last sample, velocities zero).
+    """
+
+    time_s: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    finished: bool
+
+
+class TrajectoryBuffer:
+    """The newest trajectory of one robot.
+
+    A trajectory supersedes the held one when its ``(stamp, plan_id)`` is larger (so a
+    restarted planner, whose plan counter starts again at 0, still wins by its later stamp).
+
+    Parameters
+    ----------
+    robot_id : str
+        Trajectories for other robots are refused.
+    """
+
+    def __init__(self, robot_id: str) -> None:
+        self.robot_id = robot_id
+        self.trajectory: schema.Trajectory | None = None
+
+    def offer(self, trajectory: schema.Trajectory) -> bool:
+        """Keep ``trajectory`` if it is for this robot and newer; returns whether it was kept.
+
+        Raises
+        ------
+        ValueError
+            If it is for another robot.
+        """
+        if trajectory.robot_id != self.robot_id:
+            raise ValueError(
+                f"trajectory for robot {trajectory.robot_id!r} sent to {self.robot_id!r}"
+            )
+        held = self.trajectory
+        if held is not None and (trajectory.stamp, trajectory.plan_id) <= (held.stamp,
+                                                                          held.plan_id):
+            return False
+        self.trajectory = trajectory
+        return True
+
+    @property
+    def end_time_s(self) -> float:
+        """Time of the last sample [s] (``-inf`` without a trajectory)."""
+        if self.trajectory is None:
+            return -math.inf
+        return self.trajectory.t0_s + self.trajectory.dt_s * (self.trajectory.positions.shape[0]
+                                                              - 1)
+
+    def sample(self, time_s: float) -> DesiredState:
+        """The reference at ``time_s``, linearly interpolated between samples.
+
+        Before the first sample the first one is returned; after the last one, the last position
+        with zero velocity and ``finished=True``.
+
+        Raises
+        ------
+        ValueError
+            Without a trajectory.
+        """
+        trajectory = self.trajectory
+        if trajectory is None:
+            raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
+        positions, velocities = trajectory.positions, trajectory.velocities
+        last = positions.shape[0] - 1
+        zeros = np.zeros(positions.shape[1])
+        offset = (time_s - trajectory.t0_s) / trajectory.dt_s
+        if offset >= last:
+            return DesiredState(time_s, positions[last].copy(), zeros, zeros.copy(),
+                                time_s > self.end_time_s + 1e-9)
+        index = 0 if offset <= 0.0 else int(math.floor(offset))
+        weight = 0.0 if offset <= 0.0 else offset - index
+        return DesiredState(
+            time_s,
+            (1.0 - weight) * positions[index] + weight * positions[index + 1],
+            (1.0 - weight) * velocities[index] + weight * velocities[index + 1],
+            (velocities[index + 1] - velocities[index]) / trajectory.dt_s,
+            False,
+        )
+
+
+@dataclass(frozen=True)
+class GroundPIGains:
+    """Gains and limits of :class:`GroundPIController`.
+
+    Attributes
+    ----------
+    kp_1_s : float
+        Proportional gain on the control-point position error [1/s].
+    ki_1_s2 : float
+        Integral gain [1/s^2].
+    integral_limit_m_s : float
+        Bound of each component of the error integral [m s] (anti wind-up).
+    lookahead_m : float
+        Distance of the control point ahead of the axle midpoint [m], > 0.
+    max_linear_m_s : float
+        Forward speed limit [m/s].
+    max_angular_rad_s : float
+        Turn rate limit [rad/s].
+    """
+
+    kp_1_s: float = 2.0
+    ki_1_s2: float = 0.5
+    integral_limit_m_s: float = 0.2
+    lookahead_m: float = 0.2
+    max_linear_m_s: float = 1.2
+    max_angular_rad_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp_1_s", "ki_1_s2", "integral_limit_m_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"GroundPIGains.{name} must be a finite number >= 0, got {value}")
+        for name in ("lookahead_m", "max_linear_m_s", "max_angular_rad_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"GroundPIGains.{name} must be > 0, got {value}")
+
+
+class GroundPIController:
+    """PI control of a differential-drive base on a point ahead of its axle.
+
+    With the base at ``p`` heading ``theta`` and lookahead ``d``, the control point is
+    ``c = p + d [cos theta, sin theta]`` and obeys ``c_dot = J(theta) [v, omega]`` with
+    ``J = [[cos theta, -d sin theta], [sin theta, d cos theta]]`` (invertible for ``d > 0``).
+    The reference point ``c_r`` is built the same way from the reference pose, and
+
+    .. math::
+
+        u = \\dot c_r + k_p e + k_i \\int e\\, dt, \\quad e = c_r - c, \\qquad
+        [v, \\omega]^T = J(\\theta)^{-1} u,
+
+    clipped to the speed limits (the integral is frozen while clipping, against wind-up).
+
+    Parameters
+    ----------
+    gains : GroundPIGains
+    """
+
+    def __init__(self, gains: GroundPIGains | None = None) -> None:
+        self.gains = gains if gains is not None else GroundPIGains()
+        self._integral = np.zeros(2)
+
+    def reset(self) -> None:
+        """Forget the integral (on a new start after holding)."""
+        self._integral = np.zeros(2)
+
+    def update(
+        self,
+        desired: DesiredState,
+        position_m: np.ndarray,
+        heading_rad: float,
+        dt_s: float,
+    ) -> GroundSetpoint:
+        """One control step.
+
+        Parameters
+        ----------
+        desired : DesiredState
+            Reference ``[x, y, heading]`` and its rates.
+        position_m : ndarray, shape (2,) or (3,)
+            Measured base position in W (only x, y are used) [m].
+        heading_rad : float
+            Measured heading [rad].
+        dt_s : float
+            Time since the previous update [s], >= 0.
+
+        Returns
+        -------
+        GroundSetpoint
+        """
+        gains = self.gains
+        d = gains.lookahead_m
+        x_r, y_r, heading_r = desired.positions[:3]
+        vx_r, vy_r, rate_r = desired.velocities[:3]
+        point_r = np.array([x_r + d * math.cos(heading_r), y_r + d * math.sin(heading_r)])
+        point_rate_r = np.array([vx_r - d * rate_r * math.sin(heading_r),
+                                 vy_r + d * rate_r * math.cos(heading_r)])
+        cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
+        point = np.asarray(position_m, dtype=float)[:2] + d * np.array([cos_h, sin_h])
+        error = point_r - point
+        candidate = np.clip(self._integral + error * max(dt_s, 0.0), -gains.integral_limit_m_s,
+                            gains.integral_limit_m_s)
+        u = point_rate_r + gains.kp_1_s * error + gains.ki_1_s2 * candidate
+        linear = cos_h * u[0] + sin_h * u[1]
+        angular = (-sin_h * u[0] + cos_h * u[1]) / d
+        saturated = abs(linear) > gains.max_linear_m_s or abs(angular) > gains.max_angular_rad_s
+        if not saturated:
+            self._integral = candidate
+        return GroundSetpoint(
+            float(np.clip(linear, -gains.max_linear_m_s, gains.max_linear_m_s)),
+            float(np.clip(angular, -gains.max_angular_rad_s, gains.max_angular_rad_s)),
+        )
+
+
+class AerialSetpointController:
+    """Set-points for an aerial robot from its reference, sampled slightly ahead.
+
+    The autopilot (PX4 offboard, or the simulator's cascaded controller) closes the position
+    loop; the agent feeds it the reference position, heading, velocity and acceleration (both
+    feed-forward) at ``t + lookahead_s`` and the arm joint targets. Without the acceleration
+    feed-forward a position loop lags every acceleration of the reference.
+
+    Parameters
+    ----------
+    lookahead_s : float
+        How far ahead the reference is sampled [s], >= 0.
+    """
+
+    def __init__(self, lookahead_s: float = 0.0) -> None:
+        if not (math.isfinite(lookahead_s) and lookahead_s >= 0.0):
+            raise ValueError(f"lookahead_s must be a finite number >= 0, got {lookahead_s}")
+        self.lookahead_s = float(lookahead_s)
+
+    def update(self, buffer: TrajectoryBuffer, time_s: float) -> AerialSetpoint:
+        """The set-point at ``time_s`` from the buffer's trajectory (variables
+        :data:`AERIAL_STATE_NAMES`)."""
+        desired = buffer.sample(time_s + self.lookahead_s)
+        return AerialSetpoint(desired.positions[:3], desired.positions[3],
+                              desired.velocities[:3], desired.accelerations[:3],
+                              desired.positions[4:6])

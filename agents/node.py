@@ -1,0 +1,208 @@
+"""The agent process: one robot's :class:`agents.agent.Agent` on the bus, with its driver.
+
+Inputs (keys of :mod:`bus.keys`): ``robot/<id>/state`` (ground truth, mocap-like),
+``robot/<id>/trajectory`` (from the planner), ``planner/*/heartbeat``.
+Outputs: ``robot/<id>/command`` (through the driver), ``robot/<id>/heartbeat``.
+
+Every state is answered by one command at once, inside the subscriber callback, so that a
+simulator in lockstep waits one bus round trip per step. Everything the node publishes goes
+through one lock: zenoh-python publishers must not be used by two threads at once (the
+callback thread and the node's own loop both publish heartbeats and holds).
+
+Planner heartbeats and states arrive on different subscriptions, hence different threads: in
+fast lockstep ``planner_timeout_s`` of sim time is only milliseconds of wall time, so before a
+tracking agent declares the planner stale the node waits up to ``stale_grace_wall_s`` of wall
+time for a late heartbeat callback (once per transition; holding is then immediate).
+
+A malformed message on any input is logged and dropped by :class:`bus.node.Bus`; a well-formed
+one that does not fit (another robot's trajectory, unknown variables) is refused by the agent;
+neither stops the node. If no state arrives for ``state_timeout_wall_s`` of wall time
+(simulator or mocap gone), the agent sends a hold and reports ``stale``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+
+from agents.agent import Agent
+from bus import keys, schema
+from bus.node import Bus
+from drivers.base import Driver, DriverError, hold_command
+from planner.viz import Viz
+
+__all__ = ["AgentNode"]
+
+logger = logging.getLogger(__name__)
+
+
+class AgentNode:
+    """Wire an :class:`Agent` and a :class:`drivers.base.Driver` to a bus.
+
+    Parameters
+    ----------
+    bus : bus.node.Bus
+    agent : agents.agent.Agent
+    driver : drivers.base.Driver
+        Receives every command (its robot id must be the agent's).
+    namespace : str
+        Key namespace.
+    viz : planner.viz.Viz, optional
+        Rerun logging (set-points, tracking error, status changes).
+    state_timeout_wall_s : float
+        Wall time without any state after which the node holds and reports ``stale`` [s].
+    stale_grace_wall_s : float
+        Longest wall time to wait for a late planner heartbeat before holding [s].
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        agent: Agent,
+        driver: Driver,
+        namespace: str = keys.DEFAULT_NAMESPACE,
+        viz: Viz | None = None,
+        state_timeout_wall_s: float = 2.0,
+        stale_grace_wall_s: float = 0.05,
+    ) -> None:
+        robot_id = agent.settings.robot_id
+        if driver.robot_id != robot_id:
+            raise ValueError(f"driver is for {driver.robot_id!r}, agent for {robot_id!r}")
+        self.bus = bus
+        self.agent = agent
+        self.driver = driver
+        self.viz = viz if viz is not None else Viz.disabled()
+        self.robot_id = robot_id
+        self.heartbeat_key = keys.robot_heartbeat(robot_id, namespace)
+        self.state_timeout_wall_s = float(state_timeout_wall_s)
+        self.stale_grace_wall_s = float(stale_grace_wall_s)
+        self._lock = threading.Lock()
+        self._planner_changed = threading.Condition(self._lock)
+        self._publish_lock = threading.Lock()
+        self._closing = False
+        self._last_state_wall = time.monotonic()
+        self._last_stamp = 0.0
+        self._stale_reported = False
+        self.commands_sent = 0
+        self.driver_errors = 0
+        self._viz_status = ""
+        bus.subscribe(keys.robot_state(robot_id, namespace), self._on_state, schema.RobotState)
+        bus.subscribe(keys.robot_trajectory(robot_id, namespace), self._on_trajectory,
+                      schema.Trajectory)
+        bus.subscribe(keys.wildcard("planner", "heartbeat", namespace), self._on_planner,
+                      schema.Heartbeat)
+
+    # ------------------------------------------------------------ publishing
+    def _publish_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
+        with self._publish_lock:
+            if not self._closing:
+                self.bus.publish(self.heartbeat_key, heartbeat)
+
+    def _send(self, command: schema.Command) -> bool:
+        with self._publish_lock:
+            if self._closing:
+                return False
+            try:
+                self.driver.send(command)
+            except DriverError as problem:
+                self.driver_errors += 1
+                logger.warning("%s: driver refused a command: %s", self.robot_id, problem)
+                return False
+            return True
+
+    # ------------------------------------------------------------ callbacks
+    def _on_trajectory(self, trajectory: schema.Trajectory) -> None:
+        with self._lock:
+            kept = self.agent.on_trajectory(trajectory)
+        if kept:
+            self.viz.set_time(trajectory.stamp)
+            self.viz.text(f"{self.robot_id}: plan {trajectory.plan_id} ({trajectory.phase})",
+                          entity=f"agents/{self.robot_id}/log")
+
+    def _on_planner(self, heartbeat: schema.Heartbeat) -> None:
+        with self._lock:
+            self.agent.on_planner_heartbeat(heartbeat)
+            self._planner_changed.notify_all()
+
+    def _on_state(self, state: schema.RobotState) -> None:
+        if state.robot_id != self.robot_id:
+            return
+        with self._lock:
+            if self.agent.status == "ok" and not self.agent.planner_fresh(state.stamp):
+                self._planner_changed.wait_for(lambda: self.agent.planner_fresh(state.stamp),
+                                               timeout=self.stale_grace_wall_s)
+            step = self.agent.on_state(state)
+            self._last_state_wall = time.monotonic()
+            self._last_stamp = state.stamp
+            self._stale_reported = False
+            heartbeat = step.heartbeat
+            if heartbeat is not None:
+                heartbeat = self.agent.heartbeat(state.stamp, self.bus.dropped)
+            status, reason = self.agent.status, self.agent.reason
+            error = self.agent.tracking_error_m
+        if self._send(step.command):
+            self.commands_sent += 1
+        if heartbeat is not None:
+            self._publish_heartbeat(heartbeat)
+        self._log(state.stamp, step.command, status, reason, error)
+
+    def _log(self, stamp: float, command: schema.Command, status: str, reason: str,
+             error: float) -> None:
+        if not self.viz.enabled:
+            return
+        self.viz.set_time(stamp)
+        self.viz.scalar(f"agents/{self.robot_id}/tracking_error_m", error)
+        if status != self._viz_status:
+            self._viz_status = status
+            level = "INFO" if status == "ok" else "WARN"
+            self.viz.text(f"{self.robot_id}: {status} ({reason})",
+                          entity=f"agents/{self.robot_id}/log", level=level)
+
+    # ------------------------------------------------------------ loop
+    def _check_states(self) -> None:
+        with self._lock:
+            silent_s = time.monotonic() - self._last_state_wall
+            if silent_s <= self.state_timeout_wall_s or self._stale_reported:
+                return
+            self._stale_reported = True
+            stamp = self._last_stamp
+            hold = self.agent.hold
+        detail = json.dumps({"reason": f"no state for {silent_s:.1f} s of wall time"})
+        self._publish_heartbeat(schema.Heartbeat(stamp, self.robot_id, "stale", detail))
+        if hold is not None:
+            self._send(hold_command(stamp, self.robot_id, hold))
+
+    def run(self, stop: threading.Event) -> dict:
+        """Serve until ``stop`` is set; returns a small report.
+
+        Before the first state, a ``starting`` heartbeat is sent twice a second of wall time
+        so that a simulator waiting at its start gate sees the agent.
+        """
+        while not stop.is_set():
+            with self._lock:
+                started = self.agent.status != "starting"
+            if not started:
+                self._publish_heartbeat(self.agent.heartbeat(0.0, self.bus.dropped))
+                stop.wait(0.5)
+                continue
+            self._check_states()
+            stop.wait(0.1)
+        with self._lock:
+            final = self.agent.heartbeat(self._last_stamp, self.bus.dropped)
+        self._publish_heartbeat(schema.Heartbeat(final.stamp, final.node, "stopping",
+                                                 final.detail))
+        with self._publish_lock:
+            self._closing = True  # late callbacks publish nothing while the bus closes
+        return {
+            "robot": self.robot_id,
+            "status": self.agent.status,
+            "commands_sent": self.commands_sent,
+            "driver_errors": self.driver_errors,
+            "rejected": self.agent.rejected,
+            "dropped": self.bus.dropped,
+            "max_tracking_error_m": (None if math.isinf(self.agent.max_tracking_error_m)
+                                     else self.agent.max_tracking_error_m),
+        }

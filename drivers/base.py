@@ -1,0 +1,326 @@
+"""The small interface between an agent and its robot: set-points in, nothing else.
+
+An agent computes a set-point at the control rate and hands it to a :class:`Driver`. The driver
+turns it into whatever its robot speaks: a ``Command`` message to the simulator
+(:mod:`drivers.sim`), MAVSDK offboard set-points for a PX4 vehicle, or ARIA ``VEL``/``RVEL``
+packets for a Pioneer (later drivers; :func:`make_driver` says so clearly for now).
+
+Set-points travel as :class:`bus.schema.Command` (``kind`` and a flat ``values`` vector). Their
+layouts are fixed here, once, for every driver:
+
+========  =========================================  ==========================================
+robot     kind and ``values``                        maps onto
+========  =========================================  ==========================================
+aerial    ``"position"``: ``[x, y, z, yaw, vx, vy,   MAVSDK
+          vz, ax, ay, az, eta_1, eta_2]`` (world     ``set_position_velocity_acceleration_ned``
+          frame W, ENU, m, rad, m/s, m/s^2; arm      (ENU -> NED: ``n = y, e = x, d = -z``,
+          joint targets relative to a level body)    ``yaw_ned = pi/2 - yaw``); the arm
+                                                     servos separately
+ground    ``"velocity"``: ``[v, omega]`` (forward    ARIA ``VEL`` [mm/s] and ``RVEL``
+          speed of the axle midpoint [m/s], turn     [deg/s] (re-sent every 500 ms)
+          rate about world z [rad/s])
+any       ``"hold"``: ``[x, y, z, yaw]``, the pose   aerial: hover there; ground: stop
+          latched when holding began (W, m, rad)     (``VEL 0``, ``RVEL 0``)
+========  =========================================  ==========================================
+
+Every command is stamped with the simulation (or mocap) time of the state it was computed from,
+so a simulator running in lockstep knows which control step it answers.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+
+from bus import schema
+
+__all__ = [
+    "DRIVER_KINDS",
+    "AERIAL_POSITION_LENGTH",
+    "GROUND_VELOCITY_LENGTH",
+    "HOLD_LENGTH",
+    "DriverError",
+    "DriverUnavailable",
+    "AerialSetpoint",
+    "GroundSetpoint",
+    "HoldSetpoint",
+    "Driver",
+    "aerial_command",
+    "ground_command",
+    "hold_command",
+    "parse_command",
+    "make_driver",
+]
+
+DRIVER_KINDS: Final = ("sim", "px4", "pioneer")
+"""Driver names accepted by :func:`make_driver`."""
+
+AERIAL_POSITION_LENGTH: Final = 12
+GROUND_VELOCITY_LENGTH: Final = 2
+HOLD_LENGTH: Final = 4
+
+
+class DriverError(RuntimeError):
+    """A driver could not do what it was asked (not connected, closed, wrong set-point)."""
+
+
+class DriverUnavailable(DriverError):
+    """The requested driver is not part of this build yet."""
+
+
+def _finite_vector(values: Sequence[float] | np.ndarray, length: int, field: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.shape != (length,):
+        raise ValueError(f"{field} must have shape ({length},), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{field} must be finite")
+    return array
+
+
+@dataclass(frozen=True)
+class AerialSetpoint:
+    """Position set-point of an aerial robot, world frame W (ENU).
+
+    Attributes
+    ----------
+    position_m : ndarray, shape (3,)
+        Target base position [m].
+    yaw_rad : float
+        Target heading [rad].
+    velocity_m_s : ndarray, shape (3,)
+        Feed-forward velocity [m/s].
+    acceleration_m_s2 : ndarray, shape (3,)
+        Feed-forward acceleration [m/s^2].
+    arm_joints_rad : ndarray, shape (2,)
+        Arm joint targets relative to a level body [rad].
+    """
+
+    position_m: np.ndarray
+    yaw_rad: float
+    velocity_m_s: np.ndarray
+    acceleration_m_s2: np.ndarray
+    arm_joints_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position_m",
+                           _finite_vector(self.position_m, 3, "AerialSetpoint.position_m"))
+        object.__setattr__(self, "velocity_m_s",
+                           _finite_vector(self.velocity_m_s, 3, "AerialSetpoint.velocity_m_s"))
+        object.__setattr__(self, "acceleration_m_s2",
+                           _finite_vector(self.acceleration_m_s2, 3,
+                                          "AerialSetpoint.acceleration_m_s2"))
+        object.__setattr__(self, "arm_joints_rad",
+                           _finite_vector(self.arm_joints_rad, 2, "AerialSetpoint.arm_joints_rad"))
+        if not math.isfinite(float(self.yaw_rad)):
+            raise ValueError("AerialSetpoint.yaw_rad must be finite")
+        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+
+
+@dataclass(frozen=True)
+class GroundSetpoint:
+    """Body-twist set-point of a differential-drive base.
+
+    Attributes
+    ----------
+    linear_m_s : float
+        Forward speed of the axle midpoint [m/s].
+    angular_rad_s : float
+        Turn rate about world z [rad/s].
+    """
+
+    linear_m_s: float
+    angular_rad_s: float
+
+    def __post_init__(self) -> None:
+        for name in ("linear_m_s", "angular_rad_s"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value):
+                raise ValueError(f"GroundSetpoint.{name} must be finite")
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class HoldSetpoint:
+    """Hold still at a latched pose: aerial robots hover there, ground robots stop.
+
+    Attributes
+    ----------
+    position_m : ndarray, shape (3,)
+        Pose latched when holding began, world frame W [m].
+    yaw_rad : float
+        Heading latched with it [rad].
+    """
+
+    position_m: np.ndarray
+    yaw_rad: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position_m",
+                           _finite_vector(self.position_m, 3, "HoldSetpoint.position_m"))
+        if not math.isfinite(float(self.yaw_rad)):
+            raise ValueError("HoldSetpoint.yaw_rad must be finite")
+        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+
+
+Setpoint = AerialSetpoint | GroundSetpoint | HoldSetpoint
+
+
+def aerial_command(stamp: float, robot_id: str, setpoint: AerialSetpoint) -> schema.Command:
+    """The ``"position"`` command of an aerial set-point (layout in the module docstring)."""
+    values = np.concatenate([setpoint.position_m, [setpoint.yaw_rad], setpoint.velocity_m_s,
+                             setpoint.acceleration_m_s2, setpoint.arm_joints_rad])
+    return schema.Command(stamp, robot_id, "position", values)
+
+
+def ground_command(stamp: float, robot_id: str, setpoint: GroundSetpoint) -> schema.Command:
+    """The ``"velocity"`` command ``[v, omega]`` of a ground set-point."""
+    return schema.Command(stamp, robot_id, "velocity",
+                          np.array([setpoint.linear_m_s, setpoint.angular_rad_s]))
+
+
+def hold_command(stamp: float, robot_id: str, setpoint: HoldSetpoint) -> schema.Command:
+    """The ``"hold"`` command ``[x, y, z, yaw]`` of a latched pose."""
+    return schema.Command(stamp, robot_id, "hold",
+                          np.concatenate([setpoint.position_m, [setpoint.yaw_rad]]))
+
+
+def parse_command(command: schema.Command) -> Setpoint:
+    """The set-point a command carries, checking its layout.
+
+    Parameters
+    ----------
+    command : bus.schema.Command
+        ``"position"`` (aerial, 12 values), ``"velocity"`` (ground, 2 values) or ``"hold"``
+        (4 values).
+
+    Returns
+    -------
+    AerialSetpoint or GroundSetpoint or HoldSetpoint
+
+    Raises
+    ------
+    ValueError
+        If the number of values does not match the kind's layout.
+    """
+    values = np.asarray(command.values, dtype=float)
+    expected = {"position": AERIAL_POSITION_LENGTH, "velocity": GROUND_VELOCITY_LENGTH,
+                "hold": HOLD_LENGTH}[command.kind]
+    if values.shape != (expected,):
+        raise ValueError(
+            f"Command.values of kind {command.kind!r} must have {expected} values, "
+            f"got {values.shape[0]}"
+        )
+    if command.kind == "position":
+        return AerialSetpoint(values[:3], values[3], values[4:7], values[7:10], values[10:12])
+    if command.kind == "velocity":
+        return GroundSetpoint(values[0], values[1])
+    return HoldSetpoint(values[:3], values[3])
+
+
+class Driver(abc.ABC):
+    """One robot's actuator link, used by exactly one agent.
+
+    Subclasses implement :meth:`send` (non-blocking: a set-point replaces the previous one) and
+    :meth:`close`. ``command_kinds`` lists the set-point kinds the robot accepts: a MAVSDK
+    offboard driver takes ``("position", "hold")``, an ARIA driver ``("velocity", "hold")``.
+
+    Parameters
+    ----------
+    robot_id : str
+        The robot this driver talks to.
+    """
+
+    name: str = ""
+    command_kinds: tuple[str, ...] = ("position", "velocity", "hold")
+
+    def __init__(self, robot_id: str) -> None:
+        if not isinstance(robot_id, str) or not robot_id:
+            raise ValueError(f"robot_id must be a non-empty str, got {robot_id!r}")
+        self.robot_id = robot_id
+        self._closed = False
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    def send(self, command: schema.Command) -> None:
+        """Hand one set-point to the robot.
+
+        Raises
+        ------
+        DriverError
+            If the driver is closed, the command is for another robot or of a kind the robot
+            does not accept.
+        """
+        if self._closed:
+            raise DriverError(f"{self.name} driver of {self.robot_id!r} is closed")
+        if command.robot_id != self.robot_id:
+            raise DriverError(
+                f"{self.name} driver of {self.robot_id!r} got a command for {command.robot_id!r}"
+            )
+        if command.kind not in self.command_kinds:
+            raise DriverError(
+                f"{self.name} driver of {self.robot_id!r} does not accept {command.kind!r} "
+                f"set-points (accepts {list(self.command_kinds)})"
+            )
+        parse_command(command)  # layout check before anything leaves the process
+        self._send(command)
+
+    @abc.abstractmethod
+    def _send(self, command: schema.Command) -> None:
+        """Deliver a checked command."""
+
+    def close(self) -> None:
+        """Release the link (idempotent)."""
+        self._closed = True
+
+    def __enter__(self) -> Driver:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def make_driver(kind: str, robot_id: str, **options: object) -> Driver:
+    """Create the driver named ``kind`` for ``robot_id``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"sim"`` (needs ``bus=`` a :class:`bus.node.Bus`, optional ``namespace=``), ``"px4"``
+        or ``"pioneer"``.
+    robot_id : str
+        The robot.
+    **options
+        Driver-specific options.
+
+    Raises
+    ------
+    ValueError
+        Unknown kind or missing option.
+    DriverUnavailable
+        For ``"px4"`` and ``"pioneer"``: not available in this build yet.
+    """
+    if kind not in DRIVER_KINDS:
+        raise ValueError(f"driver must be one of {list(DRIVER_KINDS)}, got {kind!r}")
+    if kind == "px4":
+        raise DriverUnavailable(
+            "driver 'px4' (MAVSDK offboard) is not available yet; use --driver sim"
+        )
+    if kind == "pioneer":
+        raise DriverUnavailable(
+            "driver 'pioneer' (ARIA VEL/RVEL over serial or TCP) is not available yet; "
+            "use --driver sim"
+        )
+    from drivers.sim import SimDriver
+
+    bus = options.pop("bus", None)
+    if bus is None:
+        raise ValueError("driver 'sim' needs bus=<bus.node.Bus>")
+    return SimDriver(robot_id, bus, **options)  # type: ignore[arg-type]

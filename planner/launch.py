@@ -1,0 +1,758 @@
+"""Launch and supervise the stack as plain OS processes; the stack files they are declared in.
+
+Stack files (``configs/stack/<name>.toml``)
+-------------------------------------------
+One file per runnable mission declares, dora-style, every process once with its command and
+the keys it reads and writes (relative to the namespace), plus the settings tables the
+processes read::
+
+    name = "tracks"                 # the stack
+    mission = "tracks"              # adapter in planner/missions
+    namespace = "pdmp"
+    [mission_settings] ...          # the adapter's settings
+    [sim] ...                       # sim.node.SimSettings
+    [planner] ...                   # planner.missions.executive.ExecutiveSettings fields
+    [agent] ...                     # agents.agent.AgentSettings fields (all agents)
+    [[process]]
+    id = "sim"                      # unique; "sim", "planner" or "agent-<robot>"
+    role = "sim"                    # sim | planner | agent
+    command = ["sim-node"]          # the pdmp sub-command and its own arguments
+    inputs = ["robot/*/command", ...]
+    outputs = ["sim/world/clock", ...]
+
+:class:`Launcher` and the docker-compose test both read this file, so the plain launch and the
+compose services cannot drift apart.
+
+Processes
+---------
+Each process runs ``python -m planner.cli <command> --stack <file>`` in a session of its own
+(``start_new_session``) with ``PDMP_ZENOH_PEER_PORT`` set to a port of this launch (runs never
+cross-talk; or ``PDMP_ZENOH_CONFIG`` with ``zenoh_config``, e.g. clients of a router) and
+``PDMP_PARENT_PID`` set to the launcher's pid. A child watches its parent
+(:class:`NodeRuntime`: ``prctl(PR_SET_PDEATHSIG, SIGTERM)`` on Linux plus a poll of
+``getppid``), so a launcher killed with SIGKILL leaves no orphan. The launcher stops its children
+with SIGTERM to their process groups, then SIGKILL after ``stop_timeout_s``, on a normal end,
+on Ctrl-C, on SIGTERM and when a child crashes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+from bus import keys
+
+__all__ = [
+    "ROLES",
+    "ProcessSpec",
+    "StackSpec",
+    "stack_dir",
+    "load_stack",
+    "open_bus",
+    "NodeRuntime",
+    "LaunchOptions",
+    "Launcher",
+]
+
+logger = logging.getLogger(__name__)
+
+ROLES: Final = ("sim", "planner", "agent")
+ENV_PARENT_PID: Final = "PDMP_PARENT_PID"
+_PR_SET_PDEATHSIG: Final = 1
+
+
+def stack_dir() -> Path:
+    """``configs/stack/`` of the repository."""
+    from planner.config import configs_dir
+
+    return configs_dir() / "stack"
+
+
+def _check_key(key: str, namespace: str, where: str) -> str:
+    """A key relative to the namespace (``entity/id/stream``; ``*`` allowed as the id)."""
+    if not isinstance(key, str):
+        raise ValueError(f"{where}: expected a key string, got {key!r}")
+    parts = key.split("/")
+    if len(parts) != 3:
+        raise ValueError(f"{where}: key {key!r} must be <entity>/<id>/<stream>")
+    entity, entity_id, stream = parts
+    try:
+        if entity_id == "*":
+            keys.wildcard(entity, stream, namespace)
+        else:
+            keys.build_key(entity, entity_id, stream, namespace)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+    return key
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of a stack.
+
+    Attributes
+    ----------
+    id : str
+        Unique name (also its Rerun part and log file name).
+    role : str
+        ``"sim"``, ``"planner"`` or ``"agent"``.
+    command : tuple of str
+        The ``pdmp`` sub-command and its arguments (``--stack`` is added by the launcher).
+    inputs, outputs : tuple of str
+        Keys read and written, relative to the namespace (``robot/*/state``).
+    robot : str or None
+        For agents: the robot id (from ``--robot`` in the command).
+    """
+
+    id: str
+    role: str
+    command: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    robot: str | None = None
+
+
+@dataclass(frozen=True)
+class StackSpec:
+    """A parsed, checked stack file (see the module docstring).
+
+    Attributes
+    ----------
+    name, mission, namespace : str
+    path : Path
+    processes : tuple of ProcessSpec
+    mission_settings, sim_settings, planner_settings, agent_settings : dict
+        The ``[mission]``, ``[sim]``, ``[planner]`` and ``[agent]`` tables.
+    """
+
+    name: str
+    mission: str
+    namespace: str
+    path: Path
+    processes: tuple[ProcessSpec, ...]
+    mission_settings: dict[str, Any] = field(default_factory=dict)
+    sim_settings: dict[str, Any] = field(default_factory=dict)
+    planner_settings: dict[str, Any] = field(default_factory=dict)
+    agent_settings: dict[str, Any] = field(default_factory=dict)
+
+    def process(self, process_id: str) -> ProcessSpec:
+        """The process named ``process_id``."""
+        for process in self.processes:
+            if process.id == process_id:
+                return process
+        raise ValueError(f"stack {self.name!r} has no process {process_id!r}; it has "
+                         f"{[p.id for p in self.processes]}")
+
+    def by_role(self, role: str) -> list[ProcessSpec]:
+        """Processes of a role, in file order."""
+        return [process for process in self.processes if process.role == role]
+
+    @property
+    def agent_robots(self) -> list[str]:
+        """Robot ids that have an agent."""
+        return [process.robot for process in self.by_role("agent") if process.robot]
+
+    @property
+    def planner_id(self) -> str:
+        """The planner's entity id (``[planner] planner_id``, default ``main``)."""
+        return str(self.planner_settings.get("planner_id", "main"))
+
+    @property
+    def mission_id(self) -> str:
+        """The planner's mission-status id (``[planner] mission_id``, default ``main``)."""
+        return str(self.planner_settings.get("mission_id", "main"))
+
+    def command_line(self, process: ProcessSpec, stack_path: str | None = None) -> list[str]:
+        """``pdmp`` arguments of a process: its command plus ``--stack``."""
+        return [*process.command, "--stack", str(stack_path or self.path)]
+
+
+def _strings(value: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        raise ValueError(f"{where}: expected a list of strings, got {value!r}")
+    return tuple(value)
+
+
+def load_stack(name_or_path: str | Path) -> StackSpec:
+    """Read and check a stack file, by name (``configs/stack/<name>.toml``) or path.
+
+    Raises
+    ------
+    ValueError
+        Missing file, unknown or missing fields, duplicate ids, bad keys, not exactly one sim
+        and one planner, an agent without ``--robot``; the message names the field and file.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = stack_dir() / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in stack_dir().glob("*.toml"))
+        raise ValueError(f"stack {str(name_or_path)!r}: no file {path} (known stacks: {known})")
+    try:
+        with open(path, "rb") as stream:
+            document = tomllib.load(stream)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: not valid TOML ({error})") from None
+    source = str(path)
+    allowed = {"name", "mission", "namespace", "description", "mission_settings", "sim",
+               "planner", "agent", "process"}
+    document = dict(document)
+    if "mission" in document and isinstance(document["mission"], dict):
+        raise ValueError(f"{source}: 'mission' must be the adapter name; put its settings in "
+                         "[mission_settings]")
+    unknown = set(document) - allowed
+    if unknown:
+        raise ValueError(f"{source}: unknown top-level key(s) {sorted(unknown)}")
+    for required in ("name", "mission", "process"):
+        if required not in document:
+            raise ValueError(f"{source}: {required}: missing")
+    namespace = document.get("namespace", keys.DEFAULT_NAMESPACE)
+    keys.validate_part(namespace, f"{source}: namespace")
+    processes = []
+    seen: set[str] = set()
+    for index, entry in enumerate(document["process"]):
+        where = f"{source}: process[{index}]"
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where}: expected a table")
+        extra = set(entry) - {"id", "role", "command", "inputs", "outputs"}
+        if extra:
+            raise ValueError(f"{where}: unknown key(s) {sorted(extra)}")
+        for required in ("id", "role", "command", "inputs", "outputs"):
+            if required not in entry:
+                raise ValueError(f"{where}.{required}: missing")
+        process_id = entry["id"]
+        keys.validate_part(process_id, f"{where}.id")
+        if process_id in seen:
+            raise ValueError(f"{where}.id: duplicate process id {process_id!r}")
+        seen.add(process_id)
+        if entry["role"] not in ROLES:
+            raise ValueError(f"{where}.role: must be one of {list(ROLES)}, got {entry['role']!r}")
+        command = _strings(entry["command"], f"{where}.command")
+        if not command:
+            raise ValueError(f"{where}.command: empty")
+        robot = None
+        if entry["role"] == "agent":
+            if "--robot" not in command or command.index("--robot") + 1 >= len(command):
+                raise ValueError(f"{where}.command: an agent needs --robot ID")
+            robot = command[command.index("--robot") + 1]
+            keys.validate_part(robot, f"{where}.command --robot")
+        inputs = tuple(_check_key(key, namespace, f"{where}.inputs")
+                       for key in _strings(entry["inputs"], f"{where}.inputs"))
+        outputs = tuple(_check_key(key, namespace, f"{where}.outputs")
+                        for key in _strings(entry["outputs"], f"{where}.outputs"))
+        processes.append(ProcessSpec(process_id, entry["role"], command, inputs, outputs, robot))
+    for role in ("sim", "planner"):
+        count = sum(process.role == role for process in processes)
+        if count != 1:
+            raise ValueError(f"{source}: needs exactly one {role} process, has {count}")
+    return StackSpec(
+        name=str(document["name"]), mission=str(document["mission"]), namespace=namespace,
+        path=path, processes=tuple(processes),
+        mission_settings=dict(document.get("mission_settings", {})),
+        sim_settings=dict(document.get("sim", {})),
+        planner_settings=dict(document.get("planner", {})),
+        agent_settings=dict(document.get("agent", {})),
+    )
+
+
+# ---------------------------------------------------------------- inside a child process
+
+
+def open_bus(config: Any) -> Any:
+    """A :class:`bus.node.Bus` on ``config``; a session that cannot open (no router reachable
+    in client mode, say) raises ``RuntimeError`` with Zenoh's reason instead of ``ZError``."""
+    import zenoh
+
+    from bus.node import Bus
+
+    try:
+        return Bus(config)
+    except zenoh.ZError as error:
+        raise RuntimeError(f"cannot open a Zenoh session: {error}") from None
+
+
+class NodeRuntime:
+    """Signals and parent-death handling of one stack process.
+
+    ``stop`` is set on SIGTERM, SIGINT and when the launching parent dies. Create it in the main
+    thread. The signal handlers only record the signal: they run on the main thread between two
+    bytecodes, possibly while it holds a lock (inside ``stop.wait()``, or a logging call), so
+    setting an ``Event`` or logging there can deadlock. A daemon thread polls the recorded
+    signal and the parent every ``poll_period_s`` and sets ``stop``.
+
+    Parameters
+    ----------
+    name : str
+        Process name for logs.
+    poll_period_s : float
+        Polling period of the watcher thread [s].
+    """
+
+    def __init__(self, name: str, poll_period_s: float = 0.05) -> None:
+        self.name = name
+        self.stop = threading.Event()
+        self.reason = ""
+        self._signalled: str | None = None
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, self._on_signal)
+        text = os.environ.get(ENV_PARENT_PID, "").strip()
+        self._parent = int(text) if text.isdigit() else None
+        if self._parent is not None and sys.platform.startswith("linux"):
+            with contextlib.suppress(OSError, AttributeError):
+                libc = ctypes.CDLL("libc.so.6", use_errno=True)
+                libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        self._poll_period_s = float(poll_period_s)
+        threading.Thread(target=self._watch, name="node-runtime", daemon=True).start()
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        # No locks, no logging here (see the class docstring): just a note for the watcher.
+        self._signalled = f"{self.name}: {signal.Signals(signum).name}"
+
+    def _watch(self) -> None:
+        while not self.stop.is_set():
+            reason = self._signalled
+            if reason is None and self._parent is not None and os.getppid() != self._parent:
+                reason = f"{self.name}: launcher gone"
+            if reason is not None:
+                self.reason = reason
+                logger.info("stopping (%s)", reason)
+                self.stop.set()
+                return
+            time.sleep(self._poll_period_s)
+
+
+# ---------------------------------------------------------------- the launcher
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """How to launch a stack.
+
+    Attributes
+    ----------
+    speed : float or None
+        Real-time factor of the simulator; None for lockstep as fast as possible.
+    record : Path or None
+        MCAP file recording every message.
+    viz : planner.viz.VizConfig or None
+        Rerun sinks of the processes.
+    rerun_output : Path or None
+        Merged ``.rrd`` written at the end (Rerun ``save`` mode).
+    timeout_s : float
+        Wall-time limit of the whole run [s].
+    stop_timeout_s : float
+        Wall time between SIGTERM and SIGKILL when stopping [s].
+    log_dir : Path or None
+        Folder of the processes' log files (a temporary one by default).
+    extra_env : dict
+        More environment for every child.
+    peer_port : int or None
+        Zenoh rendezvous port (a free one by default).
+    zenoh_config : Path or None
+        Zenoh configuration file for every process (e.g. client mode against a router,
+        ``configs/zenoh/client.json5``); default: router-less loopback peers on ``peer_port``.
+    """
+
+    speed: float | None = 1.0
+    record: Path | None = None
+    viz: Any = None
+    rerun_output: Path | None = None
+    timeout_s: float = 600.0
+    stop_timeout_s: float = 5.0
+    log_dir: Path | None = None
+    extra_env: dict[str, str] = field(default_factory=dict)
+    peer_port: int | None = None
+    zenoh_config: Path | None = None
+
+
+class Launcher:
+    """Start a stack's processes, watch the bus, stop everything, and summarize.
+
+    Parameters
+    ----------
+    stack : StackSpec
+    options : LaunchOptions
+    """
+
+    def __init__(self, stack: StackSpec, options: LaunchOptions | None = None) -> None:
+        from bus.session import free_loopback_port
+
+        self.stack = stack
+        self.options = options if options is not None else LaunchOptions()
+        self.peer_port = self.options.peer_port or free_loopback_port()
+        self.log_dir = Path(self.options.log_dir) if self.options.log_dir else Path(
+            tempfile.mkdtemp(prefix=f"pdmp-{stack.name}-"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.exit_codes: dict[str, int | None] = {}
+        self.crashed: list[str] = []
+        self._bus = None
+        self._recorder = None
+        self._lock = threading.Lock()
+        self._mission: dict[str, Any] = {}
+        self._mission_state: str | None = None
+        self._physics: dict[str, Any] = {}
+        self._physics_final = threading.Event()
+        self._mission_done = threading.Event()
+        self._phases: list[dict[str, Any]] = []
+        self._agent_details: dict[str, dict[str, Any]] = {}
+        self._agent_events: list[dict[str, Any]] = []
+        self._planner_stamps: list[float] = []
+        self._stopped = False
+        self._wall_start = time.monotonic()
+
+    # ------------------------------------------------------------ environment
+    def child_environment(self) -> dict[str, str]:
+        """The environment every child gets."""
+        from bus.session import ENV_CONFIG, ENV_CONNECT, ENV_LISTEN, ENV_MODE, ENV_PEER_PORT
+
+        env = dict(os.environ)
+        for variable in (ENV_CONFIG, ENV_CONNECT, ENV_LISTEN, ENV_MODE):
+            env.pop(variable, None)  # this launch's own loopback peers only
+        env[ENV_PEER_PORT] = str(self.peer_port)
+        if self.options.zenoh_config is not None:
+            env[ENV_CONFIG] = str(Path(self.options.zenoh_config).resolve())
+        env[ENV_PARENT_PID] = str(os.getpid())
+        env["PYTHONUNBUFFERED"] = "1"
+        # One BLAS thread per process: several processes share few cores.
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")
+        env.setdefault("OMP_NUM_THREADS", "1")
+        env.setdefault("MKL_NUM_THREADS", "1")
+        if self.options.viz is not None:
+            env.update(self.options.viz.to_environ())
+        env.update(self.options.extra_env)
+        return env
+
+    def command(self, process: ProcessSpec) -> list[str]:
+        """The full command line of a process."""
+        arguments = self.stack.command_line(process)
+        if process.role == "sim":
+            speed = self.options.speed
+            arguments += ["--speed", "max" if speed is None else repr(float(speed))]
+        return [sys.executable, "-m", "planner.cli", *arguments]
+
+    # ------------------------------------------------------------ processes
+    def start_process(self, process_id: str) -> subprocess.Popen:
+        """Start (or restart) one process of the stack."""
+        process = self.stack.process(process_id)
+        log = open(self.log_dir / f"{process_id}.log", "ab")  # closed with the child
+        child = subprocess.Popen(
+            self.command(process), env=self.child_environment(), stdout=log,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+        )
+        log.close()
+        with self._lock:
+            self.processes[process_id] = child
+            self.exit_codes[process_id] = None
+        logger.info("started %s (pid %d)", process_id, child.pid)
+        return child
+
+    def signal_process(self, process_id: str, signum: int = signal.SIGKILL) -> None:
+        """Send a signal to a process's whole group (e.g. to kill the planner in a test)."""
+        child = self.processes[process_id]
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(child.pid, signum)
+
+    def wait_process(self, process_id: str, timeout_s: float) -> int | None:
+        """Wait for a process to exit; its exit code, or None on timeout."""
+        try:
+            code = self.processes[process_id].wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+        with self._lock:
+            self.exit_codes[process_id] = code
+        return code
+
+    @property
+    def bus(self) -> Any:
+        """The launcher's own bus (monitor and recorder), once started."""
+        return self._bus
+
+    def start(self, only: Sequence[str] | None = None) -> None:
+        """Open the monitor (and recorder) bus, then start every process (or ``only`` these)."""
+        from bus.recording import Recorder
+        from bus.session import session_config
+
+        self._wall_start = time.monotonic()
+        if self.options.zenoh_config is not None:
+            self._bus = open_bus(session_config(self.options.zenoh_config, environ={}))
+        else:
+            self._bus = open_bus(session_config(peer_port=self.peer_port, environ={}))
+        if self.options.record is not None:
+            Path(self.options.record).parent.mkdir(parents=True, exist_ok=True)
+            self._recorder = Recorder(self.options.record, self._bus,
+                                      keys.everything(self.stack.namespace))
+        self._subscribe(self._bus)
+        for process in self.stack.processes:
+            if only is None or process.id in only:
+                self.start_process(process.id)
+
+    def _install_signal_handlers(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+
+        def on_signal(signum: int, _frame: object) -> None:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+
+        signal.signal(signal.SIGTERM, on_signal)
+
+    def stop(self) -> None:
+        """SIGTERM every process group, SIGKILL what is left after ``stop_timeout_s``
+        (idempotent)."""
+        if self._stopped:
+            return
+        self._stopped = True
+        for child in self.processes.values():
+            if child.poll() is None:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(child.pid, signal.SIGTERM)
+        deadline = time.monotonic() + self.options.stop_timeout_s
+        for process_id, child in self.processes.items():
+            try:
+                code = child.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                logger.warning("%s did not stop; killing it", process_id)
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(child.pid, signal.SIGKILL)
+                code = child.wait()
+            with self._lock:
+                if self.exit_codes.get(process_id) is None:
+                    self.exit_codes[process_id] = code
+        for child in self.processes.values():
+            # Anything the child left in its group (it should leave nothing).
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(child.pid, signal.SIGKILL)
+        if self._recorder is not None:
+            self._recorder.close()
+        if self._bus is not None:
+            self._bus.close()
+
+    # ------------------------------------------------------------ monitoring
+    def _subscribe(self, bus: Any) -> None:
+        from bus import schema
+        from sim.node import PHYSICS_MISSION_ID
+
+        namespace = self.stack.namespace
+
+        def on_mission(message: schema.MissionStatus) -> None:
+            with self._lock:
+                self._mission = dict(message.summary)
+                self._mission_state = message.state
+            if message.state in ("succeeded", "failed", "aborted"):
+                self._mission_done.set()
+
+        def on_physics(message: schema.MissionStatus) -> None:
+            with self._lock:
+                self._physics = dict(message.summary)
+            if message.state != "running":
+                self._physics_final.set()
+
+        def on_phase(message: schema.Phase) -> None:
+            with self._lock:
+                self._phases.append({"stamp": message.stamp, "phase": message.phase,
+                                     "index": message.index, "sequence": list(message.sequence)})
+
+        def on_agent(message: schema.Heartbeat) -> None:
+            try:
+                detail = json.loads(message.detail) if message.detail else {}
+            except json.JSONDecodeError:
+                detail = {"text": message.detail}
+            if not isinstance(detail, dict):
+                detail = {"text": message.detail}
+            with self._lock:
+                previous = self._agent_details.get(message.node, {}).get("status")
+                self._agent_details[message.node] = {**detail, "status": message.status,
+                                                     "stamp": message.stamp}
+                if message.status != previous:
+                    self._agent_events.append({"robot": message.node, "status": message.status,
+                                               "stamp": message.stamp,
+                                               "reason": detail.get("reason")})
+
+        def on_planner(message: schema.Heartbeat) -> None:
+            with self._lock:
+                if message.status != "stopping":
+                    self._planner_stamps.append(message.stamp)
+                    del self._planner_stamps[:-2]
+
+        bus.subscribe(keys.mission_status(self.stack.mission_id, namespace), on_mission,
+                      schema.MissionStatus)
+        bus.subscribe(keys.mission_status(PHYSICS_MISSION_ID, namespace), on_physics,
+                      schema.MissionStatus)
+        bus.subscribe(keys.planner_phase(self.stack.planner_id, namespace), on_phase,
+                      schema.Phase)
+        bus.subscribe(keys.wildcard("robot", "heartbeat", namespace), on_agent, schema.Heartbeat)
+        bus.subscribe(keys.planner_heartbeat(self.stack.planner_id, namespace), on_planner,
+                      schema.Heartbeat)
+
+    @property
+    def agent_events(self) -> list[dict[str, Any]]:
+        """Status changes of the agents seen so far (robot, status, stamp, reason)."""
+        with self._lock:
+            return list(self._agent_events)
+
+    @property
+    def last_planner_stamp(self) -> float | None:
+        """Stamp of the newest planner heartbeat seen."""
+        with self._lock:
+            return self._planner_stamps[-1] if self._planner_stamps else None
+
+    def _crashed_process(self, ignore: Sequence[str] = ()) -> str | None:
+        for process_id, child in self.processes.items():
+            code = child.poll()
+            if code is not None and process_id not in ignore:
+                with self._lock:
+                    self.exit_codes[process_id] = code
+                if process_id == self.stack.by_role("sim")[0].id and code == 0:
+                    continue  # the sim ends by itself at the mission's end
+                return process_id
+        return None
+
+    def wait(self, ignore_exits: Sequence[str] = ()) -> str:
+        """Block until the mission ends, a process crashes or the timeout passes.
+
+        Returns
+        -------
+        str
+            ``"finished"``, ``"crashed:<id>"`` or ``"timeout"``.
+        """
+        deadline = self._wall_start + self.options.timeout_s
+        while time.monotonic() < deadline:
+            if self._physics_final.wait(0.1):
+                return "finished"
+            crashed = self._crashed_process(ignore_exits)
+            if crashed is not None:
+                self.crashed.append(crashed)
+                return f"crashed:{crashed}"
+        return "timeout"
+
+    def summary(self, outcome: str) -> dict[str, Any]:
+        """The run's report (JSON-able)."""
+        with self._lock:
+            mission = dict(self._mission)
+            physics = dict(self._physics)
+            phases = list(self._phases)
+            agents = {robot: dict(detail) for robot, detail in self._agent_details.items()}
+            state = self._mission_state
+        reached, sequence = [], mission.get("sequence") or []
+        for item in phases:
+            entry = {"phase": item["phase"], "index": item["index"], "stamp": item["stamp"]}
+            if not reached or (reached[-1]["index"], reached[-1]["phase"]) != (item["index"],
+                                                                               item["phase"]):
+                reached.append(entry)
+        tracking = {robot: detail.get("max_tracking_error_m") for robot, detail in agents.items()
+                    if robot in self.stack.agent_robots}
+        clean = all(code == 0 for code in self.exit_codes.values())
+        success = (outcome == "finished" and state == "succeeded"
+                   and bool(physics.get("collision_free")) and clean)
+        failure = None
+        if not success:
+            if outcome != "finished":
+                failure = outcome
+            elif state != "succeeded":
+                failure = f"mission {state}: {mission.get('reason')}"
+            elif not physics.get("collision_free"):
+                failure = f"collision: {sorted(physics.get('contact_pairs', {}))}"
+            else:
+                failure = f"unclean exits: {self.exit_codes}"
+        wall = time.monotonic() - self._wall_start
+        return {
+            "stack": self.stack.name,
+            "success": success,
+            "failure": failure,
+            "mission_state": state,
+            "phases": [item["phase"] for item in reached],
+            "phase_sequence": sequence,
+            "phase_changes": reached,
+            "replans": mission.get("replans"),
+            "resumed": mission.get("resumed"),
+            "recoveries": mission.get("recoveries"),
+            "goal_error_m": mission.get("goal_error_m"),
+            "evaluation": mission.get("evaluation"),
+            "payloads": physics.get("payloads"),
+            "min_clearance_m": physics.get("min_clearance_m"),
+            "min_clearance_pair": physics.get("min_clearance_pair"),
+            "collision_free": physics.get("collision_free"),
+            "contacts": physics.get("contacts"),
+            "sim_time_s": physics.get("sim_time_s"),
+            "wall_time_s": wall,
+            "sim_wall_time_s": physics.get("wall_time_s"),
+            "real_time_factor": physics.get("real_time_factor"),
+            "lockstep": physics.get("lockstep"),
+            "max_tracking_error_m": tracking,
+            "absences": physics.get("absences"),
+            "exit_codes": dict(self.exit_codes),
+            "log_dir": str(self.log_dir),
+            "record": None if self.options.record is None else str(self.options.record),
+        }
+
+    def finish(self, outcome: str) -> None:
+        """Stop the run: after a finished mission first let the simulator exit by itself (it
+        ends after its final report; a SIGTERM while Python finalizes would kill it)."""
+        if outcome == "finished":
+            self.wait_process(self.stack.by_role("sim")[0].id, self.options.stop_timeout_s)
+        self.stop()
+
+    def run(self) -> dict[str, Any]:
+        """Start, wait for the end, stop everything, merge the Rerun parts; the summary."""
+        outcome = "aborted"
+        self._install_signal_handlers()  # SIGTERM stops the run like Ctrl-C
+        try:
+            self.start()
+            outcome = self.wait()
+        except KeyboardInterrupt:
+            outcome = "interrupted"
+        finally:
+            try:
+                self.finish(outcome)
+            except KeyboardInterrupt:  # a second Ctrl-C: stop without waiting
+                self.stop()
+        report = self.summary(outcome)
+        report["rerun"] = self._merge_rerun()
+        return report
+
+    def _merge_rerun(self) -> str | None:
+        viz, output = self.options.viz, self.options.rerun_output
+        if viz is None or viz.mode != "save" or output is None:
+            return None
+        from planner.viz import merge_parts
+
+        try:
+            return str(merge_parts(viz.save_dir, output))
+        except RuntimeError as error:
+            logger.warning("rerun: %s", error)
+            return None
+
+
+def parse_speed(text: str) -> float | None:
+    """``--speed``: a real-time factor > 0, or ``max`` / ``0`` for lockstep as fast as possible.
+
+    Raises
+    ------
+    ValueError
+        Anything else.
+    """
+    value = text.strip().lower()
+    if value in ("max", "0", "0.0", "lockstep"):
+        return None
+    try:
+        speed = float(value)
+    except ValueError:
+        raise ValueError(f"--speed: expected a number > 0 or 'max', got {text!r}") from None
+    if not (math.isfinite(speed) and speed > 0.0):
+        raise ValueError(f"--speed: expected a number > 0 or 'max', got {text!r}")
+    return speed

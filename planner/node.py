@@ -1,0 +1,188 @@
+"""The planner process: a :class:`planner.missions.executive.MissionExecutive` on the bus.
+
+Inputs: ``sim/world/clock``, ``sim/world/obstacles``, ``robot/*/state`` (only the simulator's,
+or a recording's, messages: the planner's decisions never depend on the agents, so a replay
+of the simulator's traffic reproduces them). Outputs: ``robot/<id>/trajectory``,
+``planner/<id>/phase``, ``planner/<id>/heartbeat`` (one per clock tick, stamped with it: a
+simulator in lockstep waits for it), ``mission/<id>/status``.
+
+All inputs come through *one* subscription (``<ns>/**``, filtered by key) into a FIFO that the
+node's own thread works off: zenoh-python runs each subscriber's callbacks on a thread of its
+own, so only a single subscription sees the simulator's messages in the order it published
+them (obstacles, states, then the clock of each step), which the decisions rely on; and the
+callback never blocks (the node's own publications come back through it).
+
+Before its first tick the node sends a ``starting`` heartbeat (stamp 0) twice a second of wall
+time so that a simulator at its start gate knows it is up. Clock ticks reach the executive only
+once every robot's trajectory key has a subscriber (or ``subscriber_timeout_s`` passed), so no
+agent misses the first plan; the simulator does not step before the mission has started, so the
+mission starts at sim time 0 whenever the planner happens to come up. Malformed messages on any
+input are logged, dropped and counted (heartbeat detail and summary); they never stop the node.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from bus import keys, schema
+from bus.node import Bus
+from planner.missions.executive import MissionExecutive
+from planner.viz import Viz
+
+__all__ = ["PlannerNode"]
+
+logger = logging.getLogger(__name__)
+
+
+class PlannerNode:
+    """Wire a mission executive to a bus.
+
+    Parameters
+    ----------
+    bus : bus.node.Bus
+    executive : MissionExecutive
+    viz : planner.viz.Viz, optional
+        Rerun logging: planned paths, phase changes, mission status.
+    subscriber_timeout_s : float
+        Longest wall time to wait for every robot's trajectory subscriber before starting.
+    """
+
+    def __init__(self, bus: Bus, executive: MissionExecutive, viz: Viz | None = None,
+                 subscriber_timeout_s: float = 30.0) -> None:
+        self.bus = bus
+        self.executive = executive
+        self.viz = viz if viz is not None else Viz.disabled()
+        settings = executive.settings
+        namespace = settings.namespace
+        self.heartbeat_key = keys.planner_heartbeat(settings.planner_id, namespace)
+        self._clock_key = keys.clock(namespace)
+        self._obstacles_key = keys.obstacles(namespace)
+        self._namespace = namespace
+        self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._ticked = False
+        self._last_state = ""
+        self.published = 0
+        self.dropped = 0
+        self._ready = threading.Event()
+        trajectory_keys = [keys.robot_trajectory(robot_id, namespace)
+                           for robot_id in executive.robot_ids]
+        threading.Thread(target=self._wait_for_agents, args=(trajectory_keys,
+                                                             subscriber_timeout_s),
+                         name="wait-for-agents", daemon=True).start()
+        bus.tap(keys.everything(namespace), self._enqueue)
+
+    def _wait_for_agents(self, trajectory_keys: list[str], timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        for key in trajectory_keys:
+            if not self.bus.wait_for_subscribers(key, max(0.0, deadline - time.monotonic())):
+                logger.warning("no subscriber on %s after %.0f s; starting anyway", key,
+                               timeout_s)
+        self._ready.set()
+
+    # ------------------------------------------------------------ inputs
+    def _input_type(self, key: str) -> type[schema.Message] | None:
+        """The message type of an input key, or None for keys the planner does not read."""
+        if key == self._clock_key:
+            return schema.Clock
+        if key == self._obstacles_key:
+            return schema.Obstacles
+        parts = key.split("/")
+        if len(parts) == 4 and parts[0] == self._namespace and parts[1] == "robot" and (
+                parts[3] == "state"):
+            return schema.RobotState
+        return None
+
+    def _enqueue(self, key: str, payload: bytes, _receive_time_ns: int) -> None:
+        if self._input_type(key) is not None:
+            self._inbox.put((key, payload))
+
+    def _drop(self, key: str, reason: str) -> None:
+        self.dropped += 1
+        logger.warning("dropped message on %s: %s", key, reason)
+
+    def process(self, key: str, payload: bytes) -> None:
+        """Decode one input and hand it to the executive (a tick publishes its outputs)."""
+        expected = self._input_type(key)
+        if expected is None:
+            return
+        try:
+            message = schema.decode(payload)
+        except schema.MessageError as error:
+            self._drop(key, str(error))
+            return
+        if type(message) is not expected:
+            self._drop(key, f"expected {expected.TYPE_NAME}, got {type(message).TYPE_NAME}")
+            return
+        if isinstance(message, schema.RobotState) and message.robot_id != key.split("/")[2]:
+            self._drop(key, f"state of {message.robot_id!r} on another robot's key")
+            return
+        if isinstance(message, schema.Obstacles):
+            self.executive.on_obstacles(message)
+        elif isinstance(message, schema.RobotState):
+            self.executive.on_state(message)
+        elif self._ready.is_set():
+            self._tick(message)
+
+    def _tick(self, clock: schema.Clock) -> None:
+        outputs = self.executive.on_clock(clock)
+        detail = ""
+        if any(isinstance(message, schema.MissionStatus) for _, message in outputs):
+            detail = json.dumps({"dropped": self.dropped,
+                                 "callback_errors": self.bus.callback_errors})
+        for key, message in outputs:
+            self.bus.publish(key, message, block=True)
+            self.published += 1
+        self.bus.publish(self.heartbeat_key, self.executive.heartbeat(detail), block=True)
+        self._ticked = True
+        self._log(outputs)
+
+    def _log(self, outputs: list[tuple[str, schema.Message]]) -> None:
+        viz = self.viz
+        if not viz.enabled or not outputs:
+            return
+        viz.set_time(self.executive.now_s)
+        for index, (_, message) in enumerate(outputs):
+            if isinstance(message, schema.Trajectory):
+                positions = message.positions
+                points = positions[:, :3] if message.positions.shape[1] >= 6 else np.column_stack(
+                    [positions[:, :2], np.zeros(len(positions))])
+                viz.planned_path(message.robot_id, index, points)
+            elif isinstance(message, schema.Phase):
+                viz.phase(message.index, message.phase, message.sequence)
+            elif isinstance(message, schema.MissionStatus) and message.state != self._last_state:
+                self._last_state = message.state
+                viz.text(f"mission {message.state}: {message.summary.get('reason', '')}",
+                         entity="planner/mission",
+                         level="INFO" if message.state != "failed" else "ERROR")
+
+    # ------------------------------------------------------------ loop
+    def run(self, stop: threading.Event) -> dict[str, Any]:
+        """Work off the inputs until ``stop`` is set; returns the final mission summary."""
+        next_announce = 0.0
+        while not stop.is_set():
+            if not self._ticked and time.monotonic() >= next_announce:
+                self.bus.publish(self.heartbeat_key,
+                                 schema.Heartbeat(0.0, self.executive.settings.planner_id,
+                                                  "starting", "waiting for the simulator clock"))
+                next_announce = time.monotonic() + 0.5
+            try:
+                key, payload = self._inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            try:
+                self.process(key, payload)
+            except Exception:  # a bug on one input must not stop the mission's planner
+                logger.exception("planner: processing a message on %s failed", key)
+        summary = self.executive.summary()
+        heartbeat = self.executive.heartbeat()
+        self.bus.publish(self.heartbeat_key, schema.Heartbeat(
+            heartbeat.stamp, heartbeat.node, "stopping", json.dumps({"dropped": self.dropped})))
+        summary["dropped"] = self.dropped
+        return summary

@@ -1,0 +1,626 @@
+"""The sim process: the PyBullet world of :mod:`sim.world` on the bus, on its own clock.
+
+Each control step (``control_hz``; physics runs ``physics_hz / control_hz`` steps inside it) the
+node applies the newest ``Command`` of every robot, steps the world, then publishes, in this
+order: ``sim/world/obstacles`` (when the set changed, and every ``obstacle_period_s``), one
+``RobotState`` per robot on ``robot/<id>/state`` (ground truth, like a motion-capture system, at
+``mocap_hz``) and the ``Clock``. Everything is stamped with sim time.
+
+Speed
+-----
+- ``speed = None``: lockstep, as fast as possible. After publishing the states of a step the node
+  waits until every agent has answered them (a ``Command`` stamped with that time) and the
+  planner has processed the tick (a heartbeat stamped with it). A node that does not answer
+  within ``lockstep_timeout_wall_s`` of wall time is marked absent (logged) and not waited for
+  until it answers again, so killing the planner does not stop the clock: the agents then see
+  its heartbeat go stale in sim time and hold. While a node is absent the clock runs at real
+  time (there is no point racing ahead while, say, the planner restarts).
+- ``speed = X``: sim time runs X times faster than wall time; nobody is waited for.
+
+Either way the node first waits at a start gate (obstacles, states and clock of ``t = 0``
+re-published twice a second) until every expected agent has answered and the planner has started
+the mission (heartbeat status ``ok``), or ``startup_timeout_wall_s`` passes.
+
+Like the robots' own firmware (ARIA's watchdog, PX4's offboard timeout), a robot whose newest
+command is older than ``command_timeout_s`` of sim time (its agent died, or stopped) holds:
+a ground robot stops, an aerial robot hovers where it is.
+
+The mission ends when the planner's ``MissionStatus`` is terminal, after ``max_sim_time_s``, or
+on ``stop``. The node then publishes its physics report on ``mission/physics/status``: contacts
+(collisions) seen, minimum clearance between robots or payloads and obstacles, sim and wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bus import keys, schema
+from bus.node import Bus
+from drivers.base import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_command
+from planner.missions.base import SimSetup
+from planner.viz import Viz
+from sim.hexacopter import Hexacopter
+from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec
+from sim.payloads import Bar, Cloth
+from sim.pioneer import PioneerArm
+from sim.world import World
+
+__all__ = ["PHYSICS_MISSION_ID", "SimSettings", "SimNode", "build_world", "obstacle_spec"]
+
+logger = logging.getLogger(__name__)
+
+PHYSICS_MISSION_ID = "physics"
+"""Entity id of the sim's physics report: ``mission/physics/status``."""
+
+_TERMINAL = ("succeeded", "failed", "aborted")
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Settings of the sim process (the ``[sim]`` table of a stack file).
+
+    Attributes
+    ----------
+    physics_hz, control_hz : int
+        PyBullet step rate and control rate [Hz]; ``control_hz`` divides ``physics_hz``.
+    mocap_hz : int
+        Rate of the published ground-truth states [Hz]; divides ``control_hz``.
+    max_sim_time_s : float
+        The run stops (failed) after this much sim time [s].
+    lockstep_timeout_wall_s : float
+        Wall time to wait for a node's answer in lockstep before marking it absent [s].
+    startup_timeout_wall_s : float
+        Longest wall time at the start gate [s].
+    obstacle_period_s : float
+        Period of routine obstacle messages [s, sim time].
+    clearance_period_s : float
+        Period of the minimum-clearance measurement [s, sim time].
+    status_period_s : float
+        Period of routine physics reports [s, sim time].
+    viz_period_s : float
+        Period of Rerun logging of poses [s, sim time].
+    linger_s : float
+        Sim time to keep running after the mission's end [s].
+    command_timeout_s : float
+        A robot without a command for this long holds (the firmware watchdog) [s, sim time].
+    obstacle_timeline : tuple of (float, dict)
+        Obstacles that appear during the run: ``(t_s, spec)`` (``sim.obstacles`` formats).
+    """
+
+    physics_hz: int = 400
+    control_hz: int = 100
+    mocap_hz: int = 100
+    max_sim_time_s: float = 120.0
+    lockstep_timeout_wall_s: float = 1.0
+    startup_timeout_wall_s: float = 60.0
+    obstacle_period_s: float = 1.0
+    clearance_period_s: float = 0.05
+    status_period_s: float = 1.0
+    viz_period_s: float = 0.05
+    linger_s: float = 0.2
+    command_timeout_s: float = 0.5
+    obstacle_timeline: tuple[tuple[float, dict], ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("physics_hz", "control_hz", "mocap_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ValueError(f"sim.{name}: must be a positive integer, got {value!r}")
+        if self.control_hz % self.mocap_hz != 0:
+            raise ValueError(f"sim.mocap_hz ({self.mocap_hz}) must divide sim.control_hz "
+                             f"({self.control_hz})")
+        for name in ("max_sim_time_s", "lockstep_timeout_wall_s", "startup_timeout_wall_s",
+                     "obstacle_period_s", "clearance_period_s", "status_period_s",
+                     "viz_period_s", "command_timeout_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                    math.isfinite(value) and value > 0):
+                raise ValueError(f"sim.{name}: must be a number > 0, got {value!r}")
+        if not (math.isfinite(self.linger_s) and self.linger_s >= 0):
+            raise ValueError(f"sim.linger_s: must be >= 0, got {self.linger_s!r}")
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any]) -> SimSettings:
+        """Build from a ``[sim]`` table; ``obstacle_timeline`` is a list of
+        ``{t_s = ..., spec = {...}}`` tables. Unknown keys are errors."""
+        known = set(cls.__dataclass_fields__)
+        unknown = set(table) - known
+        if unknown:
+            raise ValueError(f"sim: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
+        values = dict(table)
+        timeline = []
+        for index, entry in enumerate(values.pop("obstacle_timeline", [])):
+            if not isinstance(entry, Mapping) or set(entry) != {"t_s", "spec"}:
+                raise ValueError(f"sim.obstacle_timeline[{index}]: expected "
+                                 "{t_s = <seconds>, spec = {<obstacle>}}")
+            timeline.append((float(entry["t_s"]), dict(entry["spec"])))
+        return cls(**values, obstacle_timeline=tuple(timeline))
+
+
+def obstacle_spec(name: str, shape: BoxSpec | CylinderSpec | HangerSpec) -> dict[str, Any]:
+    """The bus spec dict (``bus.schema.Obstacles``) of a world obstacle."""
+    if isinstance(shape, BoxSpec):
+        return {"name": name, "box": {"center": shape.center_m.tolist(),
+                                      "half_size": shape.half_size_m.tolist()}}
+    if isinstance(shape, CylinderSpec):
+        return {"name": name, "cylinder": {"center": shape.center_xy_m.tolist(),
+                                           "radius": shape.radius_m, "z_min": shape.z_min_m,
+                                           "z_max": shape.z_max_m}}
+    return {"name": name, "hanger": {"center": shape.center_xy_m.tolist(), "yaw": shape.yaw_rad,
+                                     "bar_length": shape.bar_length_m,
+                                     "bar_height": shape.bar_height_m,
+                                     "bar_radius": shape.bar_radius_m,
+                                     "post_radius": shape.post_radius_m}}
+
+
+def build_world(setup: SimSetup, settings: SimSettings) -> World:
+    """A world with the mission's robots, payloads and obstacle timeline.
+
+    Raises
+    ------
+    ValueError
+        Unknown builder or invalid start.
+    """
+    from sim.scenarios import build_aerial_transport, build_hang_dry, build_tracks
+
+    world = World(settings.physics_hz, settings.control_hz,
+                  obstacle_timeline=settings.obstacle_timeline)
+    try:
+        if setup.builder == "aerial_transport":
+            arms = setup.arm_joints_rad or ((0.0, 0.0), (0.0, 0.0))
+            build_aerial_transport(world, setup.start_pose, arms)
+        elif setup.builder == "tracks":
+            build_tracks(world, setup.start_pose)
+        elif setup.builder == "hang_dry":
+            build_hang_dry(world, setup.start_pose[0] if setup.start_pose else 0.0)
+        else:
+            raise ValueError(f"sim setup: unknown builder {setup.builder!r}; known: "
+                             "aerial_transport, tracks, hang_dry")
+    except BaseException:
+        world.close()
+        raise
+    return world
+
+
+class SimNode:
+    """Run a world on the bus (see the module docstring).
+
+    Parameters
+    ----------
+    bus : bus.node.Bus
+    world : sim.world.World
+    settings : SimSettings
+    expected_agents : sequence of str
+        Robot ids whose agents the start gate waits for (and lockstep waits on).
+    speed : float or None
+        Real-time factor, or None for lockstep as fast as possible.
+    planner_id : str
+        Whose heartbeats lockstep waits on, and whose ``mission/<id>/status`` ends the run.
+    mission_id : str
+        The planner's mission-status id.
+    namespace : str
+    viz : planner.viz.Viz, optional
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        world: World,
+        settings: SimSettings,
+        expected_agents: Sequence[str],
+        speed: float | None = None,
+        planner_id: str = "main",
+        mission_id: str = "main",
+        namespace: str = keys.DEFAULT_NAMESPACE,
+        viz: Viz | None = None,
+    ) -> None:
+        if speed is not None and not (math.isfinite(speed) and speed > 0.0):
+            raise ValueError(f"speed must be > 0 or None (lockstep), got {speed!r}")
+        self.bus = bus
+        self.world = world
+        self.settings = settings
+        self.speed = speed
+        self.namespace = namespace
+        self.viz = viz if viz is not None else Viz.disabled()
+        self.robots = world.robots
+        unknown = set(expected_agents) - set(self.robots)
+        if unknown:
+            raise ValueError(f"agents {sorted(unknown)} have no robot in the world "
+                             f"({sorted(self.robots)})")
+        self.expected_agents = list(expected_agents)
+        self.planner_id = planner_id
+        self._condition = threading.Condition()
+        self._commands: dict[str, schema.Command] = {}
+        self._command_stamps: dict[str, float] = {}
+        self._agents_present: set[str] = set()
+        self._planner_stamp = -math.inf
+        self._planner_present = False
+        self._planner_status = ""
+        self._mission_state: str | None = None
+        self._mission_summary: dict[str, Any] = {}
+        self._published_t = 0.0
+        self.absences: dict[str, int] = {}
+        self.command_errors = 0
+        self.applied = 0
+        self.watchdog_holds: dict[str, int] = {}
+        self._watchdog_pose: dict[str, HoldSetpoint] = {}
+        self._contact_pairs: dict[str, float] = {}
+        self.contact_count = 0
+        self.min_clearance: tuple[float, str, str] | None = None
+        self.max_grasp_gap_m: dict[str, float] = {}
+        self._obstacle_names: tuple[str, ...] = ()
+        self._viz_obstacles: tuple[str, ...] = ()
+        bus.subscribe(keys.wildcard("robot", "command", namespace), self._on_command,
+                      schema.Command)
+        bus.subscribe(keys.wildcard("robot", "heartbeat", namespace), self._on_agent_heartbeat,
+                      schema.Heartbeat)
+        bus.subscribe(keys.planner_heartbeat(planner_id, namespace), self._on_planner,
+                      schema.Heartbeat)
+        bus.subscribe(keys.mission_status(mission_id, namespace), self._on_mission,
+                      schema.MissionStatus)
+
+    # ------------------------------------------------------------ callbacks
+    def _refusal(self, command: schema.Command) -> str | None:
+        """Why a command cannot be applied (unknown robot, layout, kind), or None."""
+        robot = self.robots.get(command.robot_id)
+        if robot is None:
+            return f"unknown robot {command.robot_id!r}"
+        try:
+            parse_command(command)
+        except ValueError as error:
+            return str(error)
+        accepted = ("position", "hold") if isinstance(robot, Hexacopter) else ("velocity", "hold")
+        if command.kind not in accepted:
+            return (f"{command.robot_id} takes {' or '.join(accepted)} set-points, "
+                    f"not {command.kind}")
+        return None
+
+    def _on_command(self, command: schema.Command) -> None:
+        refusal = self._refusal(command)
+        if refusal is not None:
+            with self._condition:
+                self.command_errors += 1
+            logger.warning("command refused: %s", refusal)
+            return
+        with self._condition:
+            held = self._commands.get(command.robot_id)
+            if held is None or command.stamp >= held.stamp:
+                self._commands[command.robot_id] = command
+            self._command_stamps[command.robot_id] = max(
+                self._command_stamps.get(command.robot_id, -math.inf), command.stamp)
+            if command.robot_id in self.expected_agents and (
+                    command.stamp >= self._published_t - 1e-9):
+                self._agents_present.add(command.robot_id)
+            self._condition.notify_all()
+
+    def _on_agent_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
+        if heartbeat.node in self.expected_agents and heartbeat.status == "stopping":
+            with self._condition:
+                self._agents_present.discard(heartbeat.node)
+                self._condition.notify_all()
+
+    def _on_planner(self, heartbeat: schema.Heartbeat) -> None:
+        with self._condition:
+            self._planner_status = heartbeat.status
+            if heartbeat.status == "stopping":
+                self._planner_present = False
+            else:
+                self._planner_stamp = max(self._planner_stamp, heartbeat.stamp)
+                # Present again only once it answers the current tick (a restarted planner's
+                # announcements are stamped 0; at the start gate that is the current tick).
+                if heartbeat.stamp >= self._published_t - 1e-9:
+                    self._planner_present = True
+            self._condition.notify_all()
+
+    def _on_mission(self, status: schema.MissionStatus) -> None:
+        with self._condition:
+            if status.state in _TERMINAL and self._mission_state is None:
+                self._mission_state = status.state
+                self._mission_summary = dict(status.summary)
+            self._condition.notify_all()
+
+    # ------------------------------------------------------------ commands
+    def _apply_commands(self) -> None:
+        with self._condition:
+            commands = dict(self._commands)
+        now = self.world.sim_time_s
+        for robot_id, command in commands.items():
+            robot = self.robots[robot_id]
+            if now - command.stamp > self.settings.command_timeout_s + 1e-9:
+                self._watchdog(robot_id, robot, now)
+                continue
+            self._watchdog_pose.pop(robot_id, None)
+            try:
+                setpoint = parse_command(command)
+                if isinstance(robot, Hexacopter):
+                    self._apply_aerial(robot, setpoint)
+                elif isinstance(robot, PioneerArm):
+                    self._apply_ground(robot, setpoint)
+                self.applied += 1
+            except ValueError as error:
+                with self._condition:
+                    self.command_errors += 1
+                    del self._commands[robot_id]
+                logger.warning("command for %s refused: %s", robot_id, error)
+
+    def _watchdog(self, robot_id: str, robot: Any, now: float) -> None:
+        """Hold a robot whose commands stopped: latch its pose once, then keep holding it."""
+        hold = self._watchdog_pose.get(robot_id)
+        if hold is None:
+            state = robot.state(now)
+            hold = HoldSetpoint(state.position_m, state.yaw_rad)
+            self._watchdog_pose[robot_id] = hold
+            self.watchdog_holds[robot_id] = self.watchdog_holds.get(robot_id, 0) + 1
+            logger.warning("%s: no command for %.2f s; holding", robot_id,
+                           self.settings.command_timeout_s)
+        if isinstance(robot, Hexacopter):
+            self._apply_aerial(robot, hold)
+        elif isinstance(robot, PioneerArm):
+            self._apply_ground(robot, hold)
+
+    @staticmethod
+    def _apply_aerial(robot: Hexacopter, setpoint: Any) -> None:
+        if isinstance(setpoint, AerialSetpoint):
+            robot.set_position_target(setpoint.position_m, setpoint.velocity_m_s,
+                                      setpoint.yaw_rad, setpoint.acceleration_m_s2)
+            robot.set_arm_targets(setpoint.arm_joints_rad)
+        elif isinstance(setpoint, HoldSetpoint):
+            robot.set_position_target(setpoint.position_m, yaw_rad=setpoint.yaw_rad)
+        else:
+            raise ValueError(f"a hexacopter takes position or hold set-points, not "
+                             f"{type(setpoint).__name__}")
+
+    @staticmethod
+    def _apply_ground(robot: PioneerArm, setpoint: Any) -> None:
+        if isinstance(setpoint, GroundSetpoint):
+            robot.set_velocity_command(setpoint.linear_m_s, setpoint.angular_rad_s)
+        elif isinstance(setpoint, HoldSetpoint):
+            robot.set_velocity_command(0.0, 0.0)
+        else:
+            raise ValueError(f"a ground robot takes velocity or hold set-points, not "
+                             f"{type(setpoint).__name__}")
+
+    # ------------------------------------------------------------ publishing
+    def _obstacle_specs(self) -> list[dict[str, Any]]:
+        return [obstacle_spec(name, obstacle.shape)
+                for name, obstacle in self.world.obstacles.items()]
+
+    def _publish_obstacles(self, t: float, force: bool) -> None:
+        names = tuple(self.world.obstacles)
+        if force or names != self._obstacle_names:
+            if names != self._obstacle_names and self._obstacle_names:
+                new = sorted(set(names) - set(self._obstacle_names))
+                logger.info("obstacles appeared at %.3f s: %s", t, new)
+                self.viz.set_time(t)
+                self.viz.text(f"obstacles appeared: {', '.join(new)}", entity="sim/log",
+                              level="WARN")
+            self._obstacle_names = names
+            specs = self._obstacle_specs()
+            self.bus.publish(keys.obstacles(self.namespace), schema.Obstacles(t, specs),
+                             block=True)
+            if names != self._viz_obstacles:
+                self._viz_obstacles = names
+                self.viz.set_time(t)
+                self.viz.obstacles(specs)
+
+    def _publish_states(self, t: float) -> None:
+        block = self.speed is None
+        for robot_id, robot in self.robots.items():
+            state = robot.state(t)
+            quaternion = state.quaternion_xyzw / np.linalg.norm(state.quaternion_xyzw)
+            self.bus.publish(keys.robot_state(robot_id, self.namespace), schema.RobotState(
+                t, robot_id, state.position_m, quaternion, state.linear_velocity_mps,
+                state.angular_velocity_radps, state.joint_positions_rad), block=block)
+
+    def _publish_clock(self, t: float, step: int) -> None:
+        with self._condition:
+            self._published_t = t
+        self.bus.publish(keys.clock(self.namespace), schema.Clock(t, step),
+                         block=self.speed is None)
+
+    def _log_poses(self, t: float) -> None:
+        viz = self.viz
+        if not viz.enabled:
+            return
+        viz.set_time(t)
+        for robot_id, robot in self.robots.items():
+            state = robot.state(t)
+            viz.pose(f"world/robots/{robot_id}", state.position_m, state.quaternion_xyzw)
+            viz.actual_point(robot_id, state.position_m)
+        for name, payload in self.world.payloads.items():
+            if isinstance(payload, Bar):
+                viz.line(f"world/payloads/{name}", payload.grasp_points_m(), (200, 120, 20))
+            elif isinstance(payload, Cloth):
+                viz.line(f"world/payloads/{name}", payload.hinge_points_m(), (220, 60, 160))
+
+    # ------------------------------------------------------------ physics checks
+    def _check_physics(self, t: float, measure_clearance: bool) -> None:
+        for contact in self.world.contacts():
+            pair = f"{contact.body_a}|{contact.body_b}"
+            self.contact_count += 1
+            if pair not in self._contact_pairs:
+                self._contact_pairs[pair] = t
+                logger.warning("collision at %.3f s: %s touches %s (%.4f m)", t,
+                               contact.body_a, contact.body_b, contact.distance_m)
+                self.viz.set_time(t)
+                self.viz.text(f"collision: {contact.body_a} touches {contact.body_b}",
+                              entity="sim/log", level="ERROR")
+        if measure_clearance:
+            self._check_grasps()
+            clearance = self.world.min_clearance()
+            if clearance is not None and (self.min_clearance is None
+                                          or clearance.distance_m < self.min_clearance[0]):
+                self.min_clearance = (clearance.distance_m, clearance.body_a, clearance.body_b)
+
+    def _check_grasps(self) -> None:
+        """Largest distance between a bar's grasp points and its holders' grippers so far."""
+        for name, payload in self.world.payloads.items():
+            if not isinstance(payload, Bar) or not payload.holders:
+                continue
+            points = payload.grasp_points_m()
+            gap = max(float(np.linalg.norm(holder.end_effector_position_m() - points[end]))
+                      for end, holder in zip(payload.holder_names, payload.holders, strict=True))
+            self.max_grasp_gap_m[name] = max(self.max_grasp_gap_m.get(name, 0.0), gap)
+
+    def report(self, state: str, wall_s: float) -> dict[str, Any]:
+        """The physics report (JSON-able)."""
+        t = self.world.sim_time_s
+        cloth = [payload for payload in self.world.payloads.values()
+                 if isinstance(payload, Cloth)]
+        return {
+            "state": state,
+            "collision_free": not self._contact_pairs,
+            "contacts": self.contact_count,
+            "contact_pairs": dict(self._contact_pairs),
+            "min_clearance_m": None if self.min_clearance is None else self.min_clearance[0],
+            "min_clearance_pair": None if self.min_clearance is None
+            else [self.min_clearance[1], self.min_clearance[2]],
+            "max_cloth_stretch": max((c.max_stretch for c in cloth), default=None),
+            "payloads": {
+                name: {"position_m": payload.state(t).position_m.tolist(),
+                       "held_by": sorted(getattr(payload, "holder_names", {}).values()),
+                       "max_grasp_gap_m": self.max_grasp_gap_m.get(name)}
+                for name, payload in self.world.payloads.items() if isinstance(payload, Bar)
+            },
+            "sim_time_s": t,
+            "steps": self.world.physics_step_count // self.world.physics_steps_per_control,
+            "wall_time_s": wall_s,
+            "real_time_factor": t / wall_s if wall_s > 0 else None,
+            "lockstep": self.speed is None,
+            "speed": self.speed,
+            "absences": dict(self.absences),
+            "watchdog_holds": dict(self.watchdog_holds),
+            "command_errors": self.command_errors,
+            "dropped": self.bus.dropped,
+            "mission_state": self._mission_state,
+        }
+
+    def _publish_report(self, state: str, wall_s: float) -> dict[str, Any]:
+        report = self.report(state, wall_s)
+        self.bus.publish(keys.mission_status(PHYSICS_MISSION_ID, self.namespace),
+                         schema.MissionStatus(self.world.sim_time_s, state, report), block=True)
+        return report
+
+    # ------------------------------------------------------------ waiting
+    def _degraded(self) -> bool:
+        """Lockstep with a node absent (then the clock runs at real time)."""
+        with self._condition:
+            return not self._planner_present or not set(self.expected_agents) <= (
+                self._agents_present)
+
+    def _gate_open(self) -> bool:
+        # The planner must have *started* the mission (status ok): then it has received the
+        # obstacles and states of t = 0, and the mission starts at t = 0 in every run.
+        return (self._planner_present and self._planner_status == "ok"
+                and set(self.expected_agents) <= self._agents_present)
+
+    def _start_gate(self, stop: threading.Event) -> None:
+        deadline = time.monotonic() + self.settings.startup_timeout_wall_s
+        while not stop.is_set():
+            self._publish_obstacles(0.0, force=True)
+            self._publish_states(0.0)
+            self._publish_clock(0.0, 0)
+            with self._condition:
+                self._condition.wait_for(self._gate_open, timeout=0.5)
+                if self._gate_open():
+                    return
+                missing = sorted(set(self.expected_agents) - self._agents_present)
+                planner = self._planner_present
+            if time.monotonic() > deadline:
+                logger.warning("start gate timed out; missing agents %s, planner %s", missing,
+                               "up" if planner else "missing")
+                return
+
+    def _barrier(self, t: float, stop: threading.Event) -> None:
+        """Lockstep: wait for every present agent's command and the planner's tick at ``t``."""
+        def answered() -> bool:
+            agents = all(self._command_stamps.get(robot_id, -math.inf) >= t - 1e-9
+                         for robot_id in self._agents_present)
+            planner = (not self._planner_present) or self._planner_stamp >= t - 1e-9
+            return (agents and planner) or stop.is_set()
+
+        with self._condition:
+            if self._condition.wait_for(answered, timeout=self.settings.lockstep_timeout_wall_s):
+                return
+            for robot_id in sorted(self._agents_present):
+                if self._command_stamps.get(robot_id, -math.inf) < t - 1e-9:
+                    self._agents_present.discard(robot_id)
+                    self.absences[robot_id] = self.absences.get(robot_id, 0) + 1
+                    logger.warning("agent %s did not answer at %.3f s; not waiting for it",
+                                   robot_id, t)
+            if self._planner_present and self._planner_stamp < t - 1e-9:
+                self._planner_present = False
+                self.absences[self.planner_id] = self.absences.get(self.planner_id, 0) + 1
+                logger.warning("planner did not answer at %.3f s; not waiting for it", t)
+
+    # ------------------------------------------------------------ loop
+    def run(self, stop: threading.Event) -> dict[str, Any]:
+        """Run the mission to its end (see the module docstring); returns the physics report."""
+        settings = self.settings
+        steps_per_mocap = settings.control_hz // settings.mocap_hz
+        world = self.world
+        period = world.control_period_s
+        clearance_every = max(1, round(settings.clearance_period_s / period))
+        status_every = max(1, round(settings.status_period_s / period))
+        obstacles_every = max(1, round(settings.obstacle_period_s / period))
+        viz_every = max(1, round(settings.viz_period_s / period))
+        self._start_gate(stop)
+        wall_start = time.monotonic()
+        self._check_physics(0.0, True)
+        self._log_poses(0.0)
+        step, end_at = 0, None
+        final = "aborted"
+        while True:
+            t = world.sim_time_s
+            if self.speed is None and step % steps_per_mocap == 0:
+                self._barrier(t, stop)
+            if stop.is_set():
+                final = "aborted"
+                break
+            self._apply_commands()
+            world.step_control()
+            step += 1
+            t = world.sim_time_s
+            self._publish_obstacles(t, force=step % obstacles_every == 0)
+            if step % steps_per_mocap == 0:
+                self._publish_states(t)
+            self._publish_clock(t, step)
+            self._check_physics(t, step % clearance_every == 0)
+            if step % viz_every == 0:
+                self._log_poses(t)
+            if step % status_every == 0:
+                self._publish_report("running", time.monotonic() - wall_start)
+            if self.speed is not None:
+                delay = wall_start + t / self.speed - time.monotonic()
+                if delay > 0:
+                    stop.wait(delay)
+            elif self._degraded():
+                stop.wait(period)
+            with self._condition:
+                mission = self._mission_state
+            if mission is not None and end_at is None:
+                end_at = t + settings.linger_s
+            if end_at is not None and t >= end_at - 1e-9:
+                final = "succeeded" if not self._contact_pairs and mission == "succeeded" \
+                    else "failed"
+                break
+            if t >= settings.max_sim_time_s - 1e-9:
+                logger.warning("max_sim_time_s %.1f s reached before the mission ended",
+                               settings.max_sim_time_s)
+                final = "failed"
+                break
+        self._check_physics(world.sim_time_s, True)
+        report = self._publish_report(final, time.monotonic() - wall_start)
+        report["mission_summary"] = self._mission_summary
+        logger.info("sim done: %s", json.dumps({k: report[k] for k in (
+            "state", "collision_free", "min_clearance_m", "sim_time_s", "wall_time_s")}))
+        return report

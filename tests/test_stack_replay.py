@@ -1,0 +1,89 @@
+"""Replay of committed recordings (tests/data/replay-*.mcap, made by ``pdmp up --record`` and
+trimmed by ``pdmp replay --trim``): a fresh planner process fed the recorded simulator traffic
+decides exactly the recorded phases and trajectories, and a planner that behaves differently is
+caught."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bus import schema
+from bus.recording import read_recording
+from planner.commands.replay import compare, planner_outputs, recorded_stack
+from tests.test_stack_support import DATA, derived_stack
+
+TRACKS = DATA / "replay-tracks.mcap"
+AERIAL = DATA / "replay-aerial-transport.mcap"
+
+
+def replay(*arguments: str) -> tuple[int, dict]:
+    result = subprocess.run([sys.executable, "-m", "planner.cli", "replay", *arguments,
+                             "--json"], capture_output=True, text=True, timeout=240,
+                            check=False)
+    return result.returncode, json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_committed_recordings_are_small_real_mcap_files():
+    for path in (TRACKS, AERIAL):
+        assert path.stat().st_size < 5_000_000
+        with open(path, "rb") as stream:
+            assert stream.read(8) == b"\x89MCAP0\r\n"  # not a Git LFS pointer
+        keys = {key for _, key, _ in read_recording(path)}
+        assert "pdmp/sim/world/clock" in keys and "pdmp/planner/main/phase" in keys
+        assert not any(key.endswith("/command") for key in keys)  # trimmed to what replay needs
+    assert recorded_stack(TRACKS) == "tracks"
+    assert recorded_stack(AERIAL) == "aerial-transport"
+
+
+@pytest.mark.slow
+def test_a_fresh_planner_reproduces_the_tracks_recording():
+    code, report = replay(str(TRACKS))
+    assert code == 0, report
+    assert report["match"] is True and report["max_trajectory_diff"] == 0.0
+    assert report["phases_recorded"] == report["phases_replayed"] == ["U", "P", "S"]
+    assert report["counts"]["trajectory:pioneer"] == {"recorded": 3, "replayed": 3}
+
+
+@pytest.mark.slow
+def test_a_fresh_planner_reproduces_the_aerial_recording():
+    code, report = replay(str(AERIAL))
+    assert code == 0, report
+    assert report["match"] is True
+    # start, the box seen (a new phase sequence), the switch
+    assert report["phases_replayed"] == ["avoid-over", "avoid-over", "avoid-left"]
+    for robot in ("hexacopter_1", "hexacopter_2"):
+        assert report["counts"][f"trajectory:{robot}"] == {"recorded": 3, "replayed": 3}
+
+
+@pytest.mark.slow
+def test_a_planner_that_behaves_differently_fails_the_replay(tmp_path):
+    changed = derived_stack(tmp_path, "aerial-transport", obstacle_margin_m=0.15)
+    code, report = replay(str(AERIAL), "--stack", str(changed))
+    assert code == 1
+    assert report["match"] is False and report["mismatch"]
+
+
+def test_compare_finds_the_first_difference():
+    path = np.column_stack([np.linspace(0, 1, 11), np.zeros((11, 2))])
+
+    def outputs(shift: float = 0.0, phase: str = "U"):
+        trajectory = schema.Trajectory(0.0, "pioneer", 0, phase, 0.0, 0.1, ["x", "y", "heading"],
+                                       path + shift, np.zeros((11, 3)))
+        return planner_outputs([
+            ("t", trajectory), ("p", schema.Phase(0.0, "main", phase, 0, [phase])),
+            ("s", schema.MissionStatus(0.0, "running", {"phase": phase}))])
+
+    same = compare(outputs(), outputs(), 1e-9)
+    assert same["match"] and same["max_trajectory_diff"] == 0.0
+    moved = compare(outputs(), outputs(shift=1e-6), 1e-9)
+    assert not moved["match"] and "samples differ by 1e-06" in moved["mismatch"]
+    assert compare(outputs(), outputs(shift=1e-6), 1e-5)["match"]
+    renamed = compare(outputs(), outputs(phase="S"), 1e-9)
+    assert not renamed["match"] and "phases" in renamed["mismatch"]
+    fewer = planner_outputs([])
+    assert "1 recorded, 0 replayed" in compare(outputs(), fewer, 1e-9)["mismatch"]
