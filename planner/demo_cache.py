@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from planner.files import save_npz_atomically
 
 __all__ = ["default_cache_dir", "save_demos", "load_demos"]
 
@@ -50,16 +51,7 @@ def save_demos(
     for m, (t, q) in enumerate(zip(times, positions, strict=True)):
         arrays[f"times_{m}"] = np.asarray(t, dtype=float)
         arrays[f"positions_{m}"] = np.asarray(q, dtype=float)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            np.savez_compressed(stream, **arrays)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return save_npz_atomically(path, arrays, compressed=True)
 
 
 def load_demos(path: Path, scenario: str, settings_hash: str) -> dict[str, Any] | None:

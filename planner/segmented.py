@@ -70,8 +70,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 import time
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -83,6 +81,7 @@ import numpy as np
 
 from planner.checks import as_matrix, as_vector, check_positive
 from planner.dmp import DMPGains, resample_uniform
+from planner.files import save_npz_atomically
 from planner.mapping import GPRMapping
 from planner.model_io import ModelFileError
 from planner.pdmp import PDMP
@@ -1472,16 +1471,7 @@ def save_seg_model(path: str | Path, model: SegPDMP, scenario: str, config_hash:
     }
     arrays = dict(arrays)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            np.savez(stream, **arrays)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return save_npz_atomically(path, arrays)
 
 
 def load_seg_model(path: str | Path, scenario: str | None = None,

@@ -50,7 +50,6 @@ import json
 import math
 import multiprocessing
 import os
-import tempfile
 import time
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -63,6 +62,7 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
 from planner.config import to_plain
+from planner.files import write_atomically
 from planner.scenarios.aerial.environment import (
     features_matrix,
     obstacles_of,
@@ -484,19 +484,6 @@ def committed_cache_dir() -> Path:
     return Path(__file__).resolve().parent / "data"
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            write(stream)
-        os.chmod(temporary, 0o644)  # mkstemp makes it private; a cache is shared
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def save_demonstrations(
     demos: DemoSet, settings: AerialSettings, cache_dir: str | Path
 ) -> tuple[Path, Path]:
@@ -520,8 +507,8 @@ def save_demonstrations(
         "intended_labels": demos.intended_labels,
         "info": demos.info,
     }
-    _atomic_write(npz_path, lambda stream: np.savez_compressed(stream, **arrays))
-    _atomic_write(json_path, lambda stream: stream.write(json.dumps(header, indent=1).encode()))
+    write_atomically(npz_path, lambda stream: np.savez_compressed(stream, **arrays))
+    write_atomically(json_path, lambda stream: stream.write(json.dumps(header, indent=1).encode()))
     return npz_path, json_path
 
 

@@ -52,8 +52,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
-import tempfile
 import time
 import zipfile
 from collections import Counter
@@ -66,6 +64,7 @@ import numpy as np
 from planner.checks import as_matrix
 from planner.classified import ClassifiedPlanResult, ClassifiedPrimitive
 from planner.config import config_hash, to_plain
+from planner.files import save_npz_atomically
 from planner.management import (
     ManagedDemo,
     ManagementResult,
@@ -1226,13 +1225,4 @@ def _save_managed_demo(folder: Path, key: str, world: Mapping[str, Any], label: 
     if times is not None and states is not None:
         arrays["times"] = np.asarray(times, dtype=float)
         arrays["states"] = np.asarray(states, dtype=float)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            np.savez_compressed(stream, **arrays)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return save_npz_atomically(path, arrays, compressed=True)
