@@ -37,7 +37,15 @@ from planner.mapping import GPRMapping
 from planner.pdmp import PDMP
 from planner.primitive import GeneralizedPrimitive
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "ModelFileError", "save_model", "load_model"]
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "ModelFileError",
+    "arrays_hash",
+    "read_checked",
+    "save_model",
+    "load_model",
+]
 
 FORMAT_NAME = "pdmp-model"
 FORMAT_VERSION = 1
@@ -55,7 +63,7 @@ def _mapping_arrays(mapping: object) -> tuple[str, dict[str, np.ndarray]]:
     )
 
 
-def _arrays_hash(arrays: dict[str, np.ndarray]) -> str:
+def arrays_hash(arrays: dict[str, np.ndarray]) -> str:
     digest = hashlib.sha256()
     for name in sorted(arrays):
         array = np.ascontiguousarray(arrays[name])
@@ -118,7 +126,7 @@ def save_model(
         "state_names": list(state_names),
         "env_param_names": list(env_param_names),
         "mapping": kind,
-        "arrays_sha256": _arrays_hash(arrays),
+        "arrays_sha256": arrays_hash(arrays),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "extra": extra or {},
     }
@@ -128,22 +136,52 @@ def save_model(
     return save_npz_atomically(path, arrays)
 
 
-def _read(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def read_checked(
+    path: Path,
+    format_name: str,
+    format_version: int,
+    scenario: str | None = None,
+    config_hash: str | None = None,
+    error: type[ModelFileError] = ModelFileError,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Read an archive written like :func:`save_model` and check its header.
+
+    Returns the metadata and the arrays (without ``meta``). Raises ``error`` (a
+    :class:`ModelFileError`) for a missing, truncated or corrupted file, another format or version,
+    an array checksum mismatch, or (when given) another scenario or config hash.
+    """
+    path = Path(path)
     if not path.exists():
-        raise ModelFileError(f"{path}: no such model file")
+        raise error(f"{path}: no such model file")
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as error:
-        raise ModelFileError(
-            f"{path}: not a readable model file (truncated or corrupted: {error})"
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as failure:
+        raise error(
+            f"{path}: not a readable model file (truncated or corrupted: {failure})"
         ) from None
     if "meta" not in arrays:
-        raise ModelFileError(f"{path}: no metadata; not a pdmp-stack model file")
+        raise error(f"{path}: no metadata; not a pdmp-stack model file")
     try:
         meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ModelFileError(f"{path}: corrupted metadata ({error})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as failure:
+        raise error(f"{path}: corrupted metadata ({failure})") from None
+    if meta.get("format") != format_name:
+        raise error(f"{path}: format {meta.get('format')!r} is not {format_name!r}")
+    if meta.get("format_version") != format_version:
+        raise error(
+            f"{path}: format version {meta.get('format_version')!r}, this build reads version "
+            f"{format_version}; re-run `pdmp learn`"
+        )
+    if arrays_hash(arrays) != meta.get("arrays_sha256"):
+        raise error(f"{path}: array checksum mismatch; the file is corrupted")
+    if scenario is not None and meta.get("scenario") != scenario:
+        raise error(f"{path}: model of scenario {meta.get('scenario')!r}, not {scenario!r}")
+    if config_hash is not None and meta.get("config_hash") != config_hash:
+        raise error(
+            f"{path}: model was learned with another configuration (hash "
+            f"{str(meta.get('config_hash'))[:12]}, current {config_hash[:12]}); re-run `pdmp learn`"
+        )
     return meta, arrays
 
 
@@ -156,25 +194,7 @@ def load_model(
     or (when given) a different ``scenario`` or ``config_hash``.
     """
     path = Path(path)
-    meta, arrays = _read(path)
-    if meta.get("format") != FORMAT_NAME:
-        raise ModelFileError(f"{path}: format {meta.get('format')!r} is not {FORMAT_NAME!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ModelFileError(
-            f"{path}: format version {meta.get('format_version')!r}, this build reads version "
-            f"{FORMAT_VERSION}; re-run `pdmp learn`"
-        )
-    if _arrays_hash(arrays) != meta.get("arrays_sha256"):
-        raise ModelFileError(f"{path}: array checksum mismatch; the file is corrupted")
-    if scenario is not None and meta.get("scenario") != scenario:
-        raise ModelFileError(
-            f"{path}: model of scenario {meta.get('scenario')!r}, not {scenario!r}"
-        )
-    if config_hash is not None and meta.get("config_hash") != config_hash:
-        raise ModelFileError(
-            f"{path}: model was learned with another configuration (hash "
-            f"{str(meta.get('config_hash'))[:12]}, current {config_hash[:12]}); re-run `pdmp learn`"
-        )
+    meta, arrays = read_checked(path, FORMAT_NAME, FORMAT_VERSION, scenario, config_hash)
 
     def part(prefix: str) -> dict[str, np.ndarray]:
         return {k[len(prefix) + 1:]: v for k, v in arrays.items() if k.startswith(prefix + ".")}

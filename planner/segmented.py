@@ -67,11 +67,9 @@ goal offset). The next phase is anchored at the target.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
-import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,7 +81,7 @@ from planner.checks import as_matrix, as_vector, check_positive
 from planner.dmp import DMPGains, resample_uniform
 from planner.files import save_npz_atomically
 from planner.mapping import GPRMapping
-from planner.model_io import ModelFileError
+from planner.model_io import ModelFileError, arrays_hash, read_checked
 from planner.pdmp import PDMP
 from planner.rollout import ClosedForm, transition
 
@@ -1446,15 +1444,6 @@ class SegPDMP:
 
 
 # ---------------------------------------------------------------------------------- files
-def _arrays_hash(arrays: dict[str, np.ndarray]) -> str:
-    digest = hashlib.sha256()
-    for name in sorted(arrays):
-        array = np.ascontiguousarray(arrays[name])
-        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
-        digest.update(array.tobytes())
-    return digest.hexdigest()
-
-
 def save_seg_model(path: str | Path, model: SegPDMP, scenario: str, config_hash: str,
                    extra: dict[str, Any] | None = None) -> Path:
     """Write a seg-PDMP to an ``.npz`` (arrays + JSON ``meta``) atomically; returns the path."""
@@ -1466,7 +1455,7 @@ def save_seg_model(path: str | Path, model: SegPDMP, scenario: str, config_hash:
         "scenario": scenario,
         "config_hash": config_hash,
         "model": description,
-        "arrays_sha256": _arrays_hash(arrays),
+        "arrays_sha256": arrays_hash(arrays),
         "extra": extra or {},
     }
     arrays = dict(arrays)
@@ -1478,30 +1467,8 @@ def load_seg_model(path: str | Path, scenario: str | None = None,
                    config_hash: str | None = None) -> tuple[SegPDMP, dict[str, Any]]:
     """Read a seg-PDMP model file; checks format, version, checksum, scenario and config."""
     path = Path(path)
-    if not path.exists():
-        raise SegModelError(f"{path}: no such model file")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-        meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError,
-            UnicodeDecodeError) as error:
-        raise SegModelError(f"{path}: not a readable seg-PDMP model ({error})") from None
-    if meta.get("format") != SEG_FORMAT_NAME:
-        raise SegModelError(f"{path}: format {meta.get('format')!r} is not {SEG_FORMAT_NAME!r}")
-    if meta.get("format_version") != SEG_FORMAT_VERSION:
-        raise SegModelError(
-            f"{path}: format version {meta.get('format_version')!r}, this build reads "
-            f"{SEG_FORMAT_VERSION}; re-run `pdmp learn`"
-        )
-    if _arrays_hash(arrays) != meta.get("arrays_sha256"):
-        raise SegModelError(f"{path}: array checksum mismatch; the file is corrupted")
-    if scenario is not None and meta.get("scenario") != scenario:
-        raise SegModelError(f"{path}: model of scenario {meta.get('scenario')!r}, not {scenario!r}")
-    if config_hash is not None and meta.get("config_hash") != config_hash:
-        raise SegModelError(
-            f"{path}: model was learned with another configuration; re-run `pdmp learn`"
-        )
+    meta, arrays = read_checked(path, SEG_FORMAT_NAME, SEG_FORMAT_VERSION, scenario, config_hash,
+                                error=SegModelError)
     try:
         model = SegPDMP.from_arrays(meta["model"], arrays)
     except (KeyError, ValueError, IndexError, TypeError) as error:
