@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import time
-from collections.abc import Callable
 
 import numpy as np
+from timing import median_ms  # bench/timing.py; benchmarks run as scripts
 
 from planner.mapping import GPRMapping
 from planner.pdmp import PDMP
@@ -40,17 +38,6 @@ def synthetic_demos(rng: np.random.Generator) -> tuple[list, list, np.ndarray]:
         amplitude = np.tanh(np.einsum("k,kns->ns", env[m], mixing))  # (N, 3)
         positions.append(start + (goal - start) * blend[:, None] + shapes @ amplitude.T)
     return [t] * N_DEMOS, positions, env
-
-
-def median_ms(function: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        function()
-    samples = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        function()
-        samples.append((time.perf_counter() - started) * 1e3)
-    return statistics.median(samples)
 
 
 def main() -> None:

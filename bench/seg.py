@@ -21,25 +21,14 @@ import argparse
 import json
 import statistics
 import time
-from collections.abc import Callable
 
 import numpy as np
+from timing import median_ms  # bench/timing.py; benchmarks run as scripts
 
 from planner.dmp import resample_uniform
 from planner.scenarios import load_scenario
 
 THESIS_PER_PHASE_MS = (0.54, 5.25)
-
-
-def median_ms(function: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        function()
-    samples = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        function()
-        samples.append((time.perf_counter() - started) * 1e3)
-    return statistics.median(samples)
 
 
 def main() -> None:
