@@ -67,6 +67,7 @@ import numpy as np
 from planner.checks import as_vector, check_positive
 from planner.primitive import GeneralizedPrimitive, PlanResult
 from planner.rollout import ClosedForm
+from planner.ties import stable_order, tie_groups
 
 __all__ = ["DECISIONS", "ClassifiedPlanResult", "ClassifiedPrimitive", "path_length_cost"]
 
@@ -278,7 +279,7 @@ class ClassifiedPrimitive:
         env_params = as_vector(env_params, "env_params", self.n_env_params)
         point = (env_params - self._feature_mean) / self._feature_scale
         distances = np.linalg.norm(self._centroids - point, axis=1)
-        return [self.labels[i] for i in np.argsort(distances, kind="stable")]
+        return [self.labels[i] for i in stable_order(distances)]
 
     # ---------------------------------------------------------------- planning
     def _closed_form(
@@ -419,8 +420,11 @@ class ClassifiedPrimitive:
                 group = rank if self.decision == "classifier" else 0
                 entries += [(group, float(c), label, float(a), float(b))
                             for c, (a, b) in zip(costs, pairs, strict=True)]
-            entries.sort(key=lambda entry: (entry[0], entry[1]))
-            for _, _, label, alpha, beta in entries:
+            # by group, then cost; costs equal to round-off keep the order they were made in
+            ties = tie_groups(np.array([entry[1] for entry in entries]))
+            ranked = np.lexsort((np.arange(len(entries)), ties,
+                                 np.array([entry[0] for entry in entries])))
+            for _, _, label, alpha, beta in (entries[int(i)] for i in ranked):
                 checked += 1
                 value = float(margin(families[label].positions(alpha, beta)))
                 if value >= 0.0:

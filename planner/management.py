@@ -37,7 +37,7 @@ import logging
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -70,10 +70,15 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: where a demonstration of the managed set comes from (``ManagedDemo.origin``)
-ORIGINS = ("original", "replacement", "class-conflict", "unsafe-environment", "boundary")
+ORIGINS = ("original", "replacement", "class-conflict", "unsafe-environment", "boundary",
+           "stricter-clearance")
 #: a demonstration made with the unsafe sets whose reproduction is unsafe is made again at most
-#: this often (each refit changes the basis, so one more try can succeed)
+#: this often, each time with a stricter clearance (each refit changes the basis, too)
 _MAX_REGENERATIONS = 2
+#: a remade demonstration keeps this many times the clearance of the one it replaces
+_CLEARANCE_GROWTH = 2.0
+#: and at most this many times the generator's own clearance
+_MAX_CLEARANCE_FACTOR = 8.0
 
 
 # ----------------------------------------------------------------------------- settings
@@ -474,6 +479,8 @@ def manage_demonstrations(
     failures: list[dict[str, Any]] = []
     history: list[dict[str, Any]] = []
     regenerated: dict[str, int] = {}  # environment -> regenerations after an unsafe reproduction
+    clearances: dict[str, float] = {}  # environment -> factor on the generator clearance
+    base_clearance = _base_clearance(scenario)
     initial: _Check | None = None
     report: dict[str, Any] = {}
 
@@ -542,7 +549,7 @@ def manage_demonstrations(
         progress_made = _fix(
             scenario, records, check, unsafe_sets, unsafe_envs, unsafe_demos, range_envs,
             range_points, normalized, neighbours, settings, iteration, clock, removed, added,
-            failures, regenerated,
+            failures, regenerated, clearances, base_clearance,
         )
         if len(records) < 2:
             report = build_report(check, iteration)
@@ -556,10 +563,15 @@ def manage_demonstrations(
         if not progress_made:
             report = build_report(check, iteration)
             remaining = [scenario.env_to_json(range_envs[i]) for i in unsafe_envs[:20]]
-            detail = "; ".join(f"{f['env']}: {f['error']}" for f in failures[-5:])
+            detail = "; ".join(f"{f['env']}: {f['error']}" for f in failures
+                               if f["iteration"] == iteration) or (
+                "nothing left to try (no demonstration is unsafe and every unsafe environment "
+                "lies within min_separation of a demonstration remade at the largest clearance)")
             raise ManagementError(
                 "the demonstration generator could not produce a safe demonstration for any "
-                f"unsafe environment ({len(unsafe_envs)} of {len(range_envs)} unsafe, "
+                "unsafe environment; tried, per environment, each initial guess, a stricter "
+                "clearance and a neighbouring environment"
+                f" ({len(unsafe_envs)} of {len(range_envs)} unsafe, "
                 f"{len(unsafe_demos)} unsafe demonstrations): {detail}",
                 remaining, report, records,
             )
@@ -589,8 +601,14 @@ def _fix(
     added: list[dict[str, Any]],
     failures: list[dict[str, Any]],
     regenerated: dict[str, int],
+    clearances: dict[str, float],
+    base_clearance: float,
 ) -> bool:
     """Step 3: remove, replace and add demonstrations in place. Returns whether anything changed.
+
+    ``regenerated`` counts, per environment, how often a demonstration made with the sets had to
+    be made again; ``clearances`` holds the factor on the generator clearance each environment's
+    demonstration is made with (1 unless remade stricter).
     """
     demo_points = normalized(np.array([scenario.features(r.env) for r in records]))
     requests: list[tuple[Any, str, np.ndarray | None]] = []  # env, origin, fallback guess
@@ -611,6 +629,9 @@ def _fix(
                          "(raise [primitive] energy_threshold) or the generator's clearance too "
                          "small"})
         else:
+            if record.constrained:  # its reproduction was unsafe: keep farther from the sets
+                clearances[key] = min(clearances.get(key, 1.0) * _CLEARANCE_GROWTH,
+                                      _MAX_CLEARANCE_FACTOR)
             requests.append((record.env, "replacement", record.positions))
         to_remove.add(int(m))
         removed.append({"env": scenario.env_to_json(record.env), "reason": "unsafe",
@@ -656,41 +677,187 @@ def _fix(
                                   settings.min_separation):
             requests.append((range_envs[i], "boundary", None))
             request_points.append(range_points[i])
+    if not requests and len(unsafe_envs):
+        # The stall the separation rule can cause: every unsafe environment lies within
+        # min_separation of a demonstration, and no demonstration is unsafe itself, so there is
+        # nowhere to add one. The motions between those demonstrations come too close to the
+        # sets: remake the nearest ones with a stricter clearance.
+        requests.extend(_stricter_requests(scenario, records, unsafe_envs, range_points,
+                                           demo_points, depth_range, clearances, settings,
+                                           iteration, removed, to_remove, failures))
     # generate, each from the nearest demonstration already made with the unsafe sets
     constrained_pool = [(normalized(scenario.features(r.env)), r.positions)
                         for m, r in enumerate(records) if r.constrained and m not in to_remove]
     new_records: list[ManagedDemo] = []
+    taken_points = [demo_points[m] for m in range(len(records)) if m not in to_remove]
     for env, origin, fallback in requests:
         point = normalized(scenario.features(env))
-        guess = fallback
+        guesses: list[tuple[str, np.ndarray | None]] = []
         if constrained_pool:
-            gaps = [float(np.linalg.norm(point - p)) for p, _ in constrained_pool]
-            guess = constrained_pool[int(np.argmin(gaps))][1]
-        elif guess is None:
-            guess = _generalized_positions(scenario, check.primitive, env)
+            order = np.argsort([float(np.linalg.norm(point - p)) for p, _ in constrained_pool],
+                               kind="stable")
+            guesses.append(("nearest safe demonstration", constrained_pool[int(order[0])][1]))
+            if len(order) > 1:
+                guesses.append(("second-nearest safe demonstration",
+                                constrained_pool[int(order[1])][1]))
+        if fallback is not None:
+            guesses.append(("the motion it replaces", fallback))
+        guesses.append(("the generalized motion",
+                        _generalized_positions(scenario, check.primitive, env)))
+        factor = clearances.get(_env_key(scenario, env), 1.0)
         started = time.perf_counter()
-        try:
-            times, positions = scenario.make_demonstration(env, unsafe_sets, guess)
-            clearance = demonstration_clearance(scenario, unsafe_sets, times, positions)
-            entered = [name for name, value in clearance.items() if value <= 0.0]
-            if entered:
-                raise RuntimeError(f"its demonstration enters {', '.join(entered)}")
-        except (RuntimeError, ValueError) as error:
+        made, attempts = _generate(scenario, env, unsafe_sets, guesses, factor, base_clearance)
+        if made is None and origin in ("unsafe-environment", "boundary"):
+            # a neighbouring environment of the range, at least min_separation from the others
+            neighbour = _neighbour(range_points, point, taken_points, settings.min_separation)
+            if neighbour is None:
+                attempts.append("neighbouring environment: none of the range keeps "
+                                "min_separation from the demonstrations")
+            else:
+                near_env = range_envs[neighbour]
+                made, near_attempts = _generate(scenario, near_env, unsafe_sets, guesses, factor,
+                                                base_clearance)
+                if made is None:
+                    attempts.append(f"neighbouring environment {scenario.env_to_json(near_env)}: "
+                                    + "; ".join(near_attempts))
+                else:
+                    env, point = near_env, range_points[neighbour]
+                    made = (made[0], made[1], f"neighbouring environment, {made[2]}")
+        clock.add("generator_s", started)
+        if made is None:
             failures.append({"env": scenario.env_to_json(env), "iteration": iteration,
-                             "error": str(error)})
+                             "origin": origin, "error": "; ".join(attempts)})
             continue
-        finally:
-            clock.add("generator_s", started)
+        times, positions, strategy = made
         new_records.append(ManagedDemo(env, np.asarray(times, dtype=float),
                                        np.asarray(positions, dtype=float), origin, True,
                                        iteration))
         constrained_pool.append((point, np.asarray(positions, dtype=float)))
+        taken_points.append(point)
         regenerated.setdefault(_env_key(scenario, env), 0)
         added.append({"env": scenario.env_to_json(env), "reason": origin,
-                      "iteration": iteration})
+                      "iteration": iteration, "strategy": strategy})
     survivors = [r for m, r in enumerate(records) if m not in to_remove]
     records[:] = survivors + new_records
     return bool(new_records) or bool(to_remove)
+
+
+def _base_clearance(scenario: Any) -> float:
+    """The generator's own clearance from the unsafe sets (the ``[safety]`` table's)."""
+    for owner in (scenario, getattr(scenario, "scenario", None)):
+        safety = getattr(getattr(owner, "config", None), "safety", None)
+        if safety is not None and hasattr(safety, "generator_clearance"):
+            return float(safety.generator_clearance)
+    return SafetyConfig().generator_clearance
+
+
+def _with_clearance(unsafe_sets: Sequence[UnsafeSet], factor: float,
+                    base: float) -> list[UnsafeSet]:
+    """The sets with ``factor`` times their generator clearance (the set itself unchanged)."""
+    if factor == 1.0:
+        return list(unsafe_sets)
+    return [replace(unsafe_set, clearance=factor * (base if unsafe_set.clearance is None
+                                                    else unsafe_set.clearance))
+            for unsafe_set in unsafe_sets]
+
+
+def _generate(
+    scenario: ManagedScenario,
+    env: Any,
+    unsafe_sets: Sequence[UnsafeSet],
+    guesses: Sequence[tuple[str, np.ndarray | None]],
+    factor: float,
+    base: float,
+) -> tuple[tuple[np.ndarray, np.ndarray, str] | None, list[str]]:
+    """A safe demonstration at ``env``, trying each initial guess, then a stricter clearance.
+
+    Returns ``((times, positions, strategy), attempts)`` or ``(None, attempts)``; ``attempts``
+    says what each try did and why it failed.
+    """
+    attempts: list[str] = []
+    tries = [(name, guess, factor) for name, guess in guesses]
+    stricter = min(factor * _CLEARANCE_GROWTH, _MAX_CLEARANCE_FACTOR)
+    if stricter > factor and guesses:
+        tries.append((guesses[0][0], guesses[0][1], stricter))
+    for name, guess, scale in tries:
+        strategy = f"from {name}" + (f", clearance x{scale:g}" if scale != 1.0 else "")
+        try:
+            times, positions = scenario.make_demonstration(
+                env, _with_clearance(unsafe_sets, scale, base), guess)
+            clearance = demonstration_clearance(scenario, unsafe_sets, times, positions)
+            entered = [label for label, value in clearance.items() if value <= 0.0]
+            if entered:
+                raise RuntimeError(f"its demonstration enters {', '.join(entered)}")
+        except (RuntimeError, ValueError) as error:
+            attempts.append(f"{strategy}: {error}")
+            continue
+        return (times, positions, strategy), attempts
+    if not tries:
+        attempts.append("no initial guess to start from")
+    return None, attempts
+
+
+def _neighbour(points: np.ndarray, point: np.ndarray, taken: Sequence[np.ndarray],
+               min_separation: float) -> int | None:
+    """The range environment nearest ``point`` (not itself) that keeps ``min_separation``."""
+    gaps = np.linalg.norm(points - point, axis=1)
+    if taken:
+        spacing = np.min(np.linalg.norm(points[:, None, :] - np.array(taken)[None], axis=2),
+                         axis=1)
+    else:
+        spacing = np.full(len(points), np.inf)
+    allowed = (spacing >= min_separation) & (gaps > 0.0)
+    if not np.any(allowed):
+        return None
+    return int(np.flatnonzero(allowed)[np.argmin(gaps[allowed])])
+
+
+def _stricter_requests(
+    scenario: ManagedScenario,
+    records: list[ManagedDemo],
+    unsafe_envs: np.ndarray,
+    range_points: np.ndarray,
+    demo_points: np.ndarray,
+    depth: np.ndarray,
+    clearances: dict[str, float],
+    settings: ManagementSettings,
+    iteration: int,
+    removed: list[dict[str, Any]],
+    to_remove: set[int],
+    failures: list[dict[str, Any]],
+) -> list[tuple[Any, str, np.ndarray | None]]:
+    """Remake the demonstrations nearest the deepest unsafe environments, farther from the sets.
+
+    Each unsafe environment (deepest first, ``new_per_iteration`` of them) names its two
+    nearest demonstrations (one on each side, on a 1-D range); each is remade with
+    ``_CLEARANCE_GROWTH`` times the clearance it was made with, up to ``_MAX_CLEARANCE_FACTOR``.
+    """
+    requests: list[tuple[Any, str, np.ndarray | None]] = []
+    order = sorted(unsafe_envs.tolist(), key=lambda i: (-depth[i], i))
+    for i in order[:settings.new_per_iteration]:
+        gaps = np.linalg.norm(demo_points - range_points[i], axis=1)
+        for m in np.argsort(gaps, kind="stable")[:2]:
+            m = int(m)
+            if m in to_remove:
+                continue
+            record = records[m]
+            key = _env_key(scenario, record.env)
+            factor = clearances.get(key, 1.0) * _CLEARANCE_GROWTH
+            if factor > _MAX_CLEARANCE_FACTOR:
+                failures.append({
+                    "env": scenario.env_to_json(record.env), "iteration": iteration,
+                    "origin": record.origin,
+                    "error": f"stricter clearance: already remade with x{clearances[key]:g} the "
+                             "generator clearance, the most allowed, and the motion next to it "
+                             "is still unsafe"})
+                continue
+            clearances[key] = factor
+            requests.append((record.env, "stricter-clearance", record.positions))
+            to_remove.add(m)
+            removed.append({"env": scenario.env_to_json(record.env),
+                            "reason": "stricter-clearance", "origin": record.origin,
+                            "iteration": iteration})
+    return requests
 
 
 def _generalized_positions(scenario: ManagedScenario, primitive: GeneralizedPrimitive,

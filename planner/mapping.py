@@ -180,7 +180,12 @@ class GPRMapping:
             # nearest-neighbour distance (normalized units).
             spacing = float(np.median(np.min(distances, axis=1)))
             low = max(self.lengthscale_bounds[0], min(spacing, self.lengthscale_bounds[1] / 2))
-            bounds = [(np.log(low), np.log(self.lengthscale_bounds[1]))] * n_features
+            # Nor is one much longer than the demonstrations' span: the likelihood is flat out
+            # there (a few demonstrations lying nearly on a line), so round-off in the data
+            # moved the optimum between 4 and 20 and with it every prediction far outside.
+            span = np.ptp(inputs, axis=0)
+            high = np.clip(2.0 * span, 2.0 * low, self.lengthscale_bounds[1])
+            bounds = [(np.log(low), float(np.log(h))) for h in high]
             best = None
             for start in (1.0, 2.0, 4.0):
                 result = minimize(

@@ -84,6 +84,7 @@ from planner.mapping import GPRMapping
 from planner.model_io import ModelFileError, arrays_hash, read_checked
 from planner.pdmp import PDMP
 from planner.rollout import ClosedForm, transition
+from planner.ties import stable_argmin
 
 __all__ = [
     "SEGMENTATION_METHODS",
@@ -690,7 +691,7 @@ class NearestCentroid:
             if not mask.any():
                 raise ValueError(f"allowed: none of {list(allowed)} is a known phase")
             distances = np.where(mask, distances, np.inf)
-        return self.labels_[int(np.argmin(distances))]
+        return self.labels_[stable_argmin(distances)]
 
 
 class PhaseDecider:

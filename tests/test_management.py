@@ -194,6 +194,12 @@ def test_the_real_optimizer_failing_everywhere_gives_a_clear_error(demo_cache):
     assert "the goal [4.0, 0.0] (at rest) lies in unsafe set 'dock'" in message
     assert error.value.report["history"][0]["unsafe_demos"] == [{"height": h}
                                                                 for h in (0.1, 0.55, 1.0)]
+    failures = error.value.report["generator_failures"]
+    assert failures
+    for failure in failures:  # each initial guess, then the stricter clearance, each with why
+        tries = failure["error"].split("; from ")
+        assert len(tries) >= 2 and failure["error"].startswith("from ")
+        assert "clearance x2" in failure["error"] and "lies in unsafe set 'dock'" in tries[-1]
 
 
 def test_management_needs_unsafe_sets_and_a_generator(demo_cache):

@@ -14,7 +14,7 @@ import pytest
 
 from bus import schema
 from bus.recording import read_recording
-from planner.commands.replay import compare, planner_outputs, recorded_stack
+from planner.commands.replay import Tolerance, compare, planner_outputs, recorded_stack
 from tests.test_stack_support import DATA, derived_stack
 
 TRACKS = DATA / "replay-tracks.mcap"
@@ -44,7 +44,8 @@ def test_committed_recordings_are_small_real_mcap_files():
 def test_a_fresh_planner_reproduces_the_tracks_recording():
     code, report = replay(str(TRACKS))
     assert code == 0, report
-    assert report["match"] is True and report["max_trajectory_diff"] == 0.0
+    assert report["match"] is True and report["max_tolerance_ratio"] <= 1.0
+    assert report["max_trajectory_diff"] < 1e-9  # another kernel rounds differently, no more
     assert report["phases_recorded"] == report["phases_replayed"] == ["U", "P", "S"]
     assert report["counts"]["trajectory:pioneer"] == {"recorded": 3, "replayed": 3}
 
@@ -81,9 +82,34 @@ def test_compare_finds_the_first_difference():
     same = compare(outputs(), outputs(), 1e-9)
     assert same["match"] and same["max_trajectory_diff"] == 0.0
     moved = compare(outputs(), outputs(shift=1e-6), 1e-9)
-    assert not moved["match"] and "samples differ by 1e-06" in moved["mismatch"]
+    assert not moved["match"] and "positions differ by 1e-06" in moved["mismatch"]
     assert compare(outputs(), outputs(shift=1e-6), 1e-5)["match"]
     renamed = compare(outputs(), outputs(phase="S"), 1e-9)
     assert not renamed["match"] and "phases" in renamed["mismatch"]
     fewer = planner_outputs([])
     assert "1 recorded, 0 replayed" in compare(outputs(), fewer, 1e-9)["mismatch"]
+
+
+def test_floats_match_within_the_relative_tolerance_and_discrete_fields_exactly():
+    """Round-off of another kernel (relative 1e-13 here) passes; a planner change does not."""
+    path = np.column_stack([np.linspace(0, 4, 11), np.ones((11, 2))])
+
+    def outputs(scale: float = 1.0, dt: float = 0.1, plan_id: int = 0):
+        trajectory = schema.Trajectory(0.5 * scale, "pioneer", plan_id, "U", 0.0, dt,
+                                       ["x", "y", "heading"], path * scale, np.zeros((11, 3)))
+        return planner_outputs([("t", trajectory),
+                                ("p", schema.Phase(0.5 * scale, "main", "U", 0, ["U"]))])
+
+    rounded = compare(outputs(), outputs(scale=1 + 1e-13))
+    assert rounded["match"], rounded["mismatch"]
+    assert 0.0 < rounded["max_float_diff"] < 1e-12 and rounded["max_tolerance_ratio"] < 1.0
+    assert rounded["tolerance"] == {"rtol": 1e-9, "atol": 1e-12}
+    changed = compare(outputs(), outputs(scale=1 + 1e-7))
+    assert not changed["match"] and changed["max_tolerance_ratio"] > 1.0
+    assert "differ by" in changed["mismatch"]
+    assert compare(outputs(), outputs(scale=1 + 1e-7), Tolerance(rtol=1e-6))["match"]
+    assert not compare(outputs(), outputs(dt=0.1 * (1 + 1e-6)))["match"]  # metadata floats too
+    other_plan = compare(outputs(), outputs(plan_id=1))
+    assert not other_plan["match"] and "recorded (0," in other_plan["mismatch"]
+    with pytest.raises(ValueError, match="--rtol"):
+        Tolerance(rtol=-1.0)

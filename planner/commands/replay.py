@@ -5,8 +5,12 @@ own and feeds it, byte for byte and in recorded order, what the simulator publis
 recorded run (``sim/world/clock``, ``sim/world/obstacles``, ``robot/*/state``), in place of the
 simulator and the agents. It then compares the planner's ``Phase``, ``Trajectory`` and
 ``MissionStatus`` messages with the recorded ones: same count, same stamps, phases and plan ids,
-same trajectory samples (within ``--tolerance``, default 1e-9). The planner decides only from
-these sim-time-stamped inputs, so any difference means its behaviour changed.
+same trajectory samples. Discrete things (counts, order, phases, plan and robot ids, variable
+names, shapes, status states) must be equal; floats (stamps, time steps, samples) within
+``|a - b| <= atol + rtol max(|a|, |b|)`` (``--atol``/``--tolerance`` default 1e-12, ``--rtol``
+default 1e-9), since another CPU or BLAS kernel rounds differently in the last bits. The report
+gives the largest difference. The planner decides only from these sim-time-stamped inputs, so a
+difference beyond the tolerance means its behaviour changed.
 
 ``--trim OUT`` instead writes a copy of the recording holding only what a replay needs (the
 simulator's messages and the planner's outputs).
@@ -19,6 +23,7 @@ import logging
 import math
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,8 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, metavar="FILE", help="MCAP file of `pdmp up`")
     parser.add_argument("--stack", default=None,
                         help="stack name or file (default: the one named in the recording)")
-    parser.add_argument("--tolerance", type=float, default=1e-9,
-                        help="largest allowed difference of trajectory samples (default 1e-9)")
+    parser.add_argument("--tolerance", "--atol", dest="atol", type=float, default=1e-12,
+                        help="absolute tolerance of every compared float (default 1e-12)")
+    parser.add_argument("--rtol", type=float, default=1e-9,
+                        help="relative tolerance of every compared float (default 1e-9): "
+                             "floats match when |a - b| <= atol + rtol * max(|a|, |b|)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="wall-time limit in seconds (default 300)")
     parser.add_argument("--trim", type=Path, default=None, metavar="OUT",
@@ -100,17 +108,79 @@ def _status_view(message: Any) -> tuple:
             tuple(summary.get("sequence") or ()))
 
 
-def compare(recorded: dict[str, list], replayed: dict[str, list], tolerance: float
-            ) -> dict[str, Any]:
-    """Compare grouped planner outputs; returns a report with ``match`` and the first mismatch.
+@dataclass(frozen=True)
+class Tolerance:
+    """How close two recorded floats must be: ``|a - b| <= atol + rtol * max(|a|, |b|)``.
+
+    Everything discrete (counts, order, phase names and indices, plan and robot ids, variable
+    names, shapes, status states and reasons) is compared exactly; floats (stamps, time steps,
+    trajectory samples) within this tolerance, because a replay on another CPU or BLAS kernel
+    rounds differently in the last bits.
     """
+
+    rtol: float = 1e-9
+    atol: float = 1e-12
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"--{name}: must be finite and >= 0, got {value}")
+
+    def excess(self, a: Any, b: Any) -> tuple[float, float]:
+        """Largest ``|a - b|`` and its ratio to the allowance (> 1: out of tolerance)."""
+        left, right = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        if left.size == 0:
+            return 0.0, 0.0
+        with np.errstate(invalid="ignore"):
+            diff = np.abs(left - right)
+        diff = np.where(np.isnan(left) & np.isnan(right), 0.0, diff)  # NaN matches NaN
+        diff = np.where(np.isnan(diff), np.inf, diff)  # NaN against a number never does
+        allowed = self.atol + self.rtol * np.maximum(np.abs(left), np.abs(right))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(diff == 0.0, 0.0, diff / allowed)
+        return float(np.max(diff)), float(np.max(np.nan_to_num(ratio, nan=np.inf)))
+
+
+def compare(recorded: dict[str, list], replayed: dict[str, list],
+            tolerance: Tolerance | float | None = None) -> dict[str, Any]:
+    """Compare grouped planner outputs; returns a report with ``match`` and the first mismatch.
+
+    Parameters
+    ----------
+    recorded, replayed : the outputs grouped by :func:`planner_outputs`.
+    tolerance : a :class:`Tolerance`; a plain number is taken as ``atol`` (with the default
+        ``rtol``), as the ``--tolerance`` flag always meant.
+
+    Returns
+    -------
+    dict with ``match``, ``mismatch`` (the first difference, or None), ``counts`` per group,
+    ``max_trajectory_diff`` (largest absolute difference of trajectory samples),
+    ``max_float_diff`` (largest absolute difference of any compared float) and
+    ``max_tolerance_ratio`` (largest difference over its allowance; <= 1 matches),
+    ``tolerance`` (``rtol``, ``atol``).
+    """
+    if tolerance is None:
+        tolerance = Tolerance()
+    elif not isinstance(tolerance, Tolerance):
+        tolerance = Tolerance(atol=float(tolerance))
     report: dict[str, Any] = {"match": True, "mismatch": None, "max_trajectory_diff": 0.0,
-                              "counts": {}}
+                              "max_float_diff": 0.0, "max_tolerance_ratio": 0.0, "counts": {},
+                              "tolerance": {"rtol": tolerance.rtol, "atol": tolerance.atol}}
 
     def fail(text: str) -> None:
         if report["match"]:
             report["match"] = False
             report["mismatch"] = text
+
+    def close(where: str, what: str, a: Any, b: Any) -> float:
+        diff, ratio = tolerance.excess(a, b)
+        report["max_float_diff"] = max(report["max_float_diff"], diff)
+        report["max_tolerance_ratio"] = max(report["max_tolerance_ratio"], ratio)
+        if not ratio <= 1.0:
+            fail(f"{where}: {what} differ by {diff:.3g} (allowed {tolerance.atol:g} + "
+                 f"{tolerance.rtol:g} x magnitude)")
+        return diff
 
     for group in sorted(set(recorded) | set(replayed)):
         left, right = recorded.get(group, []), replayed.get(group, [])
@@ -120,28 +190,27 @@ def compare(recorded: dict[str, list], replayed: dict[str, list], tolerance: flo
         for index, (a, b) in enumerate(zip(left, right, strict=False)):
             where = f"{group}[{index}]"
             if group == "phases":
-                if (a.stamp, a.phase, a.index, list(a.sequence)) != (b.stamp, b.phase, b.index,
-                                                                      list(b.sequence)):
+                if (a.phase, a.index, list(a.sequence)) != (b.phase, b.index, list(b.sequence)):
                     fail(f"{where}: recorded {a.phase!r}#{a.index} at {a.stamp}, replayed "
                          f"{b.phase!r}#{b.index} at {b.stamp}")
+                close(where, "stamps", a.stamp, b.stamp)
             elif group == "statuses":
-                if _status_view(a) != _status_view(b):
+                if _status_view(a)[1:] != _status_view(b)[1:]:
                     fail(f"{where}: recorded {_status_view(a)}, replayed {_status_view(b)}")
+                close(where, "stamps", a.stamp, b.stamp)
             else:
-                head_a = (a.stamp, a.plan_id, a.phase, a.t0_s, a.dt_s, list(a.state_names))
-                head_b = (b.stamp, b.plan_id, b.phase, b.t0_s, b.dt_s, list(b.state_names))
+                head_a = (a.plan_id, a.phase, list(a.state_names), a.positions.shape,
+                          a.velocities.shape)
+                head_b = (b.plan_id, b.phase, list(b.state_names), b.positions.shape,
+                          b.velocities.shape)
                 if head_a != head_b:
                     fail(f"{where}: recorded {head_a}, replayed {head_b}")
                     continue
-                if a.positions.shape != b.positions.shape:
-                    fail(f"{where}: {a.positions.shape} recorded samples, "
-                         f"{b.positions.shape} replayed")
-                    continue
-                diff = float(max(np.max(np.abs(a.positions - b.positions)),
-                                 np.max(np.abs(a.velocities - b.velocities))))
+                close(where, "stamp, t0_s and dt_s", [a.stamp, a.t0_s, a.dt_s],
+                      [b.stamp, b.t0_s, b.dt_s])
+                diff = max(close(where, "positions", a.positions, b.positions),
+                           close(where, "velocities", a.velocities, b.velocities))
                 report["max_trajectory_diff"] = max(report["max_trajectory_diff"], diff)
-                if not diff <= tolerance:
-                    fail(f"{where}: samples differ by {diff:.3g} (> {tolerance:g})")
     return report
 
 
@@ -166,8 +235,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     if not args.recording.is_file():
         raise ValueError(f"replay: no such recording {args.recording}")
-    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
-        raise ValueError(f"--tolerance: must be >= 0, got {args.tolerance}")
+    tolerance = Tolerance(rtol=args.rtol, atol=args.atol)
     stack_name = args.stack or recorded_stack(args.recording)
     if stack_name is None:
         raise ValueError(f"replay: {args.recording} names no stack (no planner mission status); "
@@ -240,7 +308,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         launcher.stop()
     with lock:
         replayed = planner_outputs(list(replayed_messages))
-    comparison = compare(recorded, replayed, args.tolerance)
+    comparison = compare(recorded, replayed, tolerance)
     return {
         "recording": str(args.recording),
         "stack": stack.name,

@@ -49,6 +49,7 @@ import numpy as np
 from agents.controllers import yaw_of
 from bus import keys, schema
 from planner.missions.base import MissionAdapter, NominalPlan, ObstacleObservation
+from planner.ties import stable_argmin
 
 __all__ = ["ExecutiveSettings", "TimeMap", "MissionExecutive", "EXECUTIVE_STATES"]
 
@@ -296,7 +297,7 @@ class MissionExecutive:
             self.time_map = TimeMap(self.now_s, 0.0, 0.0)
             self.reason = "mission started"
         else:
-            nearest = int(np.argmin(distance))
+            nearest = stable_argmin(distance)
             self.time_map = TimeMap(self.now_s, nearest * plan.dt_s, self.settings.resume_ramp_s)
             self.resumed = True
             self.reason = (f"mission resumed at mission time {nearest * plan.dt_s:.2f} s "
@@ -323,7 +324,7 @@ class MissionExecutive:
         distance = self.adapter.progress_distance(plan.progress[: now + 1], measured)
         if distance[now] <= self.settings.divergence_m:
             return False
-        nearest = int(np.argmin(distance))
+        nearest = stable_argmin(distance)
         self.time_map = TimeMap(self.now_s, nearest * plan.dt_s, self.settings.resume_ramp_s)
         self.recoveries += 1
         self.state = "running"

@@ -7,7 +7,10 @@ Start and goal are fixed by the config.
 Demonstrations come from a real trajectory optimizer: minimum acceleration energy plus a small
 length (kinetic-energy) term over ``n_knots`` samples uniform in time, with fixed ends at rest and
 the constraint that every knot keeps ``clearance`` from the hurdle (signed distance to the
-rectangle), solved by SLSQP (scipy) from an initial guess that goes over the hurdle.
+rectangle), solved by sequential convex programming (:mod:`planner.scp`: the exact quadratic
+cost, linearized constraints, proxsuite QPs) from an initial guess that goes over the hurdle.
+SLSQP was used before and dropped: from the same input it reached different local optima on
+different BLAS kernels (6.6 cm apart), so the managed model depended on the machine.
 
 Unsafe sets (thesis 4.3.1, :mod:`planner.safety`) can be added as constraints: every knot and
 segment midpoint, with its finite-difference velocity, keeps ``unsafe_clearance`` from each set.
@@ -25,13 +28,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from planner.config import to_plain
 from planner.demo_cache import load_demos, save_demos
 from planner.management import SafetyConfig
 from planner.safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
 from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
+from planner.scp import solve_scp
+
+#: the demonstration optimizer, part of the demonstration cache key (a new one re-plans)
+OPTIMIZER = "scp-1"
 
 __all__ = ["HurdleConfig", "Hurdle2D", "rectangle_sdf", "optimize_hurdle_path", "STATE_NAMES"]
 
@@ -224,7 +230,7 @@ def optimize_hurdle_path(
     unsafe_clearance: float = 0.0,
     initial_guess: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-acceleration path over the hurdle, by SLSQP.
+    """Minimum-acceleration path over the hurdle, by sequential convex programming.
 
     Minimizes ``sum |q''|^2 dt + length_weight * sum |q'|^2 dt`` over knots uniform in time,
     with ``q[0] = q[1] = start`` and ``q[-2] = q[-1] = goal`` (rest at both ends) and
@@ -348,34 +354,41 @@ def optimize_hurdle_path(
             blocks.append(jac[:, free, :].reshape(len(states), -1))
         return np.vstack(blocks)
 
-    constraints = [{"type": "ineq", "fun": constraint, "jac": constraint_jacobian}]
-    if unsafe_sets:
-        constraints.append({"type": "ineq", "fun": unsafe_constraint, "jac": unsafe_jacobian})
-    result = minimize(
-        objective,
-        guess[free].ravel(),
-        jac=True,
-        method="SLSQP",
-        constraints=constraints,
-        options={"maxiter": 1000 if unsafe_sets else 500, "ftol": 1e-10},
-    )
-    path = full(result.x)
-    worst = float(np.min(constraint(result.x)))
+    def all_constraints(z: np.ndarray) -> np.ndarray:
+        if not unsafe_sets:
+            return constraint(z)
+        return np.concatenate([constraint(z), unsafe_constraint(z)])
+
+    def all_jacobians(z: np.ndarray) -> np.ndarray:
+        if not unsafe_sets:
+            return constraint_jacobian(z)
+        return np.vstack([constraint_jacobian(z), unsafe_jacobian(z)])
+
+    # the cost is exactly quadratic in the free knots z (row-major (n_free, 2)):
+    # 0.5 z^T (H_FF kron I2) z + (H_FX q_X)^T z + const
+    fixed = np.r_[0:2, n_knots - 2:n_knots]
+    fixed_knots = np.vstack([np.tile(start, (2, 1)), np.tile(goal, (2, 1))])
+    cost_hessian = np.kron(hessian_1d[free, free], np.eye(2))
+    cost_linear = (hessian_1d[free][:, fixed] @ fixed_knots).ravel()
+    result = solve_scp(cost_hessian, cost_linear, all_constraints, all_jacobians,
+                       guess[free].ravel())
+    path = full(result.z)
+    worst = float(np.min(constraint(result.z)))
     if worst < -1e-6:
         raise RuntimeError(
             f"hurdle optimizer failed for height {height}: clearance violated by {-worst:.3g} m "
-            f"({result.message})"
+            f"({result.message} after {result.iterations} QPs)"
         )
     if unsafe_sets:
-        # the clearance is a safety margin: a sliver of it may go (SLSQP's iteration limit on
-        # long detours), the set itself may not be touched
-        violation = unsafe_constraint(result.x)
+        # the clearance is a safety margin: a sliver of it may go (the optimizer's iteration limit
+        # on long detours), the set itself may not be touched
+        violation = unsafe_constraint(result.z)
         allowed = np.concatenate([np.full(2 * n_knots - 1, max(1e-6, 0.1 * m)) for m in margins])
         if np.any(violation < -allowed):
             worst = float(np.min(violation))
             raise RuntimeError(
                 f"hurdle optimizer failed for height {height}: an unsafe set's clearance is "
-                f"violated by {-worst:.3g} ({result.message})"
+                f"violated by {-worst:.3g} ({result.message} after {result.iterations} QPs)"
             )
     return times, path
 
@@ -510,6 +523,7 @@ class Hurdle2D(Scenario):
         from planner.config import config_hash
 
         settings = {
+            "optimizer": OPTIMIZER,
             "robot": to_plain(self.config.robot),
             "hurdle_x": self.config.hurdle.x,
             "half_width": self.config.hurdle.half_width,

@@ -1,0 +1,75 @@
+"""Choices among nearly equal numbers that do not depend on round-off.
+
+A class, phase or candidate chosen by ``argmin`` flips when two values are equal up to the
+last bits, and which one is smaller then depends on the CPU, the BLAS kernel and its thread
+count. Here values within ``atol + rtol * |v|`` of each other count as tied, and ties go to the
+lowest index, a rule every machine applies the same way. Only a genuine difference larger than
+the tolerance decides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["TIE_RTOL", "TIE_ATOL", "tie_groups", "stable_order", "stable_argmin"]
+
+TIE_RTOL = 1e-8
+"""Relative tolerance under which two values count as tied: ten times the 1e-9 a kernel change
+may move each input by, so that two values tied before are tied after."""
+TIE_ATOL = 1e-12
+"""Absolute tolerance under which two values count as tied (values near zero)."""
+
+
+def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL) -> np.ndarray:
+    """Rank (n,) of each value where near-equal values share a rank.
+
+    Scanning the values in ascending order, a new group starts at the first value more than
+    ``atol + rtol * |first of the group|`` above the group's first value.
+
+    Parameters
+    ----------
+    values : (n,) finite or infinite numbers (NaN sorts last, in a group of its own).
+
+    Returns
+    -------
+    (n,) int: 0 for the smallest group, then 1, ...
+    """
+    values = np.asarray(values, dtype=float).ravel()
+    order = np.argsort(values, kind="stable")
+    ranks = np.empty(len(values), dtype=int)
+    group = -1
+    head = np.nan
+    for index in order:
+        value = values[index]
+        same = (group >= 0 and not np.isnan(value) and not np.isnan(head)
+                and (value == head or value - head <= atol + rtol * abs(head)))
+        if not same:
+            group += 1
+            head = value
+        ranks[index] = group
+    return ranks
+
+
+def stable_order(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL
+                 ) -> np.ndarray:
+    """Indices (n,) sorting ``values`` ascending, near-ties in index order (see module)."""
+    values = np.asarray(values, dtype=float).ravel()
+    return np.lexsort((np.arange(len(values)), tie_groups(values, rtol, atol)))
+
+
+def stable_argmin(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL) -> int:
+    """Lowest index whose value is within the tie tolerance of the minimum.
+
+    Raises
+    ------
+    ValueError
+        For an empty array or one with no finite or infinite value (all NaN).
+    """
+    values = np.asarray(values, dtype=float).ravel()
+    if values.size == 0 or np.all(np.isnan(values)):
+        raise ValueError("stable_argmin: no value to choose from")
+    low = float(np.nanmin(values))
+    if np.isinf(low):
+        return int(np.flatnonzero(values == low)[0])
+    tied = values <= low + atol + rtol * abs(low)
+    return int(np.flatnonzero(tied)[0])
