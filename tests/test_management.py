@@ -24,6 +24,8 @@ from planner.safety import Ball, Box
 from planner.scenarios import load_scenario
 from planner.scenarios.hurdle2d import Hurdle2D
 
+pytestmark = pytest.mark.numerics  # the loop's path is what round-off used to change
+
 REPO = Path(__file__).resolve().parent.parent
 UNSAFE = REPO / "configs/hurdle-2d-unsafe.toml"
 FIG46 = REPO / "configs/hurdle-2d-fig46.toml"

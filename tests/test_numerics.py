@@ -208,3 +208,22 @@ def test_the_tracks_phase_decision_survives_perturbed_features():
     tie = NearestCentroid().fit(np.array([[-1.0], [1.0]]), ["left", "right"])
     for seed in range(20):
         assert tie.predict(_perturbed(np.array([1e-14]), seed)) == "left"
+
+
+def test_the_aerial_cylinder_management_survives_perturbed_demonstrations():
+    """Thesis 4.3.2 from the committed cache: the same outcome from round-off-perturbed demos.
+
+    A different path through the loop would ask for demonstrations no cache holds (planning is
+    off here), so this also checks that the loop's requests do not depend on round-off.
+    """
+    world = load_scenario("aerial-transport").with_cylinder()
+    demos = world.demonstrations(None, progress=False)
+    outcomes = []
+    for start in (demos, _perturbed_demos(demos, 21)):
+        managed = world.manage_demonstrations(start, world.unsafe_sets(), plan_missing=False)
+        outcomes.append({label: (result.report["final_unsafe"], result.report["removed"],
+                                 result.report["added"])
+                         for label, result in managed.results.items()})
+    assert outcomes[0] == outcomes[1]
+    assert all(final == 0 for final, _, _ in outcomes[0].values())
+    assert outcomes[0]["right"][1] >= 1  # the right-class demonstrations were replaced

@@ -41,6 +41,7 @@ def test_committed_recordings_are_small_real_mcap_files():
 
 
 @pytest.mark.slow
+@pytest.mark.numerics
 def test_a_fresh_planner_reproduces_the_tracks_recording():
     code, report = replay(str(TRACKS))
     assert code == 0, report
@@ -51,6 +52,7 @@ def test_a_fresh_planner_reproduces_the_tracks_recording():
 
 
 @pytest.mark.slow
+@pytest.mark.numerics
 def test_a_fresh_planner_reproduces_the_aerial_recording():
     code, report = replay(str(AERIAL))
     assert code == 0, report
@@ -62,6 +64,7 @@ def test_a_fresh_planner_reproduces_the_aerial_recording():
 
 
 @pytest.mark.slow
+@pytest.mark.numerics
 def test_a_planner_that_behaves_differently_fails_the_replay(tmp_path):
     changed = derived_stack(tmp_path, "aerial-transport", obstacle_margin_m=0.15)
     code, report = replay(str(AERIAL), "--stack", str(changed))
