@@ -71,7 +71,9 @@ class Bus:
 
     def __init__(self, config: zenoh.Config | None = None) -> None:
         self._session = zenoh.open(session_config() if config is None else config)
-        self._publishers: dict[tuple[str, bool], Any] = {}
+        # zenoh-python publishers must not be used by two threads at once ("Already borrowed"):
+        # each has its own lock, so any thread may publish on any key
+        self._publishers: dict[tuple[str, bool], tuple[Any, threading.Lock]] = {}
         self._subscriptions: list[Subscription] = []
         self._lock = threading.Lock()
         self._dropped = 0
@@ -98,8 +100,9 @@ class Bus:
             self._subscriptions.clear()
         for subscription in subscriptions:
             subscription.close()
-        for publisher in publishers:
-            publisher.undeclare()
+        for publisher, lock in publishers:
+            with lock:  # undeclaring while another thread puts: "Already borrowed"
+                publisher.undeclare()
         self._session.close()
 
     @property
@@ -121,12 +124,12 @@ class Bus:
 
     # ------------------------------------------------------------ publishing
 
-    def _publisher(self, key: str, block: bool) -> Any:
+    def _publisher(self, key: str, block: bool) -> tuple[Any, threading.Lock]:
         with self._lock:
             if self._closed:
                 raise RuntimeError("bus is closed")
-            publisher = self._publishers.get((key, block))
-            if publisher is None:
+            entry = self._publishers.get((key, block))
+            if entry is None:
                 publisher = self._session.declare_publisher(
                     key,
                     encoding=zenoh.Encoding(ZENOH_ENCODING),
@@ -134,8 +137,9 @@ class Bus:
                         zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
                     ),
                 )
-                self._publishers[(key, block)] = publisher
-            return publisher
+                entry = (publisher, threading.Lock())
+                self._publishers[(key, block)] = entry
+            return entry
 
     def publish(self, key: str, message: Message, *, block: bool = False) -> None:
         """Encode and publish a message.
@@ -161,7 +165,14 @@ class Bus:
             raise ValueError(
                 f"key {key!r} carries {expected.__name__}, got {type(message).__name__}"
             )
-        self._publisher(key, block).put(schema.encode(message))
+        self._put(key, schema.encode(message), block)
+
+    def _put(self, key: str, payload: bytes, block: bool) -> None:
+        publisher, lock = self._publisher(key, block)
+        with lock:
+            if self._closed:  # closed while this thread waited for the lock
+                raise RuntimeError("bus is closed")
+            publisher.put(payload)
 
     def publish_raw(self, key: str, payload: bytes, *, block: bool = False) -> None:
         """Publish an already encoded payload unchanged (used by the recording player).
@@ -172,7 +183,7 @@ class Bus:
             raise ValueError(f"payload must be bytes, got {type(payload).__name__}")
         if any(c in key for c in "*$") or not key:
             raise ValueError(f"key {key!r} must be concrete (no wildcard)")
-        self._publisher(key, block).put(bytes(payload))
+        self._put(key, bytes(payload), block)
 
     def wait_for_subscribers(self, key: str, timeout_s: float) -> bool:
         """Wait until some subscriber (local or remote) matches ``key``.
@@ -192,7 +203,7 @@ class Bus:
         bool
             True if a matching subscriber exists, False on timeout.
         """
-        publisher = self._publisher(key, False)
+        publisher, _ = self._publisher(key, False)
         matched = threading.Event()
         listener = publisher.declare_matching_listener(
             lambda status: matched.set() if status.matching else None

@@ -336,3 +336,30 @@ def test_publish_checks_the_key_and_sets_the_stack_encoding():
         bus.publish(keys.robot_state("r1"), state())
         assert arrived.wait(WAIT_S)
     assert encodings == [str(zenoh.Encoding(ZENOH_ENCODING))]
+
+
+def test_closing_while_another_thread_publishes_is_clean():
+    """Undeclaring a publisher another thread puts on raised 'Already borrowed' from zenoh."""
+    port = free_loopback_port()
+    for _ in range(10):
+        outcomes: list[str] = []
+        bus = Bus(session_config(peer_port=port, environ={}))
+        started = threading.Event()
+
+        def publish_until_closed(bus: Bus = bus, outcomes: list[str] = outcomes,
+                                 started: threading.Event = started) -> None:
+            try:
+                while True:
+                    bus.publish(keys.robot_state("r1"), state())
+                    started.set()
+            except RuntimeError as error:
+                outcomes.append(str(error))
+            finally:
+                started.set()
+
+        thread = threading.Thread(target=publish_until_closed)
+        thread.start()
+        assert started.wait(WAIT_S)
+        bus.close()
+        thread.join(WAIT_S)
+        assert outcomes == ["bus is closed"]
