@@ -353,6 +353,9 @@ class LaunchOptions:
         Rerun sinks of the processes.
     rerun_output : Path or None
         Merged ``.rrd`` written at the end (Rerun ``save`` mode).
+    summary_png : Path or None
+        PNG summary of the run written at the end (:mod:`planner.run_summary`): top and side
+        view with the obstacles, planned and flown paths, and the phase bar.
     timeout_s : float
         Wall-time limit of the whole run [s].
     stop_timeout_s : float
@@ -372,6 +375,7 @@ class LaunchOptions:
     record: Path | None = None
     viz: Any = None
     rerun_output: Path | None = None
+    summary_png: Path | None = None
     timeout_s: float = 600.0
     stop_timeout_s: float = 5.0
     log_dir: Path | None = None
@@ -403,6 +407,7 @@ class Launcher:
         self.crashed: list[str] = []
         self._bus = None
         self._recorder = None
+        self._collector = None
         self._lock = threading.Lock()
         self._mission: dict[str, Any] = {}
         self._mission_state: str | None = None
@@ -497,6 +502,11 @@ class Launcher:
             Path(self.options.record).parent.mkdir(parents=True, exist_ok=True)
             self._recorder = Recorder(self.options.record, self._bus,
                                       keys.everything(self.stack.namespace))
+        if self.options.summary_png is not None:
+            from planner.run_summary import RunCollector
+
+            self._collector = RunCollector(self.stack.name)
+            self._collector.subscribe(self._bus, self.stack.namespace)
         self._subscribe(self._bus)
         for process in self.stack.processes:
             if only is None or process.id in only:
@@ -723,7 +733,22 @@ class Launcher:
                 self.stop()
         report = self.summary(outcome)
         report["rerun"] = self._merge_rerun()
+        report["summary_png"] = self._write_summary()
         return report
+
+    def _write_summary(self) -> str | None:
+        if self._collector is None or self.options.summary_png is None:
+            return None
+        from planner.run_summary import lanes_for_stack, write_summary_png
+
+        data = self._collector.data()
+        data.lanes = lanes_for_stack(self.stack)
+        try:
+            return write_summary_png(data, self.options.summary_png)["path"]
+        except Exception:  # a drawing problem must not lose the run's report
+            logger.warning("summary: could not write %s", self.options.summary_png,
+                           exc_info=True)
+            return None
 
     def _merge_rerun(self) -> str | None:
         viz, output = self.options.viz, self.options.rerun_output

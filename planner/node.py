@@ -29,8 +29,6 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
-
 from bus import keys, schema
 from bus.node import Bus
 from planner.missions.executive import MissionExecutive
@@ -59,6 +57,7 @@ class PlannerNode:
         self.bus = bus
         self.executive = executive
         self.viz = viz if viz is not None else Viz.disabled()
+        self.viz.mission_scene(executive.adapter)
         settings = executive.settings
         namespace = settings.namespace
         self.heartbeat_key = keys.planner_heartbeat(settings.planner_id, namespace)
@@ -127,6 +126,7 @@ class PlannerNode:
             self.executive.on_obstacles(message)
         elif isinstance(message, schema.RobotState):
             self.executive.on_state(message)
+            self.viz.robot_state(message.robot_id, message.stamp, message.position_m)
         elif self._ready.is_set():
             self._tick(message)
 
@@ -148,12 +148,9 @@ class PlannerNode:
         if not viz.enabled or not outputs:
             return
         viz.set_time(self.executive.now_s)
-        for index, (_, message) in enumerate(outputs):
+        for _, message in outputs:
             if isinstance(message, schema.Trajectory):
-                positions = message.positions
-                points = positions[:, :3] if message.positions.shape[1] >= 6 else np.column_stack(
-                    [positions[:, :2], np.zeros(len(positions))])
-                viz.planned_path(message.robot_id, index, points)
+                viz.plan(message, reason=self.executive.reason)
             elif isinstance(message, schema.Phase):
                 viz.phase(message.index, message.phase, message.sequence)
             elif isinstance(message, schema.MissionStatus) and message.state != self._last_state:

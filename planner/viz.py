@@ -1,46 +1,67 @@
-"""Rerun logging of the stack: every process logs into one recording.
+"""Rerun logging of the stack: every process logs into one recording of the world as simulated.
 
 Every process opens its own :class:`rerun.RecordingStream` with the same application id and
 recording id, both passed through the environment by the launcher, so the viewer (or the merged
-file) shows one recording. What each process logs, on the ``sim_time`` timeline (seconds of
-simulation time):
+file) shows one recording. Two timelines: ``sim_time`` (seconds of simulation time, a duration)
+and ``wall_time`` (when it was logged, a timestamp). World frame W: ENU, metres, z up.
 
-==========  ==================================================================================
-process     entities
-==========  ==================================================================================
-sim         ``world/robots/<id>`` (Transform3D, the robot pose), ``world/robots/<id>/path``
-            (LineStrips3D, actual path so far), ``world/payloads/<name>`` (the bar as a
-            Transform3D + line, the cloth as its hinge line), ``world/obstacles`` (Boxes3D,
-            Cylinders3D), ``sim/log`` (TextLog: obstacles appearing, contacts)
-planner     ``world/plans/<id>`` (LineStrips3D, desired trajectory of each robot),
-            ``planner/phases`` (TextLog, one line per phase change), ``planner/phase_index``
-            (Scalars: the phase timeline)
-agent       ``agents/<id>/tracking_error_m`` (Scalars), ``agents/<id>/log`` (TextLog: status)
-==========  ==================================================================================
+=========  ==========================================  ==========================================
+process    entity                                      what
+=========  ==========================================  ==========================================
+sim        ``world/obstacles/<name>``                  Boxes3D / Cylinders3D (the hanger: its bar
+                                                       and posts), logged when the set changes
+                                                       and cleared when an obstacle goes
+sim        ``world/robots/<id>/body``                  Transform3D: the URDF base frame in W
+sim        ``world/robots/<id>/body/<link>``           Transform3D of each URDF link in the base
+           ``.../<link>/{boxes,cylinders,spheres}``    frame (logged when it moves), with its
+                                                       visual shapes (static, from PyBullet)
+sim        ``world/payloads/<name>/body/<link>``       the bar or cloth, the same way
+sim        ``world/robots/<id>/path``                  LineStrips3D: the path flown so far
+sim        ``sim/clearance_m/<body>``                  Scalars: distance of a robot or the bar to
+                                                       the nearest obstacle [m]
+sim        ``sim/log``                                 TextLog: obstacles appearing, collisions
+planner    ``world/plans/<id>``                        LineStrips3D: the current plan of a robot
+planner    ``world/replans/<id>``                      Points3D: where each re-plan started
+planner    ``world/lanes/<i>_<course>``                LineStrips3D (static): the tracks' lane
+                                                       edges and centre line
+planner    ``planner/phases``                          TextLog, one line per phase switch
+planner    ``planner/phase_index``                     Scalars: the phase timeline
+planner    ``planner/replans``                         TextLog (WARN): plan id and reason
+planner    ``planner/lane_clearance_m/<id>``           Scalars: lane allowance minus distance
+                                                       to the course centre line [m]
+planner    ``planner/mission``                         TextLog: mission state changes
+agent      ``agents/<id>/tracking_error_m``            Scalars
+agent      ``agents/<id>/log``                         TextLog: plans received, status changes
+=========  ==========================================  ==========================================
+
+The sim also sends the blueprint (:func:`blueprint`): a 3-D view of ``world`` beside the phase
+and event log and the plots of phase index, tracking error and clearance.
 
 Sinks (environment, set by the launcher; :meth:`VizConfig.to_environ`):
 
 - ``PDMP_RERUN_MODE=connect`` with ``PDMP_RERUN_URL``: stream to a viewer (``--rerun spawn``
   starts one first, ``--rerun connect URL`` uses a running one);
 - ``PDMP_RERUN_MODE=save`` with ``PDMP_RERUN_SAVE_DIR``: each process writes
-  ``<dir>/<process>.rrd``; the launcher merges the parts into the requested ``.rrd`` with
+  ``<dir>/<process>.rrd``; the launcher merges the parts into one ``.rrd`` with
   ``rerun rrd merge`` (:func:`merge_parts`);
 - unset or ``off``: nothing is logged (every method is a no-op).
 
 Viewer-side rendering is not tested here (headless); tests read the merged file back with
-``rerun rrd print``.
+``rerun.chunk.RrdReader``.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import shutil
 import subprocess
 import sys
+import time
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
@@ -50,8 +71,14 @@ __all__ = [
     "APPLICATION_ID",
     "VIZ_MODES",
     "TIMELINE",
+    "WALL_TIMELINE",
     "VizConfig",
     "Viz",
+    "LinkShapes",
+    "Lane",
+    "blueprint",
+    "lanes_of",
+    "pybullet_link_shapes",
     "merge_parts",
     "rerun_command",
 ]
@@ -60,6 +87,7 @@ logger = logging.getLogger(__name__)
 
 APPLICATION_ID: Final = "pdmp-stack"
 TIMELINE: Final = "sim_time"
+WALL_TIMELINE: Final = "wall_time"
 VIZ_MODES: Final = ("off", "connect", "save")
 
 ENV_MODE: Final = "PDMP_RERUN_MODE"
@@ -68,8 +96,14 @@ ENV_SAVE_DIR: Final = "PDMP_RERUN_SAVE_DIR"
 ENV_APPLICATION_ID: Final = "PDMP_RERUN_APPLICATION_ID"
 ENV_RECORDING_ID: Final = "PDMP_RERUN_RECORDING_ID"
 
-_PLAN_COLORS: Final = [(230, 90, 60), (60, 120, 230), (60, 180, 90), (200, 160, 40)]
-_OBSTACLE_COLOR: Final = (140, 140, 155)
+PLAN_COLORS: Final = [(230, 90, 60), (60, 120, 230), (60, 180, 90), (200, 160, 40)]
+"""Colour of robot i's plan (and, darker, of its flown path), by the robot's index."""
+_OBSTACLE_COLOR: Final = (140, 140, 155, 200)
+_LANE_COLOR: Final = (90, 90, 90)
+_LANE_CENTRE_COLOR: Final = (170, 170, 170)
+_REPLAN_COLOR: Final = (240, 40, 200)
+_LINK_POSE_TOLERANCE: Final = 1e-4  # [m] and [quaternion component]: below, a link is at rest
+_CLEARANCE_RANGE_M: Final = 10.0  # clearances farther than this are not worth plotting
 
 
 @dataclass(frozen=True)
@@ -126,6 +160,172 @@ class VizConfig:
                 ENV_APPLICATION_ID: self.application_id, ENV_RECORDING_ID: self.recording_id}
 
 
+# ---------------------------------------------------------------- geometry helpers
+
+
+@dataclass(frozen=True)
+class LinkShapes:
+    """The visual shapes of one link, in the link's URDF frame.
+
+    Attributes
+    ----------
+    link_index : int
+        PyBullet link index (-1: the base).
+    name : str
+        URDF link name.
+    boxes : list of (center (3,), half_size (3,), quaternion_xyzw (4,), rgba (4,) uint8)
+    cylinders : list of (center (3,), length, radius, quaternion_xyzw (4,), rgba)
+        Axis along the cylinder's own z, as in URDF and Rerun.
+    spheres : list of (center (3,), radius, rgba)
+    """
+
+    link_index: int
+    name: str
+    boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, ...]]] = field(
+        default_factory=list)
+    cylinders: list[tuple[np.ndarray, float, float, np.ndarray, tuple[int, ...]]] = field(
+        default_factory=list)
+    spheres: list[tuple[np.ndarray, float, tuple[int, ...]]] = field(default_factory=list)
+
+
+def pybullet_link_shapes(client_id: int, body_id: int) -> list[LinkShapes]:
+    """The visual shapes of a PyBullet body, per link (links without visuals left out).
+
+    PyBullet reports each visual in its link's URDF frame (checked against the URDF origins of
+    ``sim/models``), box sizes as full extents, cylinders as (length, radius), spheres by radius.
+    Meshes and other geometry are skipped: the models of this repository use none.
+    """
+    import pybullet as p
+
+    from sim.bodies import link_indices_by_name
+
+    names = {index: name for name, index in link_indices_by_name(client_id, body_id).items()}
+    links: dict[int, LinkShapes] = {}
+    for visual in p.getVisualShapeData(body_id, physicsClientId=client_id):
+        link_index, geometry, dimensions = visual[1], visual[2], visual[3]
+        center, quaternion = np.array(visual[5]), np.array(visual[6])
+        rgba = tuple(int(round(255 * min(max(c, 0.0), 1.0))) for c in visual[7])
+        link = links.setdefault(link_index, LinkShapes(link_index, names.get(
+            link_index, f"link_{link_index}")))
+        if geometry == p.GEOM_BOX:
+            link.boxes.append((center, 0.5 * np.array(dimensions), quaternion, rgba))
+        elif geometry == p.GEOM_CYLINDER:
+            link.cylinders.append((center, float(dimensions[0]), float(dimensions[1]), quaternion,
+                                   rgba))
+        elif geometry == p.GEOM_SPHERE:
+            link.spheres.append((center, float(dimensions[0]), rgba))
+    return [links[index] for index in sorted(links)]
+
+
+def _link_poses(client_id: int, body_id: int, link_indices: Sequence[int]
+                ) -> tuple[tuple[np.ndarray, np.ndarray], dict[int, tuple[Any, Any]]]:
+    """The world pose of a body's URDF base frame, and the poses of links in that frame.
+
+    Returns
+    -------
+    base : (ndarray (3,), ndarray (4,))
+        Base-frame position [m] and quaternion ``[x, y, z, w]`` in W.
+    links : dict of int to (position (3,), quaternion_xyzw (4,))
+        Each link's URDF frame relative to the base frame (the base itself: identity).
+    """
+    import pybullet as p
+
+    from sim.bodies import base_frame_state
+
+    position, quaternion = base_frame_state(client_id, body_id)[:2]
+    inverse = p.invertTransform(position.tolist(), quaternion.tolist())
+    relative: dict[int, tuple[Any, Any]] = {-1: ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))}
+    joints = [index for index in link_indices if index >= 0]
+    if joints:
+        states = p.getLinkStates(body_id, joints, computeForwardKinematics=1,
+                                 physicsClientId=client_id)
+        for index, state in zip(joints, states, strict=True):
+            relative[index] = p.multiplyTransforms(*inverse, state[4], state[5])
+    return (position, quaternion), relative
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One course of a tracks mission, in W.
+
+    Attributes
+    ----------
+    name : str
+        ``<index>_<course>``, e.g. ``0_U``.
+    centre_m, left_m, right_m : ndarray, shape (P, 2)
+        Centre line and lane edges (the centre offset by the lane half-width) [m].
+    """
+
+    name: str
+    centre_m: np.ndarray
+    left_m: np.ndarray
+    right_m: np.ndarray
+
+
+def lanes_of(adapter: Any, spacing_m: float = 0.05) -> tuple[list[Lane], Any]:
+    """The lanes of a mission adapter that has any (the tracks mission), else none.
+
+    Parameters
+    ----------
+    adapter : planner.missions.base.MissionAdapter
+        Duck-typed: lanes exist when it has a ``scenario`` with ``reference(environment)`` and
+        a ``config.track.lane_half_width_m`` (:mod:`planner.scenarios.tracks`).
+    spacing_m : float
+        Sample spacing of the lines [m].
+
+    Returns
+    -------
+    lanes : list of Lane
+    reference : planner.scenarios.tracks.ReferenceCourse or None
+        The exact course, for lane clearances.
+    """
+    scenario = getattr(adapter, "scenario", None)
+    environment = getattr(adapter, "environment", None)
+    if scenario is None or environment is None or not hasattr(scenario, "reference"):
+        return [], None
+    reference = scenario.reference(environment)
+    half_width = float(scenario.config.track.lane_half_width_m)
+    courses = [course.course for course in environment.courses]
+    lanes = []
+    for index, (path, course) in enumerate(zip(reference.paths, courses, strict=True)):
+        count = max(int(math.ceil(path.length / spacing_m)) + 1, 2)
+        poses = path.poses(np.linspace(0.0, path.length, count))
+        normal = np.column_stack([-np.sin(poses[:, 2]), np.cos(poses[:, 2])])
+        lanes.append(Lane(f"{index}_{course}", poses[:, :2], poses[:, :2] + half_width * normal,
+                          poses[:, :2] - half_width * normal))
+    return lanes, reference
+
+
+def blueprint(robot_ids: Sequence[str]) -> Any:
+    """The layout the recording opens with: the 3-D world (left); the phase and event log, and
+    the plots of phase index, tracking error and clearance (right)."""
+    import rerun.blueprint as rrb
+
+    robots = list(robot_ids)
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="World", origin="/world"),
+            rrb.Vertical(
+                rrb.TextLogView(name="Phases and events", origin="/",
+                                contents=["/planner/**", "/sim/log", "/agents/**"]),
+                rrb.TimeSeriesView(name="Phase index", origin="/planner/phase_index"),
+                rrb.TimeSeriesView(name="Tracking error [m]", origin="/agents",
+                                   contents=[f"/agents/{robot}/tracking_error_m"
+                                             for robot in robots]),
+                rrb.TimeSeriesView(name="Clearance [m]", origin="/",
+                                   contents=["/sim/clearance_m/**",
+                                             "/planner/lane_clearance_m/**"]),
+                row_shares=[3, 1, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+# ---------------------------------------------------------------- the logger
+
+
 class Viz:
     """One process's Rerun recording stream, with the stack's logging helpers.
 
@@ -141,6 +341,13 @@ class Viz:
         self.process_name = process_name
         self._stream: Any = None
         self._paths: dict[str, list[np.ndarray]] = {}
+        self._obstacles: dict[str, list[Any]] = {}
+        self._bodies: dict[str, tuple[int, int, str, list[LinkShapes]]] = {}
+        self._robot_order: list[str] = []
+        self._replans: dict[str, list[np.ndarray]] = {}
+        self._reference: Any = None
+        self._next_clearance_s: dict[str, float] = {}
+        self._link_pose_logged: dict[tuple[str, str], np.ndarray] = {}
         if config.mode == "off":
             return
         import rerun as rr
@@ -178,9 +385,11 @@ class Viz:
 
     # ------------------------------------------------------------ primitives
     def set_time(self, sim_time_s: float) -> None:
-        """Set the ``sim_time`` timeline [s] for what follows (this thread)."""
+        """Set the ``sim_time`` timeline [s] (and ``wall_time`` to now) for what follows (this
+        thread)."""
         if self._stream is not None:
             self._stream.set_time(TIMELINE, duration=float(sim_time_s))
+            self._stream.set_time(WALL_TIMELINE, timestamp=time.time())
 
     def text(self, text: str, entity: str = "log", level: str = "INFO") -> None:
         """A line of the text log at ``entity``."""
@@ -201,56 +410,182 @@ class Viz:
                 quaternion=self._rr.Quaternion(xyzw=np.asarray(quaternion_xyzw, dtype=float))))
 
     def line(self, entity: str, points_m: np.ndarray, color: Sequence[int] | None = None,
-             static: bool = False) -> None:
+             static: bool = False, radius_m: float | None = None) -> None:
         """A polyline (T, 3) in the world frame."""
         if self._stream is not None:
-            points = np.asarray(points_m, dtype=float)
-            self._stream.log(entity, self._rr.LineStrips3D([points], colors=None if color is None
-                                                           else [color]), static=static)
+            self._stream.log(entity, self._rr.LineStrips3D(
+                [np.asarray(points_m, dtype=float)], colors=None if color is None else [color],
+                radii=None if radius_m is None else [radius_m]), static=static)
 
-    # ------------------------------------------------------------ stack helpers
-    def planned_path(self, robot_id: str, index: int, points_m: np.ndarray) -> None:
-        """Desired path of one robot (its trajectory's x, y, z; z = 0 for ground robots)."""
-        self.line(f"world/plans/{robot_id}", points_m, _PLAN_COLORS[index % len(_PLAN_COLORS)])
+    def _color(self, robot_id: str, shade: float = 1.0) -> tuple[int, int, int]:
+        if robot_id not in self._robot_order:
+            self._robot_order.append(robot_id)
+        base = PLAN_COLORS[self._robot_order.index(robot_id) % len(PLAN_COLORS)]
+        return tuple(int(channel * shade) for channel in base)  # type: ignore[return-value]
+
+    # ------------------------------------------------------------ sim
+    def obstacles(self, specs: Sequence[Mapping[str, Any]]) -> None:
+        """Obstacle specs (the ``bus.schema.Obstacles`` format) as 3-D shapes, one entity per
+        obstacle: only what changed is logged, obstacles that went are cleared."""
+        if self._stream is None:
+            return
+        from bus.mcap_schemas import obstacle_primitives
+
+        rr = self._rr
+        solids: dict[str, list[Any]] = {}
+        for solid in obstacle_primitives(specs):
+            solids.setdefault(solid.name, []).append(solid)
+        for name in set(self._obstacles) - set(solids):
+            self._stream.log(f"world/obstacles/{name}", rr.Clear(recursive=False))  # no children
+        for name, parts in solids.items():
+            signature = [(s.kind, s.center_m.tolist(), s.size_m.tolist(),
+                          s.quaternion_xyzw.tolist()) for s in parts]
+            if self._obstacles.get(name) == signature:
+                continue
+            self._obstacles[name] = signature
+            boxes = [s for s in parts if s.kind == "box"]
+            cylinders = [s for s in parts if s.kind == "cylinder"]
+            entity = f"world/obstacles/{name}"
+            if boxes:
+                self._stream.log(entity, rr.Boxes3D(
+                    centers=[s.center_m for s in boxes], half_sizes=[0.5 * s.size_m for s in boxes],
+                    quaternions=[rr.Quaternion(xyzw=s.quaternion_xyzw) for s in boxes],
+                    colors=[_OBSTACLE_COLOR] * len(boxes), fill_mode="solid",
+                    labels=[name] * len(boxes)))
+            if cylinders:
+                self._stream.log(entity, rr.Cylinders3D(
+                    centers=[s.center_m for s in cylinders],
+                    lengths=[s.size_m[2] for s in cylinders],
+                    radii=[0.5 * s.size_m[0] for s in cylinders],
+                    quaternions=[rr.Quaternion(xyzw=s.quaternion_xyzw) for s in cylinders],
+                    colors=[_OBSTACLE_COLOR] * len(cylinders), fill_mode="solid",
+                    labels=[name] * len(cylinders)))
+
+    def world(self, world: Any, sim_time_s: float) -> None:
+        """Log a :class:`sim.world.World` at ``sim_time_s``: every robot and payload link pose
+        (their shapes once, with the blueprint), flown paths and per-body clearances."""
+        if self._stream is None:
+            return
+        from sim.payloads import Cloth
+
+        if not self._bodies:
+            for name, robot in world.robots.items():
+                self._add_body(name, f"world/robots/{name}/body", robot)
+            for name, payload in world.payloads.items():
+                self._add_body(name, f"world/payloads/{name}/body", payload)
+            self._stream.send_blueprint(blueprint(list(world.robots)), make_active=True,
+                                        make_default=True)
+        self.set_time(sim_time_s)
+        for name, (client_id, body_id, entity, links) in self._bodies.items():
+            (position, quaternion), relative = _link_poses(
+                client_id, body_id, [link.link_index for link in links])
+            self.pose(entity, position, quaternion)
+            # A link is re-logged only when it moved in its body's frame (wheels, arm joints):
+            # most of a body is rigid, and every Transform3D costs the lockstep loop ~0.15 ms.
+            for link in links:
+                pose = np.concatenate(relative[link.link_index])
+                last = self._link_pose_logged.get((name, link.name))
+                if last is None or np.max(np.abs(pose - last)) > _LINK_POSE_TOLERANCE:
+                    self._link_pose_logged[(name, link.name)] = pose
+                    self.pose(f"{entity}/{link.name}", pose[:3], pose[3:])
+            if name in world.robots:
+                self.actual_point(name, position)
+        if world.obstacles:
+            movers = {**world.robots, **{name: payload for name, payload in world.payloads.items()
+                                         if not isinstance(payload, Cloth)}}
+            for name, body in movers.items():
+                clearance = _clearance(world, body.body_id)
+                if clearance is not None:
+                    self.scalar(f"sim/clearance_m/{name}", clearance)
+
+    def _add_body(self, name: str, entity: str, body: Any) -> None:
+        rr = self._rr
+        links = pybullet_link_shapes(body.client_id, body.body_id)
+        self._bodies[name] = (body.client_id, body.body_id, entity, links)
+        for link in links:
+            path = f"{entity}/{link.name}"
+            if link.boxes:
+                self._stream.log(f"{path}/boxes", rr.Boxes3D(
+                    centers=[b[0] for b in link.boxes], half_sizes=[b[1] for b in link.boxes],
+                    quaternions=[rr.Quaternion(xyzw=b[2]) for b in link.boxes],
+                    colors=[b[3] for b in link.boxes], fill_mode="solid"), static=True)
+            if link.cylinders:
+                self._stream.log(f"{path}/cylinders", rr.Cylinders3D(
+                    centers=[c[0] for c in link.cylinders], lengths=[c[1] for c in link.cylinders],
+                    radii=[c[2] for c in link.cylinders],
+                    quaternions=[rr.Quaternion(xyzw=c[3]) for c in link.cylinders],
+                    colors=[c[4] for c in link.cylinders], fill_mode="solid"), static=True)
+            if link.spheres:
+                self._stream.log(f"{path}/spheres", rr.Ellipsoids3D(
+                    centers=[s[0] for s in link.spheres],
+                    half_sizes=[[s[1]] * 3 for s in link.spheres],
+                    colors=[s[2] for s in link.spheres], fill_mode="solid"), static=True)
 
     def actual_point(self, robot_id: str, position_m: np.ndarray, every: int = 10) -> None:
-        """Append to a robot's actual path; the line is re-logged every ``every`` points."""
+        """Append to a robot's flown path; the line is re-logged every ``every`` points (and
+        whole at :meth:`close`)."""
         if self._stream is None:
             return
         points = self._paths.setdefault(robot_id, [])
         points.append(np.asarray(position_m, dtype=float).copy())
         if len(points) % every == 1 or every == 1:
-            self.line(f"world/robots/{robot_id}/path", np.vstack(points), (40, 40, 40))
+            self._log_path(robot_id)
 
-    def obstacles(self, specs: Sequence[Mapping[str, Any]]) -> None:
-        """Boxes and vertical cylinders of obstacle specs (the ``bus.schema.Obstacles`` format);
-        other shapes (the hanger) are drawn as their bar line."""
+    def _log_path(self, robot_id: str) -> None:
+        points = self._paths[robot_id]
+        if len(points) >= 2:
+            self.line(f"world/robots/{robot_id}/path", np.vstack(points),
+                      self._color(robot_id, 0.6), radius_m=0.01)
+
+    # ------------------------------------------------------------ planner
+    def mission_scene(self, adapter: Any) -> None:
+        """What the planner knows of the world that the simulator does not show: the lanes of
+        a tracks mission (static), kept for :meth:`robot_state`'s lane clearances."""
         if self._stream is None:
             return
-        rr = self._rr
-        boxes = [spec["box"] for spec in specs if "box" in spec]
-        cylinders = [spec["cylinder"] for spec in specs if "cylinder" in spec]
-        self._stream.log("world/obstacles/boxes", rr.Boxes3D(
-            centers=[box["center"] for box in boxes] or np.zeros((0, 3)),
-            half_sizes=[box["half_size"] for box in boxes] or np.zeros((0, 3)),
-            colors=[_OBSTACLE_COLOR] * len(boxes) or None,
-            fill_mode="solid" if boxes else None))
-        self._stream.log("world/obstacles/cylinders", rr.Cylinders3D(
-            centers=[[*c["center"], 0.5 * (c["z_min"] + c["z_max"])] for c in cylinders]
-            or np.zeros((0, 3)),
-            lengths=[c["z_max"] - c["z_min"] for c in cylinders] or np.zeros(0),
-            radii=[c["radius"] for c in cylinders] or np.zeros(0),
-            colors=[_OBSTACLE_COLOR] * len(cylinders) or None))
-        for index, spec in enumerate(s for s in specs if "hanger" in s):
-            hanger = spec["hanger"]
-            direction = np.array([np.cos(hanger["yaw"]), np.sin(hanger["yaw"]), 0.0])
-            centre = np.array([*hanger["center"], hanger["bar_height"]])
-            half = 0.5 * hanger["bar_length"] * direction
-            self.line(f"world/obstacles/hanger_{index}", np.vstack([centre - half,
-                                                                   centre + half]))
+        lanes, self._reference = lanes_of(adapter)
+        for lane in lanes:
+            edges = [np.column_stack([line, np.full(len(line), 0.005)])
+                     for line in (lane.left_m, lane.right_m)]
+            centre = np.column_stack([lane.centre_m, np.full(len(lane.centre_m), 0.005)])
+            self._stream.log(f"world/lanes/{lane.name}", self._rr.LineStrips3D(
+                [*edges, centre], colors=[_LANE_COLOR, _LANE_COLOR, _LANE_CENTRE_COLOR],
+                radii=[0.012, 0.012, 0.004], labels=[lane.name, "", ""]), static=True)
+
+    def robot_state(self, robot_id: str, stamp_s: float, position_m: np.ndarray,
+                    period_s: float = 0.05) -> None:
+        """A measured robot position seen by the planner: its lane clearance (allowance minus
+        distance to the course) every ``period_s`` of sim time, when the mission has lanes."""
+        if self._stream is None or self._reference is None:
+            return
+        if stamp_s < self._next_clearance_s.get(robot_id, -math.inf):
+            return
+        self._next_clearance_s[robot_id] = stamp_s + period_s
+        distance, _ = self._reference.deviations(np.asarray(position_m, dtype=float)[None, :2])
+        self.set_time(stamp_s)
+        self.scalar(f"planner/lane_clearance_m/{robot_id}",
+                    self._reference.allowance_m - float(distance[0]))
+
+    def plan(self, trajectory: Any, reason: str = "") -> None:
+        """A robot's new plan (``bus.schema.Trajectory``): its path, and for every plan after
+        the first a re-plan mark where it starts and a WARN line with ``reason``."""
+        if self._stream is None:
+            return
+        from bus.mcap_schemas import trajectory_points
+
+        robot_id = trajectory.robot_id
+        points = trajectory_points(trajectory)
+        self.line(f"world/plans/{robot_id}", points, self._color(robot_id), radius_m=0.006)
+        if trajectory.plan_id > 0:
+            marks = self._replans.setdefault(robot_id, [])
+            marks.append(points[0])
+            self._stream.log(f"world/replans/{robot_id}", self._rr.Points3D(
+                np.vstack(marks), colors=[_REPLAN_COLOR], radii=[0.04]))
+            self.text(f"re-plan {trajectory.plan_id} for {robot_id} ({trajectory.phase}): "
+                      f"{reason}", entity="planner/replans", level="WARN")
 
     def phase(self, index: int, phase: str, sequence: Sequence[str]) -> None:
-        """A phase change: text log and the phase timeline."""
+        """A phase switch: a line of the phase log and a point of the phase timeline."""
         if self._stream is None:
             return
         self.text(f"phase {index}: {phase}  (sequence {' > '.join(sequence)})",
@@ -258,14 +593,30 @@ class Viz:
         self.scalar("planner/phase_index", float(index))
 
     def close(self) -> None:
-        """Flush and disconnect (idempotent)."""
+        """Log the whole flown paths, flush and disconnect (idempotent)."""
         if self._stream is not None:
             try:
+                for robot_id in self._paths:
+                    self._log_path(robot_id)
                 self._stream.flush(timeout_sec=5.0)
                 self._stream.disconnect()
             except Exception:  # a viewer that went away must not fail the process's exit
                 logger.warning("rerun: could not flush the recording stream", exc_info=True)
             self._stream = None
+
+
+def _clearance(world: Any, body_id: int) -> float | None:
+    """Smallest distance between a body and any obstacle of the world [m], or None beyond
+    :data:`_CLEARANCE_RANGE_M`."""
+    import pybullet as p
+
+    best = None
+    for obstacle in world.obstacles.values():
+        for point in p.getClosestPoints(body_id, obstacle.body_id, _CLEARANCE_RANGE_M,
+                                        physicsClientId=world.client_id):
+            if best is None or point[8] < best:
+                best = float(point[8])
+    return best
 
 
 def rerun_command() -> list[str]:

@@ -428,19 +428,7 @@ class SimNode:
                          block=self.speed is None)
 
     def _log_poses(self, t: float) -> None:
-        viz = self.viz
-        if not viz.enabled:
-            return
-        viz.set_time(t)
-        for robot_id, robot in self.robots.items():
-            state = robot.state(t)
-            viz.pose(f"world/robots/{robot_id}", state.position_m, state.quaternion_xyzw)
-            viz.actual_point(robot_id, state.position_m)
-        for name, payload in self.world.payloads.items():
-            if isinstance(payload, Bar):
-                viz.line(f"world/payloads/{name}", payload.grasp_points_m(), (200, 120, 20))
-            elif isinstance(payload, Cloth):
-                viz.line(f"world/payloads/{name}", payload.hinge_points_m(), (220, 60, 160))
+        self.viz.world(self.world, t)  # bodies, flown paths, clearances (a no-op when disabled)
 
     # ------------------------------------------------------------ physics checks
     def _check_physics(self, t: float, measure_clearance: bool) -> None:

@@ -1,25 +1,39 @@
-"""Recording to MCAP, reading back (also after SIGKILL or any cut), and playback on the bus."""
+"""Recording to MCAP in JSON (standard schemas, decodable without this project's code), reading
+back the exact binary messages (also after SIGKILL or any cut), conversion of the former format,
+and playback on the bus."""
 
+import base64
 import io
+import json
+import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import threading
 import time
 
+import jsonschema
+import numpy as np
 import pytest
 import zenoh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.decoder import DecoderFactory
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, IndexType, Writer
 
 from bus import keys, schema
 from bus.node import Bus
 from bus.recording import (
+    MESSAGE_ENCODING,
     SCHEMA_ENCODING,
-    SCHEMA_NAME,
     Player,
     Recorder,
     RecordingWriter,
+    convert,
+    main,
     read_recording,
 )
 from bus.session import free_loopback_port, session_config
@@ -31,29 +45,37 @@ def clock(step: int) -> schema.Clock:
     return schema.Clock(sim_time_s=step * 0.01, step=step)
 
 
-def sample_traffic() -> list[tuple[int, str, bytes]]:
-    """(log_time_ns, key, payload) of a small mixed run, 10 ms apart."""
-    payloads = [
-        (keys.clock(), schema.encode(clock(0))),
-        (
-            keys.robot_state("r1"),
-            schema.encode(
-                schema.RobotState(0.0, "r1", [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
-            ),
-        ),
-        (
-            keys.planner_phase("main"),
-            schema.encode(schema.Phase(0.0, "main", "approach", 0, ["approach", "grasp"])),
-        ),
-        (keys.robot_state("r2"), b"garbage is recorded too"),
-        (keys.clock(), schema.encode(clock(1))),
-        (
-            keys.robot_state("r1"),
-            schema.encode(
-                schema.RobotState(0.01, "r1", [0, 0, 1.1], [0, 0, 0, 1], [0, 0, 10], [0, 0, 0])
-            ),
-        ),
+def sample_messages() -> list[tuple[str, schema.Message]]:
+    """One message of every type, with awkward floats (repr-exact only), on their keys."""
+    return [
+        (keys.clock(), clock(0)),
+        (keys.robot_state("r1"), schema.RobotState(
+            0.0, "r1", [0.1, 0.2, 1.0 / 3.0], [0.0, 0.0, math.sin(0.3), math.cos(0.3)],
+            [-0.0, 5e-324, 1e308], [0, 0, 0], [0.7, -1.25])),
+        (keys.planner_phase("main"), schema.Phase(0.0, "main", "approach", 0,
+                                                  ["approach", "grasp"])),
+        (keys.obstacles(), schema.Obstacles(0.01, [
+            {"name": "wall", "box": {"center": [1.0, 0.0, 0.5], "half_size": [0.1, 2.0, 0.5]}},
+            {"name": "post", "cylinder": {"center": [2.0, 1.0], "radius": 0.2, "z_min": 0.0,
+                                          "z_max": 2.0}},
+            {"name": "rack", "hanger": {"center": [3.0, 0.0], "yaw": 0.5, "bar_length": 1.2,
+                                        "bar_height": 1.6, "bar_radius": 0.02,
+                                        "post_radius": 0.03}}])),
+        (keys.robot_trajectory("r1"), schema.Trajectory(
+            0.01, "r1", 3, "approach", 0.01, 0.01, ["x", "y", "z", "yaw"],
+            np.linspace(0.0, 1.0, 20).reshape(5, 4) + np.pi, np.full((5, 4), -1e-17))),
+        (keys.robot_command("r1"), schema.Command(0.02, "r1", "hold", [])),
+        (keys.robot_heartbeat("r1"), schema.Heartbeat(0.02, "r1", "ok", "déjà vu ✓")),
+        (keys.mission_status("main"), schema.MissionStatus(0.02, "running", {
+            "n": 3, "x": 3.0, "none": None, "nested": {"list": [1, 2.5, "a"], "ok": True}})),
     ]
+
+
+def sample_traffic() -> list[tuple[int, str, bytes]]:
+    """(log_time_ns, key, payload) of a small mixed run, 10 ms apart, garbage included."""
+    payloads = [(key, schema.encode(message)) for key, message in sample_messages()]
+    payloads.insert(3, (keys.robot_state("r2"), b"garbage is recorded too"))
+    payloads.append((keys.clock(), schema.encode(clock(1))))
     start = 1_700_000_000_000_000_000
     return [(start + i * 10_000_000, key, payload) for i, (key, payload) in enumerate(payloads)]
 
@@ -64,39 +86,190 @@ def write(path, traffic) -> None:
             writer.write(key, payload, log_time_ns)
 
 
-def test_written_file_reads_back_and_is_a_complete_mcap(tmp_path):
+class JsonDecoderFactory(DecoderFactory):
+    """What any MCAP user writes for JSON channels: no project code involved."""
+
+    def decoder_for(self, message_encoding, schema_record):
+        if message_encoding == "json" and schema_record is not None and (
+                schema_record.encoding == "jsonschema"):
+            return lambda data: json.loads(data)
+        return None
+
+
+def decoded(path) -> list[tuple[str, str, dict, dict]]:
+    """(topic, schema name, JSON schema, message) of every message, via the mcap library."""
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[JsonDecoderFactory()])
+        return [(channel.topic, schema_record.name, json.loads(schema_record.data), message)
+                for schema_record, channel, _, message in reader.iter_decoded_messages()]
+
+
+def test_written_file_reads_back_exactly_and_is_a_standard_json_mcap(tmp_path):
     path = tmp_path / "run.mcap"
     traffic = sample_traffic()
     write(path, traffic)
-    assert list(read_recording(path)) == traffic
+    assert list(read_recording(path)) == traffic  # the very bytes, garbage included
 
-    # Any MCAP tool reads it: summary, one schema registered once, one channel per key.
     with open(path, "rb") as stream:
         reader = make_reader(stream)
         summary = reader.get_summary()
         assert summary is not None
-        assert summary.statistics.message_count == len(traffic)
-        assert [(s.name, s.encoding) for s in summary.schemas.values()] == [
-            (SCHEMA_NAME, SCHEMA_ENCODING)
-        ]
-        assert b"Byte layout" in next(iter(summary.schemas.values())).data
-        topics = sorted(channel.topic for channel in summary.channels.values())
-        assert topics == sorted({key for _, key, _ in traffic})
-        assert {c.message_encoding for c in summary.channels.values()} == {"pdmp-bin/1"}
-        sequences = [(c.topic, m.sequence) for _, c, m in reader.iter_messages()]
+        assert {s.encoding for s in summary.schemas.values()} == {SCHEMA_ENCODING} == {
+            "jsonschema"}
+        assert {c.message_encoding for c in summary.channels.values()} == {MESSAGE_ENCODING} == {
+            "json"}
+        names = sorted(s.name for s in summary.schemas.values())
+        assert names == sorted(["pdmp.Clock", "pdmp.RobotState", "pdmp.Phase", "pdmp.Obstacles",
+                                "pdmp.Trajectory", "pdmp.Command", "pdmp.Heartbeat",
+                                "pdmp.MissionStatus", "pdmp.RawPayload",
+                                "foxglove.FrameTransform", "foxglove.PoseInFrame",
+                                "foxglove.SceneUpdate"])  # each registered once
+        topics = {channel.topic for channel in summary.channels.values()}
+        assert topics == {key for _, key, _ in traffic} | {
+            "foxglove/tf", "foxglove/robot/r1/pose", "foxglove/scene/obstacles",
+            "foxglove/robot/r1/plan"}
+        sequences = [(c.topic, m.sequence) for _, c, m in reader.iter_messages()
+                     if not c.topic.startswith("foxglove/")]
     assert sequences[:5] == [
         (keys.clock(), 0),
         (keys.robot_state("r1"), 0),
         (keys.planner_phase("main"), 0),
         (keys.robot_state("r2"), 0),
-        (keys.clock(), 1),
+        (keys.obstacles(), 0),
     ]
+
+
+def test_a_generic_json_decoder_gets_every_field_as_published(tmp_path):
+    path = tmp_path / "run.mcap"
+    write(path, sample_traffic())
+    messages = decoded(path)
+    published = [(key, message) for key, message in sample_messages()] + [(keys.clock(),
+                                                                            clock(1))]
+    pdmp_messages = [(topic, name, message) for topic, name, json_schema, message in messages
+                     if name.startswith("pdmp.") and name != "pdmp.RawPayload"]
+    for _, _, json_schema, message in messages:
+        jsonschema.validate(message, json_schema)  # each message matches its channel's schema
+    assert len(pdmp_messages) == len(published)
+    for (topic, name, message), (key, original) in zip(pdmp_messages, published, strict=True):
+        assert (topic, name) == (key, f"pdmp.{original.TYPE_NAME}")
+        for field_name, value in message.items():
+            expected = getattr(original, field_name)
+            if isinstance(expected, np.ndarray):
+                np.testing.assert_array_equal(np.array(value, dtype=float).reshape(
+                    expected.shape), expected)
+            else:
+                assert value == expected, (topic, field_name)
+    published = dict(published)
+    raw = [m for t, n, _, m in messages if n == "pdmp.RawPayload"]
+    assert base64.b64decode(raw[0]["payload_base64"]) == b"garbage is recorded too"
+    assert "bad magic" in raw[0]["reason"]
+    by_topic = {}
+    for topic, name, _, message in messages:
+        by_topic.setdefault((topic, name), []).append(message)
+    state = published[keys.robot_state("r1")]
+    transform = by_topic[("foxglove/tf", "foxglove.FrameTransform")][0]
+    assert (transform["parent_frame_id"], transform["child_frame_id"]) == ("world", "r1")
+    assert [transform["translation"][a] for a in "xyz"] == state.position_m.tolist()
+    assert [transform["rotation"][a] for a in "xyzw"] == state.quaternion_xyzw.tolist()
+    pose = by_topic[("foxglove/robot/r1/pose", "foxglove.PoseInFrame")][0]
+    assert pose["frame_id"] == "world" and pose["pose"]["position"] == transform["translation"]
+    scene = by_topic[("foxglove/scene/obstacles", "foxglove.SceneUpdate")][0]
+    entities = {entity["id"]: entity for entity in scene["entities"]}
+    assert set(entities) == {"obstacle/wall", "obstacle/post", "obstacle/rack"}
+    assert entities["obstacle/wall"]["cubes"][0]["size"] == {"x": 0.2, "y": 4.0, "z": 1.0}
+    assert entities["obstacle/post"]["cylinders"][0]["pose"]["position"] == {
+        "x": 2.0, "y": 1.0, "z": 1.0}
+    assert len(entities["obstacle/rack"]["cylinders"]) == 3  # the bar and two posts
+    plan = by_topic[("foxglove/robot/r1/plan", "foxglove.SceneUpdate")][0]["entities"][0]
+    trajectory = published[keys.robot_trajectory("r1")]
+    assert [[p["x"], p["y"], p["z"]] for p in plan["lines"][0]["points"]] == (
+        trajectory.positions[:, :3].tolist())
+
+
+FLOATS = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(position=st.lists(FLOATS, min_size=3, max_size=3),
+       joints=st.lists(FLOATS, max_size=5),
+       samples=st.lists(st.lists(FLOATS, min_size=2, max_size=2), min_size=1, max_size=6),
+       stamp=st.floats(min_value=0.0, max_value=1e9),
+       extra=st.dictionaries(st.text(max_size=5), st.one_of(FLOATS, st.integers(), st.text(
+           max_size=5), st.none(), st.booleans()), max_size=4))
+def test_json_round_trip_is_bit_exact_for_any_finite_floats(tmp_path_factory, position, joints,
+                                                            samples, stamp, extra):
+    messages = [
+        (keys.robot_state("r1"), schema.RobotState(stamp, "r1", position, [0, 0, 0, 1], position,
+                                                   position, joints)),
+        (keys.robot_trajectory("r1"), schema.Trajectory(stamp, "r1", 0, "p", -stamp, 0.01,
+                                                        ["x", "y"], samples, samples)),
+        (keys.mission_status("main"), schema.MissionStatus(stamp, "running", extra)),
+    ]
+    traffic = [(i, key, schema.encode(message)) for i, (key, message) in enumerate(messages)]
+    path = tmp_path_factory.mktemp("roundtrip") / "run.mcap"
+    write(path, traffic)
+    assert list(read_recording(path)) == traffic
+    assert {name for _, name, _, _ in decoded(path)} >= {"pdmp.RobotState", "pdmp.Trajectory",
+                                                         "pdmp.MissionStatus"}  # not raw
+
+
+def test_a_valid_but_non_canonical_payload_is_kept_as_bytes(tmp_path):
+    # The documented layout, with metadata JSON spaced differently from the encoder's: it
+    # decodes, but its JSON form re-encodes to other bytes, so the file keeps the bytes.
+    metadata = json.dumps({"fields": {"step": 7}, "arrays": []}).encode()
+    head = struct.pack("<4sHHdHI", b"PDMP", 1, 1, 0.07, 5, len(metadata)) + b"Clock" + metadata
+    payload = head + bytes(-len(head) % 8)
+    assert schema.decode(payload) == clock(7) and schema.encode(clock(7)) != payload
+    path = tmp_path / "run.mcap"
+    write(path, [(5, keys.clock(), payload)])
+    assert list(read_recording(path)) == [(5, keys.clock(), payload)]
+    [(_, name, _, message)] = decoded(path)
+    assert name == "pdmp.RawPayload" and "re-encode" in message["reason"]
+
+
+def write_former_format(path, traffic) -> None:
+    """A recording as the former bus.recording wrote it: raw pdmp-bin/1 payloads."""
+    with open(path, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.NONE, use_chunking=False,
+                        index_types=IndexType.NONE)
+        writer.start(profile="pdmp", library="pdmp-stack bus.recording")
+        schema_id = writer.register_schema(name="pdmp.bus.schema", encoding="pdmp-bin-doc",
+                                           data=b"docs")
+        channels = {}
+        for log_time_ns, key, payload in traffic:
+            if key not in channels:
+                channels[key] = writer.register_channel(topic=key, message_encoding="pdmp-bin/1",
+                                                        schema_id=schema_id)
+            writer.add_message(channels[key], log_time_ns, payload, log_time_ns)
+        writer.finish()
+
+
+def test_a_former_pdmp_bin_recording_is_refused_and_converts_losslessly(tmp_path, capsys):
+    old, new = tmp_path / "old.mcap", tmp_path / "new.mcap"
+    traffic = sample_traffic()
+    write_former_format(old, traffic)
+    with pytest.raises(ValueError, match="former pdmp-bin/1 format.*bus.recording convert"):
+        list(read_recording(old))
+    assert main(["convert", str(old), str(new)]) == 0
+    assert "converted 10 messages" in capsys.readouterr().out
+    assert list(read_recording(new)) == traffic
+    with open(new, "rb") as stream:  # offline copies are compressed chunks, still standard
+        summary = make_reader(stream).get_summary()
+        assert summary.chunk_indexes and summary.statistics.message_count > len(traffic)
+    assert convert(new, tmp_path / "again.mcap", foxglove=False) == len(traffic)
+    assert list(read_recording(tmp_path / "again.mcap")) == traffic
+    with pytest.raises(ValueError, match="another file"):
+        convert(new, new)
 
 
 def test_a_recording_cut_anywhere_reads_back_up_to_the_cut(tmp_path):
     path = tmp_path / "run.mcap"
-    traffic = sample_traffic()
-    write(path, traffic)
+    # Small messages only, without the Foxglove topics: every one of the file's bytes is a cut.
+    traffic = [sample for sample in sample_traffic() if sample[1] in (
+        keys.clock(), keys.robot_state("r1"), keys.robot_state("r2"), keys.planner_phase("main"))]
+    with RecordingWriter(path, foxglove=False) as writer:
+        for log_time_ns, key, payload in traffic:
+            writer.write(key, payload, log_time_ns)
     data = path.read_bytes()
     counts = []
     for cut in range(len(data) + 1):
@@ -247,7 +420,7 @@ def test_player_republishes_exactly_what_was_live(tmp_path):
 def test_player_filters_keys_and_paces_at_the_speed_factor(tmp_path):
     port = free_loopback_port()
     path = tmp_path / "run.mcap"
-    traffic = sample_traffic()  # spans 50 ms of receive time
+    traffic = sample_traffic()  # spans 90 ms of receive time
     write(path, traffic)
     states = [(key, payload) for _, key, payload in traffic if key.endswith("/state")]
     with (
@@ -260,10 +433,10 @@ def test_player_filters_keys_and_paces_at_the_speed_factor(tmp_path):
         played = Player(path, player_bus, [keys.wildcard("robot", "state")], speed=0.5).play()
         elapsed = time.monotonic() - start
         assert replay.done.wait(WAIT_S)
-    assert played == len(states) == 3
+    assert played == len(states) == 2
     assert [(key, payload) for key, payload, _ in replay.samples] == states
-    # Recorded gap between the first and last state is 40 ms; at half speed, >= 80 ms.
-    assert elapsed >= 0.08
+    # Recorded gap between the first and last state is 20 ms; at half speed, >= 40 ms.
+    assert elapsed >= 0.04
 
     with pytest.raises(ValueError, match="speed must be a finite number > 0"):
         Player(path, player_bus, speed=0.0)

@@ -1,12 +1,27 @@
-"""docker-compose.yml (no Docker engine here): it parses, and it runs exactly the processes, the
-commands and the Zenoh client configuration that the plain launch (``pdmp up``) reads from the
-stack files, so the two cannot drift apart. PyYAML is a dev/test dependency."""
+"""docker-compose.yml (no Docker engine here): it is a valid Compose file by the compose-spec's
+own JSON schema, and it runs exactly the processes, the commands and the Zenoh client
+configuration that the plain launch (``pdmp up``) reads from the stack files, so the two cannot
+drift apart.
+
+The validator is ``check-jsonschema`` (dev dependency, from PyPI) with the compose-spec schema it
+ships (``vendor.compose-spec``: ``schema/compose-spec.json`` of the compose-spec project,
+Apache-2.0, licence beside it in the package), run as its command line and, for a file that must
+fail, through the ``jsonschema`` library. Debian's ``docker-compose`` (1.29, ``docker-compose
+config`` without an engine) was tried first: it rejects this valid file
+(``build.dockerfile_inline`` is newer than its schema), so it is not used. PyYAML is a dev/test
+dependency."""
 
 from __future__ import annotations
 
+import copy
 import importlib.metadata
+import importlib.resources
+import json
+import subprocess
+import sys
 from pathlib import Path
 
+import jsonschema
 import yaml
 import zenoh
 
@@ -22,6 +37,30 @@ def compose() -> dict:
 
 def stacks():
     return [load_stack(path) for path in sorted(stack_dir().glob("*.toml"))]
+
+
+def compose_spec_schema() -> dict:
+    """The compose-spec JSON schema vendored by check-jsonschema."""
+    vendor = importlib.resources.files("check_jsonschema.builtin_schemas.vendor")
+    return json.loads(vendor.joinpath("compose-spec.json").read_text(encoding="utf-8"))
+
+
+def test_compose_file_is_valid_by_the_compose_spec_schema():
+    result = subprocess.run([sys.executable, "-m", "check_jsonschema", "--builtin-schema",
+                             "vendor.compose-spec", str(ROOT / "docker-compose.yml")],
+                            capture_output=True, text=True, timeout=120, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "ok -- validation done" in result.stdout
+    schema = compose_spec_schema()
+    validator = jsonschema.validators.validator_for(schema)(schema)
+    assert list(validator.iter_errors(compose())) == []
+    # The same check catches what a typo does to a service (so the test above can fail).
+    broken = copy.deepcopy(compose())
+    broken["services"]["tracks-sim"]["comand"] = broken["services"]["tracks-sim"].pop("command")
+    broken["services"]["zenoh"]["ports"] = "7447:7447"
+    messages = [error.message for error in validator.iter_errors(broken)]
+    assert any("comand" in message for message in messages), messages
+    assert any("is not of type 'array'" in message for message in messages), messages
 
 
 def test_compose_file_parses_and_has_the_router():

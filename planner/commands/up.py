@@ -5,14 +5,26 @@ robot) as plain OS processes on a Zenoh rendezvous port of their own, waits for 
 end, stops them all (no orphan on Ctrl-C or when one of them crashes) and prints a summary:
 ``success``, the phases, the minimum clearance, sim and wall time.
 
-``--rerun spawn`` starts a viewer; ``--rerun connect URL`` streams to a running one;
-``--rerun save FILE.rrd`` (or just ``--rerun FILE.rrd``) writes one recording file.
+What the user keeps (by default in ``--out``, ``out/``):
+
+- ``<stack>-<timestamp>.rrd``: the Rerun recording of every process (open it with
+  ``rerun FILE``); ``--rerun save FILE.rrd`` (or just ``--rerun FILE.rrd``) names it,
+  ``--rerun spawn`` starts a viewer instead, ``--rerun connect URL`` streams to a running one,
+  ``--rerun none`` logs nothing;
+- ``<stack>-<timestamp>.png`` (beside the ``.rrd``): the run summary of
+  :mod:`planner.run_summary`; ``--summary FILE.png`` names it, ``--summary none`` skips it.
+
+JSON keys added to the launcher's report: ``rerun`` (the ``.rrd`` or the viewer url, or null),
+``rerun_open`` (the command that opens it), ``summary_png`` (the PNG, or null).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +42,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="real-time factor of the simulator, or 'max' for lockstep as fast "
                              "as possible (default 1.0)")
     parser.add_argument("--record", type=Path, default=None,
-                        help="record every message to this MCAP file")
+                        help="record every message to this MCAP file (JSON, Foxglove-readable)")
     parser.add_argument("--rerun", nargs="+", default=None, metavar="MODE",
-                        help="'spawn', 'connect URL', or 'save FILE.rrd' (or 'FILE.rrd')")
+                        help="'save FILE.rrd' (or 'FILE.rrd'), 'spawn', 'connect URL' or 'none' "
+                             "(default: save OUT/<stack>-<timestamp>.rrd)")
+    parser.add_argument("--summary", default=None, metavar="FILE.png",
+                        help="PNG summary of the run, or 'none' (default: beside the .rrd, or "
+                             "OUT/<stack>-<timestamp>.png)")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="OUT",
+                        help="folder of the default .rrd and .png (default: out)")
     parser.add_argument("--timeout", type=float, default=600.0,
                         help="wall-time limit of the run in seconds (default 600)")
     parser.add_argument("--log-dir", type=Path, default=None,
@@ -43,13 +61,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "this run)")
 
 
-def viz_from_args(values: list[str] | None, headless: bool) -> tuple[Any, Path | None]:
-    """The :class:`VizConfig` and the merged ``.rrd`` path of ``--rerun``."""
+def default_stem(out_dir: Path, stack: str) -> Path:
+    """``OUT/<stack>-<YYYYmmdd-HHMMSS>`` (with ``-2``, ``-3``... if a run of the same second
+    already used it)."""
+    stem = out_dir / f"{stack}-{time.strftime('%Y%m%d-%H%M%S')}"
+    candidate, number = stem, 1
+    while any(candidate.with_suffix(suffix).exists() for suffix in (".rrd", ".png")):
+        number += 1
+        candidate = stem.with_name(f"{stem.name}-{number}")
+    return candidate
+
+
+def viz_from_args(values: list[str] | None, headless: bool,
+                  default_output: Path | None = None) -> tuple[Any, Path | None]:
+    """The :class:`VizConfig` and the merged ``.rrd`` path of ``--rerun``.
+
+    Parameters
+    ----------
+    values : list of str or None
+        The words after ``--rerun``; None for the default (save to ``default_output``).
+    headless : bool
+        ``--headless`` (refuses ``spawn``).
+    default_output : Path, optional
+        The ``.rrd`` of the default; without it the default is no logging.
+    """
     from planner.viz import VizConfig
 
     if not values:
-        return None, None
+        if default_output is None:
+            return None, None
+        values = ["save", str(default_output)]
     mode = values[0]
+    if mode == "none" and len(values) == 1:
+        return None, None
     if mode == "spawn" and len(values) == 1:
         if headless:
             raise ValueError("--rerun spawn starts a viewer window; not with --headless "
@@ -69,21 +113,59 @@ def viz_from_args(values: list[str] | None, headless: bool) -> tuple[Any, Path |
             raise ValueError(f"--rerun save: the file must end in .rrd, got {output}")
         parts = Path(tempfile.mkdtemp(prefix="pdmp-rerun-"))
         return VizConfig.new_run("save", save_dir=parts), output
-    raise ValueError(f"--rerun: expected 'spawn', 'connect URL' or 'save FILE.rrd', got {values}")
+    raise ValueError("--rerun: expected 'save FILE.rrd', 'spawn', 'connect URL' or 'none', got "
+                     f"{values}")
+
+
+def summary_path(value: str | None, rerun_output: Path | None, stem: Path) -> Path | None:
+    """The PNG of ``--summary``: beside the ``.rrd`` by default, ``OUT/<stem>.png`` without one.
+
+    Raises
+    ------
+    ValueError
+        A file that does not end in ``.png``.
+    """
+    if value is not None and value.strip().lower() == "none":
+        return None
+    if value is None:
+        return (rerun_output if rerun_output is not None else stem).with_suffix(".png")
+    path = Path(value)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"--summary: the file must end in .png (or be 'none'), got {value}")
+    return path
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from planner.launch import Launcher, LaunchOptions, load_stack, parse_speed
 
     stack = load_stack(args.scenario)
-    viz, rerun_output = viz_from_args(args.rerun, args.headless)
     if args.timeout <= 0:
         raise ValueError(f"--timeout: must be > 0, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ValueError(f"--zenoh-config: no such file {args.zenoh_config}")
+    stem = default_stem(args.out, stack.name)
+    viz, rerun_output = viz_from_args(args.rerun, args.headless, stem.with_suffix(".rrd"))
+    summary_png = summary_path(args.summary, rerun_output, stem)
     options = LaunchOptions(speed=parse_speed(args.speed), record=args.record, viz=viz,
-                            rerun_output=rerun_output, timeout_s=args.timeout,
-                            log_dir=args.log_dir, zenoh_config=args.zenoh_config)
-    report = Launcher(stack, options).run()
+                            rerun_output=rerun_output, summary_png=summary_png,
+                            timeout_s=args.timeout, log_dir=args.log_dir,
+                            zenoh_config=args.zenoh_config)
+    try:
+        report = Launcher(stack, options).run()
+    finally:
+        if viz is not None and viz.mode == "save":
+            shutil.rmtree(viz.save_dir, ignore_errors=True)  # the parts are merged (or lost)
+    if report.get("rerun") is None and viz is not None and viz.mode == "connect":
+        report["rerun"] = viz.url
+    report["rerun_open"] = None
+    if rerun_output is not None and report.get("rerun"):
+        report["rerun_open"] = f"rerun {report['rerun']}"
+        print(f"pdmp up: Rerun recording {report['rerun']}; open it with: "
+              f"{report['rerun_open']}", file=sys.stderr)
+    if report.get("summary_png"):
+        print(f"pdmp up: run summary {report['summary_png']}", file=sys.stderr)
+    if args.record is not None:
+        print(f"pdmp up: MCAP recording {args.record} (JSON; Foxglove and the mcap tools read "
+              "it; `pdmp replay` re-decides it)", file=sys.stderr)
     report["_exit_code"] = 0 if report["success"] else 1
     return report
