@@ -16,6 +16,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,7 +37,13 @@ set-points): the style update between two obstacles steps the reference's accele
 
 
 def pdmp(*arguments: str, timeout: float = 240.0) -> tuple[int, dict, str]:
-    """Run ``pdmp ARGS --json``; returns (exit code, last-line JSON, stderr)."""
+    """Run ``pdmp ARGS --json``; returns (exit code, last-line JSON, stderr).
+
+    ``pdmp up`` saves a Rerun recording and a PNG by default: here into a temporary folder,
+    never into the checkout's ``out/``.
+    """
+    if arguments[:1] == ("up",) and "--out" not in arguments:
+        arguments = (*arguments, "--out", tempfile.mkdtemp(prefix="pdmp-up-"))
     result = subprocess.run([sys.executable, "-m", "planner.cli", *arguments, "--json"],
                             capture_output=True, text=True, timeout=timeout, check=False)
     lines = result.stdout.strip().splitlines()
@@ -398,7 +405,7 @@ def start_up(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, Path, list[
     with open(stderr_path, "wb") as stderr, open(tmp_path / "up.stdout", "wb") as stdout:
         process = subprocess.Popen(
             [sys.executable, "-m", "planner.cli", "up", "tracks", "--headless", "--speed", "0.5",
-             "--log-dir", str(tmp_path / "logs"), *extra],
+             "--log-dir", str(tmp_path / "logs"), "--out", str(tmp_path / "out"), *extra],
             stdout=stdout, stderr=stderr)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
