@@ -39,6 +39,20 @@ def save_demos(
     labels: list[str],
 ) -> Path:
     """Write a demonstration set; ``envs`` are the environments' JSON objects."""
+    arrays = demo_arrays(scenario, settings_hash, settings, envs, times, positions, labels)
+    return save_npz_atomically(path, arrays, compressed=True)
+
+
+def demo_arrays(
+    scenario: str,
+    settings_hash: str,
+    settings: Any,
+    envs: list[dict[str, Any]],
+    times: list[np.ndarray],
+    positions: list[np.ndarray],
+    labels: list[str],
+) -> dict[str, np.ndarray]:
+    """The arrays of a demonstration file (see :func:`save_demos`)."""
     header = {
         "scenario": scenario,
         "settings_hash": settings_hash,
@@ -51,7 +65,7 @@ def save_demos(
     for m, (t, q) in enumerate(zip(times, positions, strict=True)):
         arrays[f"times_{m}"] = np.asarray(t, dtype=float)
         arrays[f"positions_{m}"] = np.asarray(q, dtype=float)
-    return save_npz_atomically(path, arrays, compressed=True)
+    return arrays
 
 
 def load_demos(path: Path, scenario: str, settings_hash: str) -> dict[str, Any] | None:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from planner.classified import ClassifiedPrimitive
-from planner.files import save_npz_atomically
+from planner.files import finish_interrupted_writes, save_npz_atomically
 from planner.mapping import GPRMapping
 from planner.pdmp import PDMP
 from planner.primitive import GeneralizedPrimitive
@@ -99,7 +99,20 @@ def save_model(
     extra: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``primitive`` (one, or one per class) to ``path`` atomically; returns the path."""
-    path = Path(path)
+    arrays = model_arrays(primitive, scenario, config_hash, state_names, env_param_names, extra)
+    return save_npz_atomically(Path(path), arrays)
+
+
+def model_arrays(
+    primitive: GeneralizedPrimitive | ClassifiedPrimitive,
+    scenario: str,
+    config_hash: str,
+    state_names: list[str],
+    env_param_names: list[str],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """The arrays of a model file (``meta`` included), for :func:`save_model` or a group write
+    (:func:`planner.files.write_together`: a model and its demonstrations as one unit)."""
     classified = None
     if isinstance(primitive, ClassifiedPrimitive):
         arrays = {}
@@ -133,7 +146,7 @@ def save_model(
     if classified is not None:
         meta["classified"] = classified
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    return save_npz_atomically(path, arrays)
+    return arrays
 
 
 def read_checked(
@@ -151,6 +164,7 @@ def read_checked(
     an array checksum mismatch, or (when given) another scenario or config hash.
     """
     path = Path(path)
+    finish_interrupted_writes(path)  # a model written with its demonstrations, cut by a crash
     if not path.exists():
         raise error(f"{path}: no such model file")
     try:
@@ -164,8 +178,10 @@ def read_checked(
         raise error(f"{path}: no metadata; not a pdmp-stack model file")
     try:
         meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as failure:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as failure:
         raise error(f"{path}: corrupted metadata ({failure})") from None
+    if not isinstance(meta, dict):
+        raise error(f"{path}: corrupted metadata (a JSON {type(meta).__name__}, not an object)")
     if meta.get("format") != format_name:
         raise error(f"{path}: format {meta.get('format')!r} is not {format_name!r}")
     if meta.get("format_version") != format_version:

@@ -12,7 +12,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_plans"]
+__all__ = ["plot_plans", "save_figure"]
+
+
+def save_figure(figure: Any, path: Path, **options: Any) -> Path:
+    """Write a matplotlib figure atomically; returns the path written.
+
+    A path without a suffix gets ``.png`` (matplotlib adds it anyway; the path reported must be
+    the file that exists); the suffix picks the format. Refuses non-regular targets and keeps
+    the previous file on any error (:func:`planner.files.write_atomically`).
+    """
+    from planner.files import write_atomically
+
+    path = Path(path)
+    if not path.suffix:
+        path = path.with_suffix(".png")
+    file_format = path.suffix.lstrip(".").lower()
+    return write_atomically(path, lambda stream: figure.savefig(stream, format=file_format,
+                                                                **options))
 
 
 def plot_plans(
@@ -51,8 +68,7 @@ def plot_plans(
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or f"{scenario.name}: generalized trajectories (dashed = failed)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path)
+    finally:
+        plt.close(fig)

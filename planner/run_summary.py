@@ -294,10 +294,10 @@ def write_summary_png(data: RunData, path: str | Path, dpi: int = 110) -> dict[s
     dict
         :func:`summary_figure`'s info plus ``path`` and ``size_bytes``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from planner.plotting import save_figure
+
     figure, info = summary_figure(data)
-    figure.savefig(path, dpi=dpi)
+    path = save_figure(figure, Path(path), dpi=dpi)
     return {**info, "path": str(path), "size_bytes": path.stat().st_size}
 
 

@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
+from planner.plotting import save_figure  # noqa: E402
 from planner.primitive import GeneralizedPrimitive  # noqa: E402
 from planner.safety import (  # noqa: E402
     Ball,
@@ -243,8 +244,7 @@ def plot_management(out_dir: Path, scenario: Any, result: Any,
                      unsafe_sets, after_title, new_demos=new)
     fig.suptitle(f"{scenario.name}: unsafe region in style space (thesis Fig. 4.4)")
     fig.tight_layout()
-    style_path = out_dir / "style_space.png"
-    fig.savefig(style_path)
+    style_path = save_figure(fig, out_dir / "style_space.png")
     plt.close(fig)
     fig, axes = plt.subplots(2, 1, figsize=(9, 8.5), dpi=110)
     plot_trajectories(axes[0], scenario, result.initial_primitive, result.initial_demos, shown,
@@ -253,7 +253,6 @@ def plot_management(out_dir: Path, scenario: Any, result: Any,
                       after_title)
     fig.suptitle(f"{scenario.name}: generalized motions (thesis Fig. 4.5)")
     fig.tight_layout()
-    trajectory_path = out_dir / "trajectories.png"
-    fig.savefig(trajectory_path)
+    trajectory_path = save_figure(fig, out_dir / "trajectories.png")
     plt.close(fig)
     return {"style_space": style_path, "trajectories": trajectory_path}

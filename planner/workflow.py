@@ -7,6 +7,7 @@ planner process call them.
 from __future__ import annotations
 
 import csv
+import io
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from planner.demo_cache import default_cache_dir
+from planner.files import write_text_atomically
 from planner.model_io import ModelFileError
 from planner.primitive import PlanResult
 from planner.scenarios import DemoSet, Evaluation, Scenario
@@ -50,6 +52,8 @@ class PlannedEnvironment:
             "success": self.evaluation.success,
             "gp_variance": self.result.gp_variance,
             "in_range": self.in_range,
+            **({"method": self.result.method, "verified": bool(self.result.accepted)}
+               if hasattr(self.result, "method") else {}),
         }
 
 
@@ -184,9 +188,10 @@ def write_trajectory_csv(
     columns += [np.asarray(values, dtype=float).reshape(len(times), 1)
                 for values in extra_columns.values()]
     table = np.hstack(columns)
-    with path.open("w", newline="") as stream:
-        writer = csv.writer(stream)
-        writer.writerow(header)
-        for row in table:
-            writer.writerow([f"{v:.9g}" for v in row])
-    return path
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow(header)
+    for row in table:
+        writer.writerow([f"{v:.9g}" for v in row])
+    # atomically: a full disk keeps the previous file instead of leaving a truncated one
+    return write_text_atomically(path, text.getvalue())

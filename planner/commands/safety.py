@@ -12,6 +12,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from planner.commands.common import (
     add_scenario_argument,
     progress_enabled,
@@ -19,14 +21,15 @@ from planner.commands.common import (
     scenario_from_args,
 )
 from planner.config import config_hash
-from planner.demo_cache import default_cache_dir, save_demos
+from planner.demo_cache import default_cache_dir, demo_arrays
+from planner.files import write_together
 from planner.management import (
     ManagedScenario,
     ManagementSettings,
     manage_demonstrations,
     validate_safety,
 )
-from planner.model_io import save_model
+from planner.model_io import model_arrays
 from planner.safety import parse_unsafe_sets, unsafe_sets_to_json
 from planner.workflow import default_model_path
 
@@ -140,15 +143,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     }
     env_json = [scenario.env_to_json(r.env) for r in records]
     demos_hash = config_hash(demo_settings)
-    save_demos(demos_path, scenario.name, demos_hash, demo_settings, env_json,
-               [r.times for r in records], [r.positions for r in records],
-               list(result.demos.labels))
+    demos_arrays = demo_arrays(scenario.name, demos_hash, demo_settings, env_json,
+                               [r.times for r in records], [r.positions for r in records],
+                               list(result.demos.labels))
     report = result.report
     summary = {key: report[key] for key in (
         "removed", "added", "iterations", "initial_unsafe", "final_unsafe", "final_demos",
         "criterion_s", "generator_s")}
-    save_model(
-        out, result.primitive, scenario.name, scenario.config_hash, list(scenario.state_names),
+    arrays = model_arrays(
+        result.primitive, scenario.name, scenario.config_hash, list(scenario.state_names),
         list(scenario.env_param_names),
         extra={
             "managed": True,
@@ -160,6 +163,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "management": summary,
         },
     )
+    # the model and its demonstrations as one unit: a crash never leaves one without the other
+    write_together({
+        out: lambda stream: np.savez(stream, **arrays),
+        demos_path: lambda stream: np.savez_compressed(stream, **demos_arrays),
+    })
     output: dict[str, Any] = {
         "scenario": scenario.name,
         "model": str(out),
