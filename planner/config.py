@@ -84,6 +84,8 @@ def _check_value(value: Any, annotation: Any, where: str) -> Any:
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"field '{where}': expected an integer, got {value!r}")
+        if abs(value) >= 10**MAX_INT_DIGITS:
+            raise ConfigError(f"field '{where}': {value} is out of range")
         return value
     if annotation is bool:
         if not isinstance(value, bool):
@@ -143,6 +145,69 @@ def load_toml(cls: type[T], path: str | Path) -> T:
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: not valid TOML ({error})") from None
     return from_dict(cls, data, str(path))
+
+
+#: integers in a user's file: more digits than float64 holds exactly is a mistake, never a value
+MAX_INT_DIGITS = 15
+#: JSON nested deeper than this is refused (Python's parser would hit its recursion limit)
+MAX_JSON_DEPTH = 64
+
+
+def _json_depth(text: str) -> int:
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif char == "\\":
+                escaped = True
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+def parse_json(text: str, source: str) -> Any:
+    """Parse a user's JSON strictly: no NaN or Infinity, no integer longer than
+    ``MAX_INT_DIGITS`` digits, no nesting deeper than ``MAX_JSON_DEPTH``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``source`` and what is wrong (never ``OverflowError``/``RecursionError``).
+    """
+
+    def integer(literal: str) -> int:
+        if len(literal.lstrip("-")) > MAX_INT_DIGITS:
+            raise ValueError(f"{source}: the integer {literal[:20]}... has {len(literal)} "
+                             f"digits; at most {MAX_INT_DIGITS} are allowed")
+        return int(literal)
+
+    def number(literal: str) -> float:
+        value = float(literal)
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ValueError(f"{source}: the number {literal[:20]} is out of range")
+        return value
+
+    def constant(literal: str) -> Any:
+        raise ValueError(f"{source}: {literal} is not allowed (numbers must be finite)")
+
+    if _json_depth(text) > MAX_JSON_DEPTH:
+        raise ValueError(f"{source}: nested deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        return json.loads(text, parse_int=integer, parse_float=number,
+                          parse_constant=constant)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{source}: not valid JSON ({error})") from None
+    except RecursionError:
+        raise ValueError(f"{source}: nested too deeply") from None
 
 
 def to_plain(config: Any) -> Any:

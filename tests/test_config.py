@@ -60,3 +60,34 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_toml(HurdleConfig, bad)
     with pytest.raises(ConfigError, match="no such config file"):
         load_toml(HurdleConfig, tmp_path / "none.toml")
+
+
+def test_user_json_is_parsed_with_bounds(tmp_path):
+    """A 400-digit integer gave TypeError/OverflowError tracebacks; NaN and deep nesting too."""
+    from planner.commands.common import read_json_file
+
+    cases = {
+        "huge.json": ('{"height": ' + "9" * 400 + "}", "400 digits"),
+        "nan.json": ('{"height": NaN}', "NaN is not allowed"),
+        "inf.json": ('{"height": 1e999}', "out of range"),
+        "deep.json": ("[" * 200 + "]" * 200, "nested deeper than 64"),
+        "broken.json": ('{"height": ', "not valid JSON"),
+    }
+    for name, (text, reason) in cases.items():
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(ValueError, match=reason) as error:
+            read_json_file(path, "--env")
+        assert name in str(error.value)
+    (tmp_path / "ok.json").write_text('{"height": 0.6, "n": 3}')
+    assert read_json_file(tmp_path / "ok.json", "--env") == {"height": 0.6, "n": 3}
+
+
+def test_absurd_sizes_in_a_config_are_refused_before_any_work():
+    from planner.config import ConfigError, from_dict
+    from planner.scenarios.base import PrimitiveSettings
+
+    with pytest.raises(ConfigError, match="n_steps: need 2 to 100000, got 1000000000"):
+        from_dict(PrimitiveSettings, {"n_steps": 1_000_000_000})
+    with pytest.raises(ConfigError, match="out of range"):
+        from_dict(PrimitiveSettings, {"n_kernels": 10**30})

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -24,12 +23,16 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def read_json_file(path: Path, what: str) -> Any:
+    """A user's JSON file, parsed strictly (:func:`planner.config.parse_json`)."""
+    from planner.config import parse_json
+
     try:
-        return json.loads(Path(path).read_text())
+        text = Path(path).read_text()
     except FileNotFoundError:
         raise ValueError(f"{what}: no such file {path}") from None
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{what}: {path} is not valid JSON ({error})") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f"{what}: cannot read {path} ({error})") from None
+    return parse_json(text, f"{what} {path}")
 
 
 def progress_enabled(args: argparse.Namespace) -> bool:

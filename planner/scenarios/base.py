@@ -39,12 +39,13 @@ class PrimitiveSettings:
             # hold GPR mappings only
             raise ValueError(f"mapping: only 'gpr' can be saved to a model file, got "
                              f"{self.mapping!r}")
-        if self.n_steps < 2:
-            raise ValueError(f"n_steps: need at least 2, got {self.n_steps}")
-        if self.n_phase_points < 3:
-            raise ValueError(f"n_phase_points: need at least 3, got {self.n_phase_points}")
-        if self.n_kernels < 2:
-            raise ValueError(f"n_kernels: need at least 2, got {self.n_kernels}")
+        # upper bounds: a plan of 10^9 steps is a typo that would end in a MemoryError
+        if not 2 <= self.n_steps <= 100_000:
+            raise ValueError(f"n_steps: need 2 to 100000, got {self.n_steps}")
+        if not 3 <= self.n_phase_points <= 100_000:
+            raise ValueError(f"n_phase_points: need 3 to 100000, got {self.n_phase_points}")
+        if not 2 <= self.n_kernels <= 10_000:
+            raise ValueError(f"n_kernels: need 2 to 10000, got {self.n_kernels}")
         if not 0 < self.max_gp_variance <= 1:
             raise ValueError("max_gp_variance: must be in (0, 1]")
 

@@ -221,12 +221,12 @@ def load_environments(
 ) -> list[dict]:
     """Read and validate an environment file; errors are prefixed by the file name."""
     path = Path(path)
+    from planner.config import parse_json
+
     try:
-        data = json.loads(path.read_text())
+        data = parse_json(path.read_text(), str(path))
     except FileNotFoundError:
         raise ValueError(f"{path}: no such environment file") from None
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{path}: not valid JSON ({error})") from None
     try:
         return parse_environments(data, geometry, bounds)
     except ValueError as error:
