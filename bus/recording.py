@@ -54,6 +54,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import queue
 import signal
 import threading
@@ -489,6 +490,32 @@ def convert(source: str | Path, output: str | Path, *, compact: bool = True,
         return writer.count
 
 
+def repair(source: str | Path, output: str | Path | None = None) -> int:
+    """Make a recording cut by a crash (SIGKILL, power loss) readable by any MCAP reader.
+
+    A live recording is valid up to its last flushed message but has no summary and footer, so
+    the stock ``mcap`` reader refuses it. This rewrites every complete message (a record cut in
+    half is dropped) into a finished file, in place unless ``output`` is given; the original is
+    replaced only once the repaired copy is complete.
+
+    Returns
+    -------
+    int
+        Number of samples kept.
+    """
+    source = Path(source)
+    if not source.is_file():
+        raise ValueError(f"repair: no such recording {source}")
+    target = source if output is None else Path(output)
+    staging = target.with_name(f".{target.name}.repair.tmp")
+    try:
+        count = convert(source, staging, compact=False)
+        os.replace(staging, target)
+    finally:
+        staging.unlink(missing_ok=True)
+    return count
+
+
 def _matches(patterns: Sequence[zenoh.KeyExpr] | None, key: str) -> bool:
     if patterns is None:
         return True
@@ -603,8 +630,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                          help="unchunked and uncompressed, like a live recording")
     rewrite.add_argument("--no-foxglove", action="store_true",
                          help="without the derived Foxglove topics")
+    mend = commands.add_parser("repair", help="finish a recording cut by a crash so that any "
+                                              "MCAP reader reads it")
+    mend.add_argument("source")
+    mend.add_argument("output", nargs="?", default=None, help="default: repair in place")
     arguments = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+    if arguments.command == "repair":
+        try:
+            count = repair(arguments.source, arguments.output)
+        except ValueError as error:
+            parser.exit(2, f"error: {error}\n")
+        print(f"repaired: {count} messages in {arguments.output or arguments.source}",
+              flush=True)
+        return 0
 
     if arguments.command == "convert":
         try:

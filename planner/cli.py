@@ -20,8 +20,8 @@ __all__ = ["COMMANDS", "main"]
 
 # order = order in --help
 COMMANDS = ["demo", "learn", "plan", "validate"]
-OPTIONAL_COMMANDS = ["demos", "safety", "compare", "up", "agent", "replay", "planner-node",
-                     "sim-node"]
+OPTIONAL_COMMANDS = ["demos", "safety", "compare", "up", "agent", "replay", "record-repair",
+                     "planner-node", "sim-node"]
 
 
 def _jsonable(value: Any) -> Any:

@@ -453,3 +453,41 @@ def test_player_stops_when_asked(tmp_path):
     stop.set()
     with Bus(session_config(peer_port=free_loopback_port(), environ={})) as bus:
         assert Player(path, bus, speed=1.0).play(stop) == 0
+
+
+def test_a_recording_cut_by_a_kill_is_repaired_for_the_stock_reader(tmp_path):
+    """SIGKILL leaves no summary or footer: the stock mcap reader refused such a file."""
+    import shutil
+    import subprocess
+    import sys
+
+    from mcap.reader import make_reader
+
+    from bus import schema as wire
+    from bus.recording import RecordingWriter
+
+    live, cut = tmp_path / "live.mcap", tmp_path / "cut.mcap"
+    writer = RecordingWriter(live)
+    sent = []
+    for i in range(40):
+        state = wire.RobotState(float(i), "r1", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0],
+                                [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.2])
+        sent.append(wire.encode(state))
+        writer.write("pdmp/robot/r1/state", sent[-1], 10**9 + i)
+    shutil.copy(live, cut)  # what a SIGKILL before close() leaves on disk ...
+    writer.close()
+    with open(cut, "ab") as stream:
+        stream.write(b"\x05\x99\x00")  # ... plus a record cut in half
+    with open(cut, "rb") as stream, pytest.raises(Exception):  # noqa: B017 - any refusal
+        list(make_reader(stream).iter_messages())
+    result = subprocess.run([sys.executable, "-m", "planner.cli", "record-repair", str(cut),
+                             "--json"], capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout.strip().splitlines()[-1])["messages"] == 40
+    with open(cut, "rb") as stream:  # now any MCAP reader reads it, summary included
+        reader = make_reader(stream)
+        assert reader.get_summary() is not None
+        states = [message for _, channel, message in reader.iter_messages()
+                  if channel.topic == "pdmp/robot/r1/state"]
+    assert len(states) == 40
+    assert [p for _, k, p in read_recording(cut) if k == "pdmp/robot/r1/state"] == sent
