@@ -73,7 +73,7 @@ ALIGNMENT: Final = 8
 
 _PREFIX: Final = struct.Struct("<4sHHdHI")  # magic, format v., type v., stamp, N, J
 
-COMMAND_KINDS: Final = ("position", "velocity", "hold")
+COMMAND_KINDS: Final = ("position", "velocity", "hold", "arm")
 HEARTBEAT_STATUSES: Final = ("starting", "ok", "holding", "stale", "error", "stopping")
 MISSION_STATES: Final = ("idle", "running", "paused", "succeeded", "failed", "aborted")
 
@@ -473,8 +473,9 @@ class Command(Message):
     robot_id : str
         Robot the command is for.
     kind : str
-        ``"position"`` (values are target positions), ``"velocity"`` (target velocities) or
-        ``"hold"`` (keep the current pose; values may be empty or the pose to hold).
+        ``"position"`` (values are target positions), ``"velocity"`` (target velocities),
+        ``"hold"`` (keep the current pose; values may be empty or the pose to hold) or ``"arm"``
+        (arm joint targets only; layouts in :mod:`drivers.base`).
     values : ndarray, shape (n,)
         The set-point, in the driver's variable order and SI units; n >= 1 unless ``"hold"``.
     """
@@ -720,13 +721,23 @@ def _reject_constant(constant: str) -> None:
     raise MessageError(f"metadata must not contain {constant}")
 
 
+def _bounded_int(literal: str) -> int:
+    # more digits than float64 holds exactly is never a value of ours; 10**400 overflowed later
+    if len(literal.lstrip("-")) > 18:
+        raise MessageError(f"metadata integer of {len(literal)} digits is out of range")
+    return int(literal)
+
+
 def _parse_metadata(raw: memoryview, type_name: str) -> tuple[dict[str, Any], list[Any]]:
     try:
-        metadata = json.loads(bytes(raw).decode("utf-8"), parse_constant=_reject_constant)
+        metadata = json.loads(bytes(raw).decode("utf-8"), parse_constant=_reject_constant,
+                              parse_int=_bounded_int)
     except UnicodeDecodeError as error:
         raise MessageError(f"{type_name} metadata is not UTF-8: {error}") from None
     except json.JSONDecodeError as error:
         raise MessageError(f"{type_name} metadata is not valid JSON: {error}") from None
+    except RecursionError:
+        raise MessageError(f"{type_name} metadata is nested too deeply") from None
     if not isinstance(metadata, dict) or set(metadata) != {"fields", "arrays"}:
         raise MessageError(
             f"{type_name} metadata must be an object with exactly 'fields' and 'arrays'"
@@ -856,5 +867,5 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
         return cls(**{cls.STAMP_FIELD: stamp}, **scalar_values, **arrays)
     except MessageError:
         raise
-    except (TypeError, ValueError) as error:
+    except (TypeError, ValueError, OverflowError, RecursionError) as error:
         raise MessageError(f"{type_name} could not be built: {error}") from None

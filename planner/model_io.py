@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import zipfile
+import zlib
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -170,7 +171,10 @@ def read_checked(
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as failure:
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError, RuntimeError,
+            NotImplementedError, zlib.error, MemoryError) as failure:
+        # zipfile reports a flipped flag bit as "encrypted" (RuntimeError), an unknown
+        # compression method as NotImplementedError, a bad deflate stream as zlib.error
         raise error(
             f"{path}: not a readable model file (truncated or corrupted: {failure})"
         ) from None

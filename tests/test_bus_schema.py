@@ -337,7 +337,7 @@ def state_arrays(**overrides):
         ),
         (
             raw_payload("Command", 1.0, {"robot_id": "r1", "kind": "jump"}, [("values", [1.0])]),
-            "Command.kind must be one of ['position', 'velocity', 'hold'], got 'jump'",
+            "Command.kind must be one of ['position', 'velocity', 'hold', 'arm'], got 'jump'",
         ),
         (
             raw_payload("Heartbeat", 1.0, {"node": "r1", "status": "fine", "detail": ""}, []),
@@ -445,3 +445,43 @@ def test_each_key_names_the_type_it_carries():
     assert set(schema.STREAM_TYPES) == covered
     with pytest.raises(ValueError, match="unknown"):
         schema.message_type_for_key("pdmp/robot/r1/phase")
+
+
+def _with_metadata(good: bytes, type_name: str, text: bytes) -> bytes:
+    """``good`` with its metadata replaced by ``text`` (the length field rewritten)."""
+    start = 22 + len(type_name)
+    (length,) = struct.unpack_from("<I", good, 18)
+    head = bytearray(good[:start])
+    struct.pack_into("<I", head, 18, len(text))
+    rest = good[start + length:]
+    # keep the arrays' 8-byte alignment: pad the metadata with spaces (valid JSON whitespace)
+    pad = (-(start + len(text))) % 8 - (-(start + length)) % 8
+    text = text + b" " * (pad % 8)
+    struct.pack_into("<I", head, 18, len(text))
+    return bytes(head) + text + rest
+
+
+def test_hostile_metadata_is_a_message_error_never_a_crash():
+    """Deep nesting escaped the decode guard as RecursionError; a 400-digit stamp overflowed."""
+    good = schema.encode(schema.Heartbeat(1.0, "r1", "ok"))
+    deep = b'{"fields":{"node":"r1","status":"ok","detail":' + b"[" * 100_000 + b"]" * 100_000 \
+        + b'},"arrays":[]}'
+    with pytest.raises(MessageError):
+        schema.decode(_with_metadata(good, "Heartbeat", deep))
+    huge = b'{"fields":{"node":"r1","status":"ok","detail":"","x":' + b"9" * 400 + \
+        b'},"arrays":[]}'
+    with pytest.raises(MessageError, match="out of range|fields mismatch"):
+        schema.decode(_with_metadata(good, "Heartbeat", huge))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=512), st.integers(0, 400), st.binary(max_size=16))
+def test_fuzzed_payloads_are_refused_with_a_message_error(noise, cut, splice):
+    """Random bytes, truncations and splices of valid payloads: MessageError or a message."""
+    good = schema.encode(schema.RobotState(1.0, "r1", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0],
+                                           [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.2]))
+    for payload in (noise, good[:cut], good[:cut] + splice + good[cut + len(splice):]):
+        try:
+            schema.decode(payload)
+        except MessageError:
+            pass

@@ -1,0 +1,72 @@
+"""Fuzz every parser a user's file or a peer's message reaches: at least 10,000 cases each.
+
+Targets (:mod:`tests.fuzz_targets`): the wire decoder, env JSON, config TOML, stack files, model
+files, ARIA frames and MAVLink datagrams into the PX4 endpoint. A case is a valid seed mutated
+(byte flips, a splice, a cut) or random bytes; it must be accepted or refused with the parser's
+own error. Counted per target: ``cases``, ``crashes`` (any other exception), ``hangs`` (a case
+slower than ``--hang-s``), ``refused``; the JSON last line holds them and the totals.
+
+    python bench/fuzz.py [--cases 10000] [--seed 0] [--hang-s 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import sys
+import time
+import traceback
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # tests.fuzz_targets
+
+from tests.fuzz_targets import mutate, targets  # noqa: E402
+
+
+def fuzz_one(target, cases: int, rng: random.Random, hang_s: float) -> dict:
+    counts = {"cases": 0, "crashes": 0, "hangs": 0, "refused": 0, "examples": []}
+    for _ in range(cases):
+        if rng.random() < 0.2:
+            data = rng.randbytes(rng.randrange(0, 512))
+        else:
+            seed = rng.choice(target.seeds)
+            flips = [(rng.randrange(1 << 20), rng.randrange(256))
+                     for _ in range(rng.randrange(0, 9))]
+            cut = rng.randrange(1 << 20) if rng.random() < 0.3 else None
+            splice = rng.randbytes(rng.randrange(0, 33)) if rng.random() < 0.3 else b""
+            data = mutate(seed, flips, cut, splice, rng.randrange(1 << 20))
+        started = time.perf_counter()
+        try:
+            target.run(data)
+        except target.refusals:
+            counts["refused"] += 1
+        except Exception:  # noqa: BLE001 - a crash is what we count
+            counts["crashes"] += 1
+            if len(counts["examples"]) < 3:
+                counts["examples"].append(traceback.format_exc(limit=3)[-400:])
+        if time.perf_counter() - started > hang_s:
+            counts["hangs"] += 1
+        counts["cases"] += 1
+    return counts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=10_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--hang-s", type=float, default=2.0)
+    args = parser.parse_args()
+    rng = random.Random(args.seed)
+    report = {}
+    for target in targets():
+        started = time.perf_counter()
+        report[target.name] = fuzz_one(target, args.cases, rng, args.hang_s)
+        report[target.name]["seconds"] = round(time.perf_counter() - started, 1)
+        print(f"{target.name}: {report[target.name]}", file=sys.stderr, flush=True)
+    totals = {key: sum(r[key] for r in report.values()) for key in ("cases", "crashes", "hangs")}
+    print(json.dumps({"targets": report, **totals}))
+
+
+if __name__ == "__main__":
+    main()
