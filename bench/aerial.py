@@ -1,6 +1,14 @@
-"""Aerial transport: OMPL's optimal planners against the online PDMP plan, side by side.
+"""Aerial transport: the learned plan alone, then OMPL's optimal planners against it.
 
-On ``--envs`` seeded environments of the random family (thesis 3.3.2, Table 3.3), in one run:
+First the learned plan (:meth:`AerialTransport.plan_learned`: the classes' regression styles,
+closed form, one verification each, no search) on ``--learned-envs`` environments of the family
+drawn with ``--learned-seed`` (never a demonstration seed): its success (verified, in the GP
+variance gate, collision-free on the envelope: ``method = "learned"``), the methods the full
+planner falls back to elsewhere, and its online time from features, start and goal to a
+verified trajectory (median of ``--time-repeats`` per environment; p50 and p99 over the
+environments; the feature extraction is timed separately).
+
+Then on ``--envs`` seeded environments of the random family (thesis 3.3.2, Table 3.3):
 
 * OMPL RRT* and a second asymptotically optimal planner (``--other``, default BIT*) via
   :func:`planner.scenarios.aerial.planning.plan_with_ompl`: time to the first solution and the
@@ -20,7 +28,11 @@ environments; the last line is a JSON object:
 * ``rrt_first_over_online``, ``rrt_first_length_over_ours`` — for the record;
 * the same four for the other planner under ``other``.
 
-    python bench/aerial.py [--budget 30] [--envs 10] [--seed 0] [--other BITstar]
+The JSON also carries ``learned_success``, ``overall_success``, ``methods``, ``demos``,
+``learned_plan_ms_p50``, ``learned_plan_ms_p99``, ``features_ms_p50`` and ``length_over_rrt30_max``.
+
+    python bench/aerial.py [--config configs/aerial-transport-active.toml] [--learned-envs 2000]
+        [--learned-seed 7919] [--budget 30] [--envs 10] [--seed 0] [--other BITstar]
 """
 
 from __future__ import annotations
@@ -34,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.config import configs_dir
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.planning import plan_with_ompl
 from planner.scenarios.aerial.scenario import centre_lengths
@@ -77,6 +90,55 @@ def _median(values: list[float]) -> float:
     return statistics.median(finite) if finite else math.nan
 
 
+def learned_figures(scenario: Any, primitive: Any, count: int, seed: int,
+                    repeats: int) -> dict[str, Any]:
+    """Learned-plan success, fallback methods and online times on ``count`` environments."""
+    from collections import Counter
+
+    envs = scenario.sample_environments(count, np.random.default_rng(seed))
+    methods: Counter[str] = Counter()
+    learned_ok, overall_ok, plan_ms, feature_ms, failures = 0, 0, [], [], []
+    classes = scenario.config.classes
+    for env in envs:
+        # the learned figure is the fixed model's; only failures go on to the fallbacks (whose
+        # online refits then serve later fallbacks, never this figure)
+        result = scenario.plan_learned(primitive, env)
+        evaluation = scenario.evaluate(env, result.positions)
+        if scenario.learned_ok(result) and evaluation.success:
+            learned_ok += 1
+        else:
+            if len(failures) < 20:
+                failures.append(scenario.env_to_json(env))
+            result = scenario.plan_with(primitive, env)
+            evaluation = scenario.evaluate(env, result.positions)
+        methods[result.method] += 1
+        overall_ok += bool(evaluation.success and result.method != "none")
+        # online time of the learned plan: features, start and goal to a verified trajectory
+        started = time.perf_counter()
+        features = scenario.features(env)
+        feature_ms.append((time.perf_counter() - started) * 1e3)
+        q0, goal = scenario.start_goal(env)
+        margin = scenario.acceptance(env)
+        samples = []
+        for _ in range(repeats):
+            started = time.perf_counter()
+            primitive.plan_learned(features, q0, goal, margin, classes.learned_order,
+                                   classes.learned_max_rank or None)
+            samples.append(time.perf_counter() - started)
+        plan_ms.append(statistics.median(samples) * 1e3)
+    return {
+        "learned_envs": count,
+        "learned_seed": seed,
+        "learned_success": learned_ok / count,
+        "overall_success": overall_ok / count,
+        "methods": dict(sorted(methods.items())),
+        "learned_plan_ms_p50": float(np.percentile(plan_ms, 50)),
+        "learned_plan_ms_p99": float(np.percentile(plan_ms, 99)),
+        "features_ms_p50": float(np.percentile(feature_ms, 50)),
+        "failures": failures,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=30.0, help="OMPL seconds per planner")
@@ -85,15 +147,25 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30, help="online plan repetitions")
     parser.add_argument("--other", default="BITstar", choices=["BITstar", "InformedRRTstar"],
                         help="the second asymptotically optimal OMPL planner")
+    parser.add_argument("--config", default=str(configs_dir() / "aerial-transport-active.toml"))
+    parser.add_argument("--learned-envs", type=int, default=2000)
+    parser.add_argument("--learned-seed", type=int, default=7919,
+                        help="seed of the learned-plan sample (never a demonstration seed)")
+    parser.add_argument("--time-repeats", type=int, default=5)
     args = parser.parse_args()
-    if args.budget <= 0 or args.envs < 1 or args.repeats < 1:
-        parser.error("--budget, --envs and --repeats must be positive")
+    if args.budget <= 0 or args.envs < 1 or args.repeats < 1 or args.learned_envs < 1:
+        parser.error("--budget, --envs, --repeats and --learned-envs must be positive")
 
     from ompl import util as ou
 
     ou.RNG.setSeed(1000 + args.seed)
-    scenario = load_scenario("aerial-transport")
-    primitive = scenario.learn_planner(scenario.demonstrations(None, progress=False))
+    scenario = load_scenario("aerial-transport", args.config)
+    demos = scenario.demonstrations(None, progress=False)
+    primitive = scenario.learn_planner(demos)
+    learned = learned_figures(scenario, primitive, args.learned_envs, args.learned_seed,
+                              args.time_repeats)
+    learned["demos"] = len(demos)
+    print(json.dumps(_plain({k: v for k, v in learned.items() if k != "failures"})), flush=True)
     envs = scenario.sample_environments(args.envs, np.random.default_rng(args.seed))
     checkpoints = sorted({c for c in (1.0, 5.0) if c < args.budget} | {args.budget})
     margin = scenario.config.classes.accept_margin_m
@@ -144,6 +216,10 @@ def main() -> None:
                              "rrt_first_over_online", "rrt_first_length_over_ours")}
 
     summary: dict[str, Any] = {
+        **learned,
+        "length_over_rrt30_max": max((row["rrt"]["length_over_rrt30"] for row in rows
+                                      if math.isfinite(row["rrt"]["length_over_rrt30"])),
+                                     default=math.nan),
         "envs": args.envs,
         "seed": args.seed,
         "budget_s": args.budget,
@@ -155,11 +231,19 @@ def main() -> None:
         "rrt_best_length_m_median": _median([row["rrt_best_length_m"][f"{args.budget:g}s"]
                                              for row in rows]),
         "all_ours_collision_free": all(row["our_clearance_m"] >= 0.0 for row in rows),
-        "targets": {"length_over_rrt30": "<= 1.05", "rrt_match_over_online": ">= 1e4"},
+        "targets": {"length_over_rrt30": "<= 1.05", "rrt_match_over_online": ">= 1e4",
+                    "learned_success": ">= 0.99", "overall_success": "1.0",
+                    "learned_plan_ms_p50": "<= 0.3", "learned_plan_ms_p99": "<= 1",
+                    "demos": "<= 200"},
     }
     summary["met"] = {
         "length_over_rrt30": bool(summary["length_over_rrt30"] <= 1.05),
         "rrt_match_over_online": bool(summary["rrt_match_over_online"] >= 1e4),
+        "learned_success": bool(summary["learned_success"] >= 0.99),
+        "overall_success": bool(summary["overall_success"] >= 1.0),
+        "learned_plan_ms_p50": bool(summary["learned_plan_ms_p50"] <= 0.3),
+        "learned_plan_ms_p99": bool(summary["learned_plan_ms_p99"] <= 1.0),
+        "demos": bool(summary["demos"] <= 200),
     }
     print(json.dumps(_plain({**summary, "rows": rows})))
 

@@ -48,6 +48,17 @@ Without an acceptance check the nearest-centroid class and ``alpha = 1`` are use
 candidate is accepted the plan is the candidate with the largest margin, marked
 ``accepted = False``.
 
+The learned plan (no search)
+----------------------------
+:meth:`ClassifiedPrimitive.plan_learned` is the model alone: the classes are ranked from the
+environment parameters (``learned_order = "classifier"``: a distance-weighted k-nearest-neighbour
+vote over the standardized parameters of all demonstrations, ties and classes without a vote by
+the distance to their nearest member; ``"cost"``: by the length of each class's regression
+motion), and each class in that order proposes its regression style ``s_c(r)`` unscaled
+(``alpha = beta = 1``), one closed-form product and one acceptance check. The first accepted one
+is the plan; with ``max_rank = 1`` only the first class is tried. At most one motion per class is
+ever checked, so the cost is bounded by the number of classes, not by a grid of scales.
+
 Time grid
 ---------
 A plan runs to ``(1 + settle_fraction) tau`` so that the spring-damper settles on the goal. With
@@ -63,6 +74,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from planner.checks import as_vector, check_positive
 from planner.primitive import GeneralizedPrimitive, PlanResult
@@ -93,6 +105,10 @@ class ClassifiedPlanResult(PlanResult):
     margin : the acceptance margin of the motion (NaN without a check).
     n_checked : how many candidates the acceptance check evaluated.
     start_time_s : time within the primitive of the first sample (> 0 for a re-plan).
+    method : how the plan was found: ``"learned"`` (the model alone, :meth:`plan_learned`),
+        ``"search"`` (the scaled candidates of :meth:`plan`), ``"reversed"``, ``"online"`` (a
+        scenario's fallbacks) or ``"none"`` (nothing accepted: never to be flown).
+    learned_rank : rank of the class the learned plan took in the class order (0 = first).
     """
 
     class_label: str = ""
@@ -103,6 +119,8 @@ class ClassifiedPlanResult(PlanResult):
     margin: float = float("nan")
     n_checked: int = 0
     start_time_s: float = 0.0
+    method: str = "search"
+    learned_rank: int = -1
 
 
 def path_length_cost(positions: np.ndarray) -> np.ndarray:
@@ -118,6 +136,79 @@ def path_length_cost(positions: np.ndarray) -> np.ndarray:
     """
     steps = np.diff(np.asarray(positions, dtype=float), axis=1)
     return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
+
+
+class _FastClass:
+    """One class's learned plan with every product precomputed (the online fast path).
+
+    The GPR mean and variance (:class:`planner.mapping.GPRMapping`, same equations, its arrays
+    read once), the duration, and the closed form of a fresh start at rest packed per state
+    variable: ``P[k, j] = Phi[k, n(j), j]`` (K + 1, L) with ``n(j)`` the variable style ``j``
+    drives, so ``q[k, n] = sum_{j in n} P[k, j] s_j + Psi[k] [q0, 0, q0, g]_n`` costs (K + 1) L
+    instead of the dense (K + 1) N L.
+    """
+
+    def __init__(self, primitive: GeneralizedPrimitive, closed: ClosedForm) -> None:
+        self.primitive = primitive
+        self.closed = closed
+        slices = primitive.pdmp.style_slices()
+        owner = np.concatenate([np.full(sl.stop - sl.start, n) for n, sl in enumerate(slices)])
+        columns = np.arange(len(owner))
+        self.starts = np.array([sl.start for sl in slices])
+        self.packed_q = np.ascontiguousarray(closed.phi_positions[:, owner, columns])
+        self.packed_v = np.ascontiguousarray(closed.phi_velocities[:, owner, columns])
+        # [q_init, qd_init, q0, goal] with q_init = q0 at rest: Psi acts on [q0, goal] only
+        self.psi_q = np.ascontiguousarray(closed.psi_positions[:, [0, 2]].sum(axis=1))
+        self.psi_qg = np.ascontiguousarray(closed.psi_positions[:, 3])
+        self.psi_v = np.ascontiguousarray(closed.psi_velocities[:, [0, 2]].sum(axis=1))
+        self.psi_vg = np.ascontiguousarray(closed.psi_velocities[:, 3])
+        mapping = primitive.style_mapping
+        self.gpr = hasattr(mapping, "alpha_") and hasattr(mapping, "cholesky_")
+        if self.gpr:
+            self.in_mean, self.in_scale = mapping.input_norm_.mean, mapping.input_norm_.scale
+            self.train = mapping.train_inputs_ / mapping.lengthscales_
+            self.lengthscales = mapping.lengthscales_
+            self.alpha, self.out_mean = mapping.alpha_, mapping.output_mean_
+            self.cholesky = mapping.cholesky_
+        timing = primitive.duration_mapping
+        self.duration_gpr = timing is not None and hasattr(timing, "alpha_")
+        if self.duration_gpr:
+            self.d_mean, self.d_scale = timing.input_norm_.mean, timing.input_norm_.scale
+            self.d_train = timing.train_inputs_ / timing.lengthscales_
+            self.d_lengthscales = timing.lengthscales_
+            self.d_alpha, self.d_out = timing.alpha_[:, 0], float(timing.output_mean_[0])
+
+    def style(self, env_params: np.ndarray) -> tuple[np.ndarray, float]:
+        """GPR mean style (L,) and normalized variance at ``env_params`` (k,)."""
+        if not self.gpr:
+            prediction = self.primitive.style_for(env_params)
+            variance = float("nan") if prediction.variance is None else float(
+                prediction.variance)
+            return np.asarray(prediction.mean, dtype=float), variance
+        point = (env_params - self.in_mean) / self.in_scale / self.lengthscales
+        diff = self.train - point
+        cross = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff))
+        half = solve_triangular(self.cholesky, cross, lower=True, check_finite=False)
+        return self.out_mean + cross @ self.alpha, float(min(max(1.0 - half @ half, 0.0), 1.0))
+
+    def duration(self, env_params: np.ndarray) -> float:
+        """Execution time ``tau`` (:meth:`GeneralizedPrimitive.duration_for`), seconds."""
+        if not self.duration_gpr:
+            return float(self.primitive.duration_for(env_params))
+        point = (env_params - self.d_mean) / self.d_scale / self.d_lengthscales
+        diff = self.d_train - point
+        predicted = self.d_out + np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) @ self.d_alpha
+        return max(float(predicted), 0.1 * self.primitive.duration_s)
+
+    def positions(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(K + 1, N) positions of a fresh start at rest."""
+        shaped = np.add.reduceat(self.packed_q * style, self.starts, axis=1)
+        return shaped + np.multiply.outer(self.psi_q, q0) + np.multiply.outer(self.psi_qg, goal)
+
+    def velocities(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(K + 1, N) velocities on the reference grid (divide by the time scale)."""
+        shaped = np.add.reduceat(self.packed_v * style, self.starts, axis=1)
+        return shaped + np.multiply.outer(self.psi_v, q0) + np.multiply.outer(self.psi_vg, goal)
 
 
 @dataclass(frozen=True)
@@ -166,6 +257,7 @@ class ClassifiedPrimitive:
     settle_fraction : a plan runs to ``(1 + settle_fraction) tau`` so the spring-damper settles
         on the goal (at ``t = tau`` the phase is 0.01 and the motion still lags the goal when the
         request's start-goal offsets differ from the demonstrations').
+    neighbours : ``k`` of the k-nearest-neighbour class vote of :meth:`plan_learned`.
     """
 
     def __init__(
@@ -177,6 +269,7 @@ class ClassifiedPrimitive:
         settle_fraction: float = 0.0,
         timing_dims: Sequence[int] = (),
         timing_scales: Sequence[float] = (1.0,),
+        neighbours: int = 5,
     ) -> None:
         if not primitives:
             raise ValueError("primitives: need at least one class")
@@ -225,6 +318,7 @@ class ClassifiedPrimitive:
         self.timing_scales = (np.unique(np.concatenate([timing_values, [1.0]])) if timing
                               else np.array([1.0]))
         self._closed_forms: dict[tuple[str, float, float, int], ClosedForm] = {}
+        self._fast: dict[str, _FastClass] = {}
         self._reference_forms: dict[tuple[str, int], ClosedForm] = {}
         # nearest-centroid classifier on environment parameters normalized over all classes
         pooled = np.vstack([p.env_params_train for p in self.primitives.values()])
@@ -239,6 +333,19 @@ class ClassifiedPrimitive:
             ((p.env_params_train - self._feature_mean) / self._feature_scale).mean(axis=0)
             for p in self.primitives.values()
         ])
+        if int(neighbours) < 1:
+            raise ValueError(f"neighbours: must be at least 1, got {neighbours!r}")
+        self.neighbours = int(neighbours)
+        # the vote ignores parameters no demonstration varies: their units would otherwise move
+        # the distances (a constant column has no scale to standardize by)
+        varies = pooled.std(axis=0) > 1e-12 * (1.0 + np.abs(self._feature_mean))
+        self._vote_scale = np.where(varies, self._feature_scale, np.inf)
+        self._pooled = (pooled - self._feature_mean) / self._vote_scale  # (M, k)
+        self._pooled_class = np.concatenate([
+            np.full(len(p.env_params_train), index)
+            for index, p in enumerate(self.primitives.values())])  # (M,)
+        self._members = [np.flatnonzero(self._pooled_class == index)
+                         for index in range(len(self.primitives))]
 
     # ---------------------------------------------------------------- properties
     @property
@@ -268,6 +375,7 @@ class ClassifiedPrimitive:
             "timing_dims": list(self.timing_dims),
             "timing_scales": self.timing_scales.tolist(),
             "settle_fraction": self.settle_fraction,
+            "neighbours": self.neighbours,
         }
 
     # ---------------------------------------------------------------- classifier
@@ -281,7 +389,138 @@ class ClassifiedPrimitive:
         distances = np.linalg.norm(self._centroids - point, axis=1)
         return [self.labels[i] for i in stable_order(distances)]
 
+    def vote_order(self, env_params: np.ndarray) -> list[str]:
+        """Classes by a distance-weighted k-nearest-neighbour vote for one request (k,).
+
+        Over the ``neighbours`` demonstrations nearest in standardized environment parameters
+        (all classes pooled; parameters constant over the demonstrations are left out), class
+        ``c`` scores ``sum_i [c_i = c] / (d_i + 1e-9)``; classes are ordered by score (high
+        first), equal scores (and classes without a vote) by the distance to their nearest
+        member. Scores within round-off count as tied
+        (:func:`planner.ties.tie_groups`), so the order is the same on every machine.
+        """
+        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        point = (env_params - self._feature_mean) / self._vote_scale
+        offset = self._pooled - point
+        distances = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        nearest = np.argsort(distances, kind="stable")[:self.neighbours]
+        n_classes = len(self.primitives)
+        scores = np.bincount(self._pooled_class[nearest], 1.0 / (distances[nearest] + 1e-9),
+                             minlength=n_classes)
+        closest = np.array([distances[members].min() for members in self._members])
+        ranked = np.lexsort((np.arange(n_classes), tie_groups(closest), tie_groups(-scores)))
+        return [self.labels[int(i)] for i in ranked]
+
     # ---------------------------------------------------------------- planning
+    def plan_learned(
+        self,
+        env_params: np.ndarray,
+        q0: np.ndarray,
+        goal: np.ndarray,
+        margin: Margin,
+        order: str = "classifier",
+        max_rank: int | None = None,
+        cost: Cost | None = None,
+        cost_dims: Sequence[int] | None = None,
+    ) -> ClassifiedPlanResult:
+        """The model's own plan (module docstring, "The learned plan"): no scaling, no search.
+
+        Parameters
+        ----------
+        env_params : (k,) environment parameters ``r``.
+        q0, goal : (N,) start and goal; the motion starts at rest.
+        margin : acceptance check, positions (K + 1, N) -> float, accepted when >= 0.
+        order : ``"classifier"`` (:meth:`vote_order`) or ``"cost"`` (the classes' regression
+            motions by ``cost``, shortest first).
+        max_rank : try at most this many classes (None: all).
+        cost : batch cost for ``order = "cost"`` (default :func:`path_length_cost`).
+        cost_dims : the state variables the cost sees.
+
+        Returns
+        -------
+        :class:`ClassifiedPlanResult` with ``method = "learned"``, ``scale = timing_scale = 1``,
+        ``learned_rank`` the rank of the class taken; when no class is accepted, the motion of
+        the largest margin with ``accepted = False``.
+        """
+        started = time.perf_counter()
+        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        if order not in ("classifier", "cost"):
+            raise ValueError(f"order: expected 'classifier' or 'cost', got {order!r}")
+        limit = len(self.primitives) if max_rank is None else max(1, int(max_rank))
+        q0 = np.asarray(q0, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        motions: dict[str, tuple[np.ndarray, float, float, _FastClass, float]] = {}
+
+        def motion(label: str) -> tuple[np.ndarray, float, float, _FastClass, float]:
+            if label not in motions:
+                fast = self._fast_class(label)
+                style, variance = fast.style(env_params)
+                duration = fast.duration(env_params)
+                motions[label] = (style, variance, float(duration), fast,
+                                  float(duration) / fast.closed.duration_s)
+            return motions[label]
+
+        if order == "classifier":
+            ranked = self.vote_order(env_params)
+        else:
+            dims: Sequence[int] | slice = (slice(None) if cost_dims is None
+                                           else [int(d) for d in cost_dims])
+            positions = np.stack([self._positions_of(motion(label), q0, goal)[:, dims]
+                                  for label in self.labels])
+            values = (path_length_cost if cost is None else cost)(positions)
+            ranked = [self.labels[int(i)] for i in stable_order(values)]
+        best: tuple[float, int, str, np.ndarray] | None = None
+        checked = 0
+        for rank, label in enumerate(ranked[:limit]):
+            positions = self._positions_of(motion(label), q0, goal)
+            checked += 1
+            value = float(margin(positions))
+            if value >= 0.0:
+                return self._learned_result(label, motion(label), positions, q0, goal, True,
+                                            value, checked, rank, started)
+            if best is None or value > best[0]:
+                best = (value, rank, label, positions)
+        assert best is not None
+        value, rank, label, positions = best
+        return self._learned_result(label, motion(label), positions, q0, goal, False, value,
+                                    checked, rank, started)
+
+    def _fast_class(self, label: str) -> _FastClass:
+        if label not in self._fast:
+            primitive = self.primitives[label]
+            closed, _ = self._closed_form(label, primitive.duration_s, 0.0, primitive.n_steps,
+                                          True)
+            self._fast[label] = _FastClass(primitive, closed)
+        return self._fast[label]
+
+    @staticmethod
+    def _positions_of(motion: tuple[np.ndarray, float, float, _FastClass, float],
+                      q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        style, _, _, fast, _ = motion
+        return fast.positions(style, q0, goal)
+
+    def _learned_result(self, label: str, motion: tuple[np.ndarray, float, float, _FastClass,
+                                                        float],
+                        positions: np.ndarray, q0: np.ndarray, goal: np.ndarray, accepted: bool,
+                        margin: float, n_checked: int, rank: int,
+                        started: float) -> ClassifiedPlanResult:
+        style, variance, duration, fast, time_scale = motion
+        return ClassifiedPlanResult(
+            times=fast.closed.times * time_scale,
+            positions=positions,
+            velocities=fast.velocities(style, q0, goal) / time_scale,
+            style=style,
+            gp_variance=variance,
+            duration_s=duration,
+            plan_time_ms=(time.perf_counter() - started) * 1e3,
+            class_label=label,
+            accepted=bool(accepted),
+            margin=float(margin),
+            n_checked=int(n_checked),
+            method="learned",
+            learned_rank=int(rank),
+        )
+
     def _closed_form(
         self, label: str, duration_s: float, start_time_s: float, n_steps: int, at_rest: bool
     ) -> tuple[ClosedForm, float]:

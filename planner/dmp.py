@@ -38,6 +38,7 @@ __all__ = [
     "acceleration",
     "euler_step",
     "target_forcing",
+    "spline_target_forcing",
     "resample_uniform",
     "resample_many",
     "DMP",
@@ -163,6 +164,44 @@ def target_forcing(
     qd = velocities[:-1]
     a1, a2 = gains.a1, gains.a2
     return (tau**2 * accelerations - a1 * (goal - q) + a2 * tau * qd + a1 * (goal - q0) * chi) / a1
+
+
+def spline_target_forcing(
+    times: np.ndarray, positions: np.ndarray, n_samples: int, gains: DMPGains
+) -> np.ndarray:
+    """Target forcing term from continuous derivatives (DESIGN.md §1.1, no discrete step).
+
+    A cubic spline ``q(t)`` (not-a-knot) through the demonstration's own samples gives ``q``,
+    ``qd`` and ``qdd`` at ``n_samples`` times uniform over ``[t_0, t_end]``, and
+
+        f(t) = (tau^2 qdd - a1 (g - q) + a2 tau qd + a1 (g - q0) chi(t)) / a1,
+
+    with ``tau = t_end - t_0``, ``q0``, ``g`` the first and last samples. The continuous
+    transformation system driven by this ``f`` reproduces the spline exactly, whatever step a
+    rollout then takes.
+
+    Parameters
+    ----------
+    times : (T,) strictly increasing seconds; positions : (T, N).
+    n_samples : samples of the result (the fit grid).
+
+    Returns
+    -------
+    (n_samples, N) ``f`` at the phases ``chi(t_j)``.
+    """
+    from scipy.interpolate import CubicSpline
+
+    times = as_vector(times, "times")
+    positions = as_matrix(positions, "positions")
+    tau = float(times[-1] - times[0])
+    check_positive(tau, "duration")
+    spline = CubicSpline(times - times[0], positions, axis=0)
+    grid = np.linspace(0.0, tau, n_samples)
+    q, qd, qdd = spline(grid), spline(grid, 1), spline(grid, 2)
+    q0, goal = positions[0], positions[-1]
+    chi = phase(grid, tau, gains)[:, None]
+    a1, a2 = gains.a1, gains.a2
+    return (tau**2 * qdd - a1 * (goal - q) + a2 * tau * qd + a1 * (goal - q0) * chi) / a1
 
 
 def resample_uniform(times: np.ndarray, positions: np.ndarray, n_samples: int) -> np.ndarray:

@@ -14,6 +14,14 @@ motion is ``s = [s_1; ...; s_N]`` of length ``L = sum_n L_n``.
 
 Each demonstration's target forcing term is computed on its own time grid with its own duration as
 ``tau``, so the basis is expressed in phase and is independent of the demonstrations' durations.
+
+Two options make a reproduction independent of the rollout step (both off by default, so every
+other scenario keeps its numbers): ``targets = "spline"`` takes ``qd`` and ``qdd`` of the target
+forcing term from a cubic spline through the demonstration's own samples (continuous derivatives,
+:func:`planner.dmp.spline_target_forcing`) instead of the differences at the fit grid, and
+``rollout = "exact"`` makes :mod:`planner.rollout` integrate the continuous transformation
+system exactly for an input linear between samples. Together the closed form follows the
+continuous motion at any number of steps.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ import numpy as np
 
 from planner.basis import KernelBasis
 from planner.checks import as_matrix, as_vector
-from planner.dmp import DMPGains, phase, resample_many, target_forcing
+from planner.dmp import DMPGains, phase, resample_many, spline_target_forcing, target_forcing
 
 __all__ = ["PDMP", "styles_for_energy"]
 
@@ -75,7 +83,15 @@ class PDMP:
         n_kernels: int = 50,
         basis_fit: str = "lwr",
         gains: DMPGains | None = None,
+        targets: str = "discrete",
+        rollout: str = "euler",
     ) -> None:
+        if targets not in ("discrete", "spline"):
+            raise ValueError(f"targets: expected 'discrete' or 'spline', got {targets!r}")
+        if rollout not in ("euler", "exact"):
+            raise ValueError(f"rollout: expected 'euler' or 'exact', got {rollout!r}")
+        self.targets = targets
+        self.rollout = rollout
         if int(n_dims) < 1:
             raise ValueError("n_dims: must be at least 1")
         if int(n_phase_points) < 3:
@@ -134,10 +150,17 @@ class PDMP:
             checked_positions.append(demo_positions)
         resampled = resample_many(checked_times, checked_positions, self.n_phase_points)
         n_steps = self.n_phase_points - 1
-        forcing = np.stack(
-            [target_forcing(resampled[m], durations[m], self.gains) for m in range(n_demos)]
-        )  # (M, Lbar - 1, N)
-        chi = phase(np.arange(n_steps) / n_steps, 1.0, self.gains)  # same phases for every demo
+        if self.targets == "spline":
+            forcing = np.stack([
+                spline_target_forcing(checked_times[m], checked_positions[m],
+                                      self.n_phase_points, self.gains)
+                for m in range(n_demos)])  # (M, Lbar, N)
+            chi = phase(np.linspace(0.0, 1.0, self.n_phase_points), 1.0, self.gains)
+        else:
+            forcing = np.stack(
+                [target_forcing(resampled[m], durations[m], self.gains) for m in range(n_demos)]
+            )  # (M, Lbar - 1, N)
+            chi = phase(np.arange(n_steps) / n_steps, 1.0, self.gains)  # same for every demo
         self.styles_per_dim_, self.basis_weights_, self.singular_values_ = [], [], []
         styles = []
         for n in range(self.n_dims):
@@ -206,7 +229,8 @@ class PDMP:
             "settings": np.array(
                 [self.n_dims, self.n_phase_points, self.energy_threshold, self.basis.n_kernels,
                  self.basis.width_factor, self.gains.spring, self.gains.damping,
-                 self.gains.phase_decay, float(self.basis_fit == "least_squares")],
+                 self.gains.phase_decay, float(self.basis_fit == "least_squares"),
+                 float(self.targets == "spline"), float(self.rollout == "exact")],
                 dtype=float,
             ),
             "styles_per_dim": np.asarray(self.styles_per_dim_, dtype=np.int64),
@@ -232,6 +256,9 @@ class PDMP:
             n_kernels=int(settings[3]),
             basis_fit="least_squares" if settings[8] > 0.5 else "lwr",
             gains=DMPGains(float(settings[5]), float(settings[6]), float(settings[7])),
+            # files written before the two options hold 9 settings: the defaults
+            targets="spline" if len(settings) > 9 and settings[9] > 0.5 else "discrete",
+            rollout="exact" if len(settings) > 10 and settings[10] > 0.5 else "euler",
         )
         pdmp.basis = KernelBasis(int(settings[3]), pdmp.gains.phase_decay, float(settings[4]))
         pdmp.styles_per_dim_ = [int(v) for v in arrays["styles_per_dim"]]

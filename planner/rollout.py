@@ -27,6 +27,21 @@ steps) by running the linear recursion on every basis column at once (``scipy.si
 a plan is then one matrix-vector product. :class:`Stepper` advances the same recursion one control
 period at a time from a measured state, for closed-loop agents; both agree to round-off.
 
+Exact discretization (``pdmp.rollout == "exact"``). Instead of the Euler step, the continuous
+system ``x' = F x + G u(t)``, ``F = [[0, 1], [-c_1, -c_2]]``, ``G = [0, 1]^T``, is integrated
+exactly for an input linear between samples (first-order hold):
+
+.. math::
+
+    x_{k+1} = e^{F dt} x_k + b_0 u_k + b_1 u_{k+1}, \\qquad
+    \\exp\\left(\\begin{bmatrix} F & G & 0 \\\\ 0 & 0 & 1 \\\\ 0 & 0 & 0 \\end{bmatrix} dt\\right)
+    = \\begin{bmatrix} e^{F dt} & \\Gamma_a & \\Gamma_b \\\\ \\cdot & \\cdot & \\cdot
+    \\end{bmatrix}, \\quad b_1 = \\Gamma_b / dt, \\; b_0 = \\Gamma_a - b_1.
+
+Still affine in the style (the same ``Phi s + Psi``), and the only error left is the input's
+deviation from a line within one step, ``O(dt^2)`` and far below a millimetre for these motions
+at 201 steps; the Euler step's error is first order. :class:`Stepper` takes the same exact step.
+
 A rollout may start part-way through the primitive (``start_time_s > 0``, a re-plan from the
 current state): the phase continues from ``chi(start_time_s)`` and ``q0`` stays the primitive's
 start, so the motion is continuous in position and velocity.
@@ -41,7 +56,30 @@ from planner.checks import as_vector, check_positive
 from planner.dmp import DMPGains, euler_step, phase
 from planner.pdmp import PDMP
 
-__all__ = ["ClosedForm", "Stepper", "transition"]
+__all__ = ["ClosedForm", "Stepper", "transition", "exact_transition"]
+
+
+def exact_transition(dt: float, tau: float, gains: DMPGains
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact first-order-hold system ``x[k+1] = A x[k] + b0 u[k] + b1 u[k+1]`` (module
+    docstring): ``A`` (2, 2), ``b0``, ``b1`` (2,)."""
+    from scipy.linalg import expm
+
+    c1, c2 = gains.a1 / tau**2, gains.a2 / tau
+    augmented = np.zeros((4, 4))
+    augmented[:2, :2] = [[0.0, 1.0], [-c1, -c2]]
+    augmented[1, 2] = 1.0
+    augmented[2, 3] = 1.0
+    exponential = expm(augmented * dt)
+    b1 = exponential[:2, 3] / dt
+    return exponential[:2, :2], exponential[:2, 2] - b1, b1
+
+
+def _numerators(matrix: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Transfer-function numerators (in ``z^-1``) from an input entering as ``b u[k]`` to ``q``
+    and ``qd`` (one-step delay)."""
+    return (np.array([0.0, b[0], matrix[0, 1] * b[1] - matrix[1, 1] * b[0]]),
+            np.array([0.0, b[1], matrix[1, 0] * b[0] - matrix[0, 0] * b[1]]))
 
 
 def transition(dt: float, tau: float, gains: DMPGains) -> tuple[np.ndarray, np.ndarray]:
@@ -101,21 +139,30 @@ class ClosedForm:
         self.times = self.start_time_s + np.arange(self.n_steps) * self.dt
         chi = phase(self.times, self.duration_s, pdmp.gains)  # (K + 1,), last one unused
         self.phase = chi
-        matrix, b = transition(self.dt, self.duration_s, pdmp.gains)
+        exact = getattr(pdmp, "rollout", "euler") == "exact"
+        if exact:
+            matrix, b, b_next = exact_transition(self.dt, self.duration_s, pdmp.gains)
+        else:
+            matrix, b = transition(self.dt, self.duration_s, pdmp.gains)
         c1 = pdmp.gains.a1 / self.duration_s**2
         trace, det = np.trace(matrix), np.linalg.det(matrix)
         denominator = np.array([1.0, -trace, det])
         # transfer functions from u to q and to qd (one-step delay: numerator[0] = 0)
-        num_q = np.array([0.0, b[0], matrix[0, 1] * b[1] - matrix[1, 1] * b[0]])
-        num_v = np.array([0.0, b[1], matrix[1, 0] * b[0] - matrix[0, 0] * b[1]])
+        num_q, num_v = _numerators(matrix, b)
 
         basis = pdmp.basis_values(chi)  # N arrays (K + 1, L_n)
         inputs = [c1 * (1.0 - chi), c1 * chi]  # goal and start drift
         forcing_cols = np.hstack(basis) * c1  # (K + 1, L)
         stacked = np.column_stack([forcing_cols, *inputs])
+        following = np.zeros_like(stacked)
+        following[:-1] = stacked[1:]  # u[k + 1]: its last sample would act after the horizon
         stacked[-1] = 0.0  # the last sample's input never acts within the horizon
         response_q = lfilter(num_q, denominator, stacked, axis=0)
         response_v = lfilter(num_v, denominator, stacked, axis=0)
+        if exact:
+            next_q, next_v = _numerators(matrix, b_next)
+            response_q += lfilter(next_q, denominator, following, axis=0)
+            response_v += lfilter(next_v, denominator, following, axis=0)
 
         n_dims, n_styles = pdmp.n_dims, pdmp.n_styles
         self.phi_positions = np.zeros((self.n_steps, n_dims, n_styles))
@@ -231,6 +278,7 @@ class Stepper:
         self.q0 = as_vector(q0, "q0", pdmp.n_dims)
         self.goal = as_vector(goal, "goal", pdmp.n_dims)
         self.duration_s = float(duration_s)
+        self._exact: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def step(
         self, q: np.ndarray, qd: np.ndarray, t: float, dt: float
@@ -239,7 +287,31 @@ class Stepper:
         check_positive(dt, "dt")
         chi = float(phase(t, self.duration_s, self.pdmp.gains))
         forcing = self.pdmp.forcing(chi, self.style)
+        if getattr(self.pdmp, "rollout", "euler") == "exact":
+            return self._exact_step(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                                    chi, forcing, t, dt)
         return euler_step(
             np.asarray(q, dtype=float), np.asarray(qd, dtype=float), chi, self.q0, self.goal,
             forcing, self.duration_s, dt, self.pdmp.gains,
         )
+
+    def _exact_step(self, q: np.ndarray, qd: np.ndarray, chi: float, forcing: np.ndarray,
+                    t: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The closed form's exact first-order-hold step (module docstring)."""
+        key = round(float(dt), 12)
+        if key not in self._exact:
+            if len(self._exact) > 16:
+                self._exact.clear()
+            self._exact[key] = exact_transition(dt, self.duration_s, self.pdmp.gains)
+        matrix, b0, b1 = self._exact[key]
+        c1 = self.pdmp.gains.a1 / self.duration_s**2
+        chi_next = float(phase(t + dt, self.duration_s, self.pdmp.gains))
+        forcing_next = self.pdmp.forcing(chi_next, self.style)
+
+        def drive(phase_value: float, force: np.ndarray) -> np.ndarray:
+            return c1 * (self.goal - (self.goal - self.q0) * phase_value + force)
+
+        u_now, u_next = drive(chi, forcing), drive(chi_next, forcing_next)
+        q_next = matrix[0, 0] * q + matrix[0, 1] * qd + b0[0] * u_now + b1[0] * u_next
+        qd_next = matrix[1, 0] * q + matrix[1, 1] * qd + b0[1] * u_now + b1[1] * u_next
+        return q_next, qd_next

@@ -120,7 +120,8 @@ def test_environment_files_round_trip_and_report_the_file(tmp_path):
     assert load_environments(path) == [VALID, VALID]
     bad = tmp_path / "bad.json"
     bad.write_text('{"start": [-3, NaN, 1, 0], "goal": [3, 0, 1, 0], "obstacles": []}')
-    with pytest.raises(ValueError, match=r"bad.json: env.start\[1\]: must be finite"):
+    # strict JSON refuses the NaN before the field check (planner.config's reader)
+    with pytest.raises(ValueError, match=r"bad.json: .*(must be finite|NaN is not allowed)"):
         load_environments(bad)
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(ValueError, match="not valid JSON"):

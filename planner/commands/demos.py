@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plan again even when a cached set with these settings exists")
     parser.add_argument("--plot", type=Path, default=None, metavar="DIR",
                         help="write the scenario's figures of its demonstrations and plans")
+    parser.add_argument("--active", action="store_true",
+                        help="aerial-transport: the space-filling + active-learning set of the "
+                             "config's [active] section; writes its learning curve (JSON, PNG)")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -40,7 +43,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(f"--workers: must be >= 0 (0 = all cores), got {args.workers}")
     started = time.perf_counter()
     generate = getattr(scenario, "generate_demonstrations", None)
-    if generate is not None:
+    if args.active:
+        active = getattr(scenario, "active_report", None)
+        if active is None:
+            raise ValueError(f"--active: scenario {scenario.name!r} has no active demonstrations")
+        report = active(cache_dir, n_workers=args.workers, force=args.force,
+                        progress=progress_enabled(args))
+    elif generate is not None:
         report = generate(cache_dir, n_workers=args.workers, force=args.force,
                           progress=progress_enabled(args))
     else:

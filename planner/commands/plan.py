@@ -34,9 +34,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     envs = scenario.parse_environments(read_json_file(args.env, "--env"), source=str(args.env))
     primitive, model_path, learned = load_or_learn(scenario, args.model, progress_enabled(args))
     planned, rows = [], []
+    refused = 0
     for index, env in enumerate(envs):
         item = plan_environment(scenario, primitive, env)
         planned.append(item)
+        if not getattr(item.result, "accepted", True):
+            # failed verification after every fallback: never written out to be flown
+            refused += 1
+            rows.append({"env": scenario.env_to_json(env), "csv": None, **item.summary(),
+                         "refused": "no motion passed the collision check"})
+            continue
         extra = scenario.trajectory_columns(item.result.positions) if hasattr(
             scenario, "trajectory_columns") else None
         csv_path = write_trajectory_csv(
@@ -55,6 +62,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         demos = scenario.demonstrations(_cache(), progress=False)
         report["plot"] = str(plot_plans(args.plot, scenario, demos, planned))
+    if refused:
+        report["refused"] = refused
+        report["_exit_code"] = 1
     if any(not row["in_range"] for row in rows):
         report["warning"] = (
             "some environments are far outside the demonstrated range (GP variance above "

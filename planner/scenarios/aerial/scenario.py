@@ -72,9 +72,20 @@ from planner.management import (
     SafetyConfig,
     manage_demonstrations,
 )
+from planner.mapping import make_mapping
+from planner.pdmp import PDMP
 from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
 from planner.safety import Cylinder as SafetyCylinder
 from planner.safety import UnsafeSet
+from planner.scenarios.aerial.active import (
+    ActiveResult,
+    ActiveSettings,
+    active_cache_paths,
+    active_settings_hash,
+    load_active,
+    run_active,
+    save_active,
+)
 from planner.scenarios.aerial.demos import DemoSet as AerialDemoSet
 from planner.scenarios.aerial.demos import (
     avoidance_label,
@@ -108,6 +119,7 @@ from planner.scenarios.aerial.geometry import (
     point_box_signed_distance,
     point_cylinder_signed_distance,
 )
+from planner.scenarios.aerial.online import OnlineLearner, OnlineSettings
 from planner.scenarios.aerial.planning import has_path
 from planner.scenarios.aerial.settings import (
     AerialGeometry,
@@ -116,6 +128,7 @@ from planner.scenarios.aerial.settings import (
     EnvironmentFamily,
     PlanningBounds,
 )
+from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
 from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 
@@ -156,6 +169,13 @@ class PrimitiveSettings(BasePrimitiveSettings):
     ``energy_threshold`` is higher than the thesis's 0.9: the OMPL demonstrations keep only
     ``trajectory_margin_m`` (1 cm) of clearance, and at 0.9 the reproduced training motions lose
     up to 0.2 m of their shape and touch their own obstacles.
+    ``targets = "spline"`` and ``rollout = "exact"`` (:class:`planner.pdmp.PDMP`) make a
+    reproduction independent of the step count (continuous target derivatives, exact
+    first-order-hold integration): within 1 mm of the demonstration at 201, 1001 and 4001 steps
+    with ``energy_threshold = 0.999`` and 100 kernels.
+    ``drop_constant_features``: an environment parameter that no demonstration of a class varies
+    (Table 3.2's ``bottom_edge_m``) gets no weight in that class's GPRs, instead of a length scale
+    in its raw units (a query 1 m off in it would lose the regression).
     """
 
     n_phase_points: int = 401
@@ -166,9 +186,16 @@ class PrimitiveSettings(BasePrimitiveSettings):
     n_steps: int = 1001
     settle_fraction: float = 0.25
     max_gp_variance: float = 0.9
+    targets: Literal["discrete", "spline"] = "discrete"
+    rollout: Literal["euler", "exact"] = "euler"
+    drop_constant_features: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check(self.targets in ("discrete", "spline"),
+               f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
+        _check(self.rollout in ("euler", "exact"),
+               f"rollout: expected 'euler' or 'exact', got {self.rollout!r}")
         _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
                f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
 
@@ -191,6 +218,12 @@ class ClassSettings:
         reverse the motion in time (:meth:`AerialTransport.plan_reversed`): an obstacle nearer the
         goal than any demonstrated one becomes one near the start.
     accept_margin_m : a motion is accepted when its swept clearance is at least this.
+    learned : try the learned plan first (:meth:`AerialTransport.plan_learned`: the classes'
+        regression styles unscaled, one check each); the search runs only when it fails.
+    learned_order : ``"classifier"`` (k-nearest-neighbour vote) or ``"cost"`` (the classes'
+        regression motions by length) (:meth:`ClassifiedPrimitive.plan_learned`).
+    neighbours : ``k`` of the vote.
+    learned_max_rank : classes the learned plan may try (0: all).
     """
 
     by: Literal["direction", "case"] = "direction"
@@ -202,9 +235,18 @@ class ClassSettings:
     timing_scales: tuple[float, ...] = (0.5, 0.75, 1.25, 1.5, 2.0)
     reversed_fallback: bool = True
     accept_margin_m: float = 0.02
+    learned: bool = False
+    learned_order: Literal["classifier", "cost"] = "classifier"
+    neighbours: int = 5
+    learned_max_rank: int = 0
 
     def __post_init__(self) -> None:
         _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
+        _check(self.learned_order in ("classifier", "cost"),
+               "learned_order: expected 'classifier' or 'cost'")
+        _check(self.neighbours >= 1, f"neighbours: must be >= 1, got {self.neighbours!r}")
+        _check(self.learned_max_rank >= 0,
+               f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
         _check(self.decision in ("shortest", "classifier"),
                "decision: expected 'shortest' or 'classifier'")
         for i, name in enumerate(self.scaled_states):
@@ -305,6 +347,8 @@ class AerialConfig:
     twin: TwinSettings = dataclasses.field(default_factory=TwinSettings)
     cylinder: CylinderSettings = dataclasses.field(default_factory=CylinderSettings)
     safety: SafetyConfig | None = None
+    active: ActiveSettings | None = None
+    online: OnlineSettings | None = None
 
     def __post_init__(self) -> None:
         _check(self.scenario == "aerial-transport",
@@ -317,6 +361,18 @@ class AerialConfig:
         """The sections :mod:`.demos`, :mod:`.family` and :mod:`.planning` read."""
         return AerialSettings(self.geometry, self.bounds, self.environment_family,
                               self.demonstrations)
+
+
+def _ignore_constant_inputs(mapping: Any, env_params: np.ndarray) -> None:
+    """Give the inputs (columns of ``env_params`` (M, k)) that are constant over the training
+    set no influence on a fitted GPR: their normalization scale becomes huge, so every query
+    maps to the training value 0 there (the training inputs, all 0 in that column, are
+    unchanged; the stored scale keeps it in model files)."""
+    if not hasattr(mapping, "input_norm_"):
+        return
+    spread = np.ptp(np.asarray(env_params, dtype=float), axis=0)
+    constant = spread <= 1e-12 * (1.0 + np.abs(mapping.input_norm_.mean))
+    mapping.input_norm_.scale = np.where(constant, 1e300, mapping.input_norm_.scale)
 
 
 # ------------------------------------------------------------------------------- collision model
@@ -589,7 +645,11 @@ class AerialTransport(Scenario):
         return json.loads(json.dumps(dict(env)))
 
     def demo_environments(self) -> list[dict]:
-        """The training environments: the 24 designed ones (:func:`.demos.demo_environments`)."""
+        """The training environments: the 24 designed ones (:func:`.demos.demo_environments`),
+        or with ``[active]`` those of the cached active set (none before it exists)."""
+        if self.config.active is not None:
+            loaded = self.load_active_set(None)
+            return [] if loaded is None else list(loaded.demos.env)
         return demo_environments(self.settings)
 
     def sample_environments(self, count: int, rng: np.random.Generator) -> list[dict]:
@@ -641,7 +701,61 @@ class AerialTransport(Scenario):
 
     # --------------------------------------------------------------- demonstrations
     def _cached_demonstrations(self) -> AerialDemoSet | None:
+        if self.config.active is not None:
+            loaded = self.load_active_set(None)
+            return None if loaded is None else loaded.demos
         return load_demonstrations(self.settings, committed_cache_dir())
+
+    def active_key(self) -> str:
+        """Cache key of the ``[active]`` demonstration set (:func:`.active.active_settings_hash`).
+
+        The model settings the loop planned with (``[primitive]``, ``[classes]``) are recorded in
+        the set's JSON but not keyed: tuning the online decision must not discard an hour of
+        OMPL demonstrations.
+        """
+        if self.config.active is None:
+            raise ValueError(f"{self.config_path}: no [active] section")
+        return active_settings_hash(self.settings, self.config.active)
+
+    def load_active_set(self, cache_dir: Path | None) -> ActiveResult | None:
+        """The active set from the package's ``data/``, else ``cache_dir``; None if neither."""
+        if getattr(self, "_active_result", None) is not None:
+            return self._active_result
+        key = self.active_key()
+        for folder in (committed_cache_dir(), cache_dir):
+            if folder is not None:
+                loaded = load_active(key, folder)
+                if loaded is not None:
+                    self._active_result: ActiveResult | None = loaded
+                    return loaded
+        return None
+
+    def active_set(self, cache_dir: Path | None, progress: bool = True,
+                   n_workers: int | None = None, force: bool = False) -> tuple[ActiveResult, str]:
+        """The ``[active]`` set and where it came from (``committed``, ``cache``, ``planned``);
+        planned (minutes of OMPL, :func:`.active.run_active`) and written to ``cache_dir``
+        when no cache holds it or with ``force``."""
+        key = self.active_key()
+        if not force:
+            if load_active(key, committed_cache_dir()) is not None:
+                return self.load_active_set(None), "committed"  # type: ignore[return-value]
+            loaded = self.load_active_set(cache_dir)
+            if loaded is not None:
+                return loaded, "cache"
+        result = run_active(self, self.config.active, key, progress, n_workers)
+        if cache_dir is not None:
+            save_active(result, key, cache_dir, {
+                "hashed": json.loads(json.dumps(to_plain(self.settings))),
+                "active": to_plain(self.config.active),
+                "model": {"primitive": to_plain(self.config.primitive),
+                          "classes": to_plain(self.config.classes)}})
+        self._active_result = result
+        return result, "planned"
+
+    @staticmethod
+    def as_base_demos(demos: AerialDemoSet) -> DemoSet:
+        """The generic :class:`planner.scenarios.base.DemoSet` of an aerial set."""
+        return DemoSet(list(demos.env), list(demos.times), list(demos.states), list(demos.labels))
 
     def demonstration_set(
         self,
@@ -655,6 +769,15 @@ class AerialTransport(Scenario):
         Looked up in the package's committed set, then in ``cache_dir``; planned in parallel (and
         written to ``cache_dir``) when neither holds them and ``generate`` is set.
         """
+        if self.config.active is not None:
+            loaded = self.load_active_set(cache_dir)
+            if loaded is None:
+                if not generate:
+                    raise RuntimeError("aerial-transport: no cached active demonstration set "
+                                       "for these settings; run `pdmp demos aerial-transport "
+                                       "--active`")
+                loaded, _ = self.active_set(cache_dir, progress, n_workers)
+            return loaded.demos
         demos = self._cached_demonstrations()
         if demos is None and cache_dir is not None:
             demos = load_demonstrations(self.settings, cache_dir)
@@ -710,6 +833,43 @@ class AerialTransport(Scenario):
             "path_length_m": {"min": float(min(lengths)), "max": float(max(lengths))},
         }
 
+    def active_report(self, cache_dir: Path, n_workers: int | None = None, force: bool = False,
+                      progress: bool = True) -> dict[str, Any]:
+        """``pdmp demos --active``: the ``[active]`` set (planned if no cache holds it) and its
+        learning curve, written as ``aerial-transport-active-<hash16>-curve.json`` and ``.png``
+        into ``cache_dir``.
+
+        Raises
+        ------
+        ValueError when the config has no ``[active]`` section.
+        """
+        from planner.scenarios.aerial.active import plot_curve
+
+        if self.config.active is None:
+            raise ValueError(f"{self.config_path}: no [active] section (use "
+                             "configs/aerial-transport-active.toml)")
+        result, source = self.active_set(cache_dir, progress, n_workers, force)
+        key = self.active_key()
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        curve_json = cache_dir / f"aerial-transport-active-{key[:16]}-curve.json"
+        curve_json.write_text(json.dumps({"key": key, "curve": result.curve}, indent=1))
+        curve_png = plot_curve(result.curve, curve_json.with_suffix(".png"))
+        folder = committed_cache_dir() if source == "committed" else cache_dir
+        labels = [self.class_of(label) for label in result.demos.labels]
+        return {
+            "demos": len(result.demos),
+            "source": source,
+            "files": [str(path) for path in active_cache_paths(folder, key)],
+            "settings_hash": key,
+            "classes": dict(sorted(Counter(labels).items())),
+            "labels": dict(sorted(Counter(result.demos.labels).items())),
+            "curve": result.curve,
+            "curve_files": [str(curve_json), str(curve_png)],
+            "final_learned_success": result.curve[-1]["learned_success"] if result.curve
+            else None,
+            "solve_time_s_total": float(sum(info["solve_time_s"] for info in result.demos.info)),
+        }
+
     def write_figures(self, out_dir: Path) -> dict[str, Path]:
         """Thesis Fig. 3.5, 3.7, 4.7 and 4.9 as PNGs (:func:`.plots.write_figures`)."""
         from planner.scenarios.aerial.plots import write_figures
@@ -735,25 +895,57 @@ class AerialTransport(Scenario):
             classes.setdefault(self.class_of(label), []).append(index)
         settings = self.primitive_settings()
         primitives: dict[str, GeneralizedPrimitive] = {}
+        if self.config.active is not None:
+            # a class the loop has met once cannot be a PDMP yet; its next demonstration makes it
+            classes = {label: members for label, members in classes.items() if len(members) >= 2}
         for label, members in classes.items():
             if len(members) < 2:
                 raise ValueError(f"demos: class {label!r} has {len(members)} demonstration; a "
                                  "PDMP needs at least 2")
             env_params = np.stack([self.features(demos.envs[i]) for i in members])
-            primitives[label] = learn_primitive([demos.times[i] for i in members],
-                                                [demos.positions[i] for i in members],
-                                                env_params, **settings)
+            primitives[label] = self._learn_class([demos.times[i] for i in members],
+                                                  [demos.positions[i] for i in members],
+                                                  env_params, settings)
         classes_config = self.config.classes
         scaled = [STATE_NAMES.index(name) for name in classes_config.scaled_states]
         timing = [STATE_NAMES.index(name) for name in classes_config.timing_states]
         return ClassifiedPrimitive(primitives, classes_config.decision, scaled,
                                    classes_config.scales, self.config.primitive.settle_fraction,
-                                   timing, classes_config.timing_scales)
+                                   timing, classes_config.timing_scales,
+                                   classes_config.neighbours)
+
+    def _learn_class(self, times: list[np.ndarray], positions: list[np.ndarray],
+                     env_params: np.ndarray, settings: dict[str, Any]) -> GeneralizedPrimitive:
+        """One class's PDMP and GPR (:func:`planner.primitive.learn_primitive` with the
+        ``[primitive] targets`` and ``rollout`` options of :class:`planner.pdmp.PDMP`)."""
+        primitive = self.config.primitive
+        if (primitive.targets, primitive.rollout, primitive.drop_constant_features) == (
+                "discrete", "euler", False):
+            return learn_primitive(times, positions, env_params, **settings)
+        pdmp = PDMP(len(STATE_NAMES), settings["n_phase_points"], settings["energy_threshold"],
+                    settings["n_kernels"], settings["basis_fit"], targets=primitive.targets,
+                    rollout=primitive.rollout).fit(times, positions)
+        style_mapping = make_mapping(settings["mapping"]).fit(env_params, pdmp.style_matrix_)
+        durations = pdmp.durations_
+        duration_mapping = None
+        if np.ptp(durations) > 1e-6 * np.max(durations):
+            duration_mapping = make_mapping(settings["mapping"]).fit(env_params,
+                                                                     durations[:, None])
+        if primitive.drop_constant_features:
+            _ignore_constant_inputs(style_mapping, env_params)
+            if duration_mapping is not None:
+                _ignore_constant_inputs(duration_mapping, env_params)
+        return GeneralizedPrimitive(pdmp, style_mapping, env_params, float(np.median(durations)),
+                                    settings["n_steps"], duration_mapping)
 
     def acceptance(self, env: Mapping[str, Any]) -> Callable[[np.ndarray], float]:
-        """The scenario's acceptance check for ``env``: swept clearance >= ``accept_margin_m``."""
+        """The scenario's acceptance check for ``env``: the whole envelope keeps
+        ``accept_margin_m`` over the whole horizon, between the samples too
+        (:class:`.verify.EnvelopeVerifier`), with the object centre inside the planning
+        bounds."""
         obstacles = self.obstacles(env)
         required = self.config.classes.accept_margin_m
+        verifier = EnvelopeVerifier(obstacles, self.geometry, required)
         bounds = self.config.bounds
         low = np.array([bounds.x_m[0], bounds.y_m[0], bounds.z_m[0]])
         high = np.array([bounds.x_m[1], bounds.y_m[1], bounds.z_m[1]])
@@ -765,26 +957,77 @@ class AerialTransport(Scenario):
             inside = float(min(np.min(centre - low), np.min(high - centre)))
             if inside < 0.0:
                 return inside
-            return swept_clearance_margin(positions, obstacles, self.geometry, required)
+            return verifier.margin(positions)
 
         return margin
 
+    def plan_learned(self, primitive: ClassifiedPrimitive,
+                     env: Mapping[str, Any]) -> ClassifiedPlanResult:
+        """The model's own plan: the classes' regression styles unscaled, one verification each
+        (:meth:`ClassifiedPrimitive.plan_learned`, ``[classes] learned_order``)."""
+        q0, goal = self.start_goal(env)
+        classes = self.config.classes
+        return primitive.plan_learned(
+            self.features(env), q0, goal, self.acceptance(env), classes.learned_order,
+            classes.learned_max_rank or None, cost=centre_lengths, cost_dims=(0, 1, 2))
+
+    def learned_ok(self, result: ClassifiedPlanResult) -> bool:
+        """A learned plan is flown when verified and within the GP variance gate."""
+        return bool(result.accepted and not result.gp_variance > self.max_gp_variance)
+
     def plan_with(self, primitive: ClassifiedPrimitive | GeneralizedPrimitive,
              env: Mapping[str, Any]) -> ClassifiedPlanResult | PlanResult:
-        """Plan ``env``: the shortest accepted motion of any class (module docstring), else (with
-        ``reversed_fallback``) the reversed motion of the mirrored environment."""
+        """Plan ``env``: with ``[classes] learned`` the learned plan when it is verified and in
+        range (``method = "learned"``); else the shortest accepted motion of the scaled search
+        (module docstring, ``"search"``), else (with ``reversed_fallback``) the reversed motion
+        of the mirrored environment (``"reversed"``). Nothing accepted: ``method = "none"``."""
         started = time.perf_counter()
         q0, goal = self.start_goal(env)
         if not isinstance(primitive, ClassifiedPrimitive):
             return primitive.plan(self.features(env), q0, goal)
+        learner = self._online_learner
+        if learner is not None:
+            primitive = learner.latest(primitive)
+        learned = None
+        if self.config.classes.learned:
+            learned = self.plan_learned(primitive, env)
+            if self.learned_ok(learned):
+                return learned
         result = primitive.plan(self.features(env), q0, goal, margin=self.acceptance(env),
                                 cost=centre_lengths, cost_dims=(0, 1, 2))
-        if result.accepted or not self.config.classes.reversed_fallback:
-            return result
-        reverse = self.plan_reversed(primitive, env)
-        chosen = reverse if reverse.accepted or reverse.margin > result.margin else result
-        return dataclasses.replace(chosen,
-                                   plan_time_ms=(time.perf_counter() - started) * 1e3)
+        result = dataclasses.replace(result, method="search")
+        if not result.accepted and self.config.classes.reversed_fallback:
+            reverse = dataclasses.replace(self.plan_reversed(primitive, env), method="reversed")
+            result = reverse if reverse.accepted or reverse.margin > result.margin else result
+        if not result.accepted and learned is not None and learned.accepted:
+            result = learned  # verified but out of the variance gate, nothing better found
+        online = self.config.online
+        if not result.accepted and online is not None and online.enabled:
+            planned = self.online_learner(primitive).plan(env)
+            if planned is not None and (planned.accepted or planned.margin > result.margin):
+                result = planned
+        if not result.accepted:
+            result = dataclasses.replace(result, method="none")
+        return dataclasses.replace(result, plan_time_ms=(time.perf_counter() - started) * 1e3)
+
+    _online_learner: OnlineLearner | None = None
+
+    def online_learner(self, primitive: ClassifiedPrimitive,
+                       demos: DemoSet | None = None,
+                       model_dir: Path | None = None) -> OnlineLearner:
+        """The scenario's :class:`.online.OnlineLearner` (made on first use from ``demos``,
+        default the scenario's own set, and ``primitive``; versions go to ``model_dir``, default
+        ``[online] model_dir`` or ``<cache>/aerial-online``)."""
+        if self._online_learner is None:
+            from planner.demo_cache import default_cache_dir
+
+            if demos is None:
+                demos = self.demonstrations(default_cache_dir(), progress=False)
+            settings = self.config.online or OnlineSettings()
+            folder = model_dir or (Path(settings.model_dir) if settings.model_dir
+                                   else default_cache_dir() / "aerial-online")
+            self._online_learner = OnlineLearner(self, demos, primitive, folder)
+        return self._online_learner
 
     def plan_reversed(self, primitive: ClassifiedPrimitive,
                       env: Mapping[str, Any]) -> ClassifiedPlanResult:
@@ -885,7 +1128,8 @@ class AerialTransport(Scenario):
             {label: result.primitive for label, result in results.items()}, classes.decision,
             [STATE_NAMES.index(n) for n in classes.scaled_states], classes.scales,
             self.config.primitive.settle_fraction,
-            [STATE_NAMES.index(n) for n in classes.timing_states], classes.timing_scales)
+            [STATE_NAMES.index(n) for n in classes.timing_states], classes.timing_scales,
+            classes.neighbours)
         return ClassManagement(primitive, results, planned, sorted(used))
 
     # --------------------------------------------------------------- evaluation
@@ -922,6 +1166,11 @@ class AerialTransport(Scenario):
             "retimed": int(sum(abs(getattr(r, "timing_scale", 1.0) - 1.0) > 1e-9
                                for r in results)),
             "reversed": int(sum(getattr(r, "variant", "") == "reversed" for r in results)),
+            "methods": dict(sorted(Counter(getattr(r, "method", "search") for r in results)
+                                   .items())),
+            "learned_success_rate": float(np.mean([
+                getattr(p.result, "method", "") == "learned" and p.evaluation.success
+                for p in planned])),
             "accepted_rate": float(np.mean([getattr(r, "accepted", True) for r in results])),
             "checks_per_plan": float(np.mean([getattr(r, "n_checked", 0) for r in results])),
         }
