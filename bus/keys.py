@@ -95,6 +95,19 @@ def validate_part(value: str, field: str) -> str:
     """
     if not isinstance(value, str):
         raise ValueError(f"{field} must be a str, got {type(value).__name__}")
+    if value in _VALID_PARTS:  # robot ids repeat in every message: check each once
+        return value
+    _check_part(value, field)
+    if len(_VALID_PARTS) < 4096:
+        _VALID_PARTS.add(value)
+    return value
+
+
+_VALID_PARTS: set[str] = set()
+"""Key chunks already found valid (a bounded cache of :func:`validate_part`)."""
+
+
+def _check_part(value: str, field: str) -> None:
     if not value:
         raise ValueError(f"{field} must not be empty")
     if value != value.strip():
@@ -102,7 +115,6 @@ def validate_part(value: str, field: str) -> str:
     bad = sorted(set(value) & _FORBIDDEN_CHARACTERS)
     if bad:
         raise ValueError(f"{field} {value!r} must not contain {' '.join(repr(c) for c in bad)}")
-    return value
 
 
 def _validate_entity_stream(entity: str, stream: str) -> None:

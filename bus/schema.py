@@ -51,6 +51,8 @@ envelope above bumps ``FORMAT_VERSION``. A decoder accepts only the versions it 
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import math
 import struct
@@ -166,11 +168,24 @@ def _canonical_json(value: Any, field_name: str) -> Any:
     raise MessageError(f"{field_name} must be JSON-able, got {type(value).__name__}")
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.ndarray:
     """A finite float64 array of the given shape (``None`` = any length on that axis).
 
     Arrays that already are float64 are kept as they are (no copy), so decoded views stay views.
     """
+    if type(value) is np.ndarray and value.dtype == _FLOAT64 and value.ndim == len(shape) and (
+            all(expected is None or actual == expected
+                for actual, expected in zip(value.shape, shape, strict=True))):
+        # the common case (every decoded array, every array built by our own code): only the
+        # finiteness check is left; small arrays are checked faster in Python than by a ufunc
+        finite = (all(map(math.isfinite, value.ravel().tolist())) if value.size <= 32
+                  else bool(np.isfinite(value).all()))
+        if not finite:
+            raise MessageError(f"{field_name} must be finite (no NaN or inf)")
+        return value
     try:
         array = np.asarray(value)
     except (TypeError, ValueError) as error:
@@ -687,16 +702,13 @@ def encode(message: Message) -> bytes:
         (name, np.ascontiguousarray(array, dtype=ARRAY_DTYPE))
         for name, array in message.arrays().items()
     ]
-    metadata = {
-        "fields": message.scalar_fields(),
-        "arrays": [
-            {"name": name, "dtype": ARRAY_DTYPE, "shape": list(array.shape)}
-            for name, array in arrays
-        ],
-    }
-    metadata_bytes = json.dumps(
-        metadata, allow_nan=False, ensure_ascii=False, separators=(",", ":")
-    ).encode("utf-8")
+    scalars = message.scalar_fields()
+    shapes = tuple((name, array.shape) for name, array in arrays)
+    try:  # a robot's commands and states repeat their metadata: serialize it once
+        metadata_bytes = _metadata_bytes(tuple((k, _hashable(v)) for k, v in scalars.items()),
+                                         shapes)
+    except TypeError:  # a dict or list field (a mission summary): not cacheable
+        metadata_bytes = _dump_metadata(scalars, shapes)
     name_bytes = cls.TYPE_NAME.encode("ascii")
     head = (
         _PREFIX.pack(
@@ -715,6 +727,36 @@ def encode(message: Message) -> bytes:
         pieces.append(array.reshape(-1))  # buffer protocol: one copy, into the join
         pieces.append(bytes(_padding(array.nbytes)))
     return b"".join(pieces)
+
+
+def _hashable(value: Any) -> Any:
+    """A cache key for one metadata value: its type with it (``True`` and ``1`` hash alike but
+    serialize differently), lists of names as tuples; a dict or other list raises TypeError."""
+    if isinstance(value, list):
+        if not all(isinstance(item, str) for item in value):
+            raise TypeError("not cacheable")
+        return ("list", tuple(value))
+    hash(value)
+    return (type(value).__name__, value)
+
+
+def _dump_metadata(scalars: Mapping[str, Any], shapes: tuple[tuple[str, tuple[int, ...]], ...]
+                   ) -> bytes:
+    metadata = {
+        "fields": dict(scalars),
+        "arrays": [{"name": name, "dtype": ARRAY_DTYPE, "shape": list(shape)}
+                   for name, shape in shapes],
+    }
+    return json.dumps(metadata, allow_nan=False, ensure_ascii=False,
+                      separators=(",", ":")).encode("utf-8")
+
+
+@functools.lru_cache(maxsize=1024)
+def _metadata_bytes(scalar_items: tuple[tuple[str, Any], ...],
+                    shapes: tuple[tuple[str, tuple[int, ...]], ...]) -> bytes:
+    scalars = {name: list(value) if kind == "list" else value
+               for name, (kind, value) in scalar_items}
+    return _dump_metadata(scalars, shapes)
 
 
 def _reject_constant(constant: str) -> None:
@@ -784,6 +826,30 @@ def _array_layout(descriptors: list[Any], cls: type[Message]) -> list[tuple[str,
     return layout
 
 
+_Layout = tuple[tuple[str, tuple[int, ...]], ...]
+
+
+@functools.lru_cache(maxsize=1024)
+def _checked_metadata(cls: type[Message], raw: bytes) -> tuple[tuple[tuple[str, Any], ...],
+                                                               _Layout]:
+    """The metadata's scalar fields and array layout, checked against ``cls``.
+
+    Cached: a robot's states, commands and heartbeats carry the same metadata bytes again and
+    again (only the stamp and the arrays change), and parsing them was half of a 100 Hz agent's
+    decode time. Invalid metadata raises every time (exceptions are not cached); the cached
+    values are never mutated (the message's validation builds new objects from them).
+    """
+    type_name = cls.TYPE_NAME
+    scalar_values, descriptors = _parse_metadata(memoryview(raw), type_name)
+    expected_fields = set(cls.scalar_field_names())
+    if set(scalar_values) != expected_fields:
+        missing = sorted(expected_fields - set(scalar_values))
+        extra = sorted(set(scalar_values) - expected_fields)
+        raise MessageError(f"{type_name} fields mismatch: missing {missing}, unexpected {extra}")
+    layout = _array_layout(descriptors, cls)
+    return tuple(scalar_values.items()), tuple(layout)
+
+
 def decode(payload: bytes | bytearray | memoryview) -> Message:
     """Parse a payload back into its message, validating everything.
 
@@ -838,13 +904,10 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
             f"unsupported version {type_version} of message type {type_name} "
             f"(this decoder knows {cls.TYPE_VERSION})"
         )
-    scalar_values, descriptors = _parse_metadata(view[metadata_start:head_end], type_name)
-    expected_fields = set(cls.scalar_field_names())
-    if set(scalar_values) != expected_fields:
-        missing = sorted(expected_fields - set(scalar_values))
-        extra = sorted(set(scalar_values) - expected_fields)
-        raise MessageError(f"{type_name} fields mismatch: missing {missing}, unexpected {extra}")
-    layout = _array_layout(descriptors, cls)
+    scalar_items, layout = _checked_metadata(cls, bytes(view[metadata_start:head_end]))
+    # lists and dicts are copied: a reader may change its message, never the cache
+    scalar_values = {name: copy.deepcopy(value) if isinstance(value, list | dict) else value
+                     for name, value in scalar_items}
 
     itemsize = np.dtype(ARRAY_DTYPE).itemsize
     offset = head_end + _padding(head_end)

@@ -485,3 +485,33 @@ def test_fuzzed_payloads_are_refused_with_a_message_error(noise, cut, splice):
             schema.decode(payload)
         except MessageError:
             pass
+
+
+def test_cached_metadata_never_mixes_up_values():
+    """Metadata is serialized and parsed once per distinct content (a 100 Hz agent's codec
+    cost); values that hash alike must still serialize apart."""
+    from bus.schema import _hashable, _metadata_bytes
+
+    shapes = (("values", (1,)),)
+    as_true = _metadata_bytes((("flag", _hashable(True)),), shapes)
+    as_one = _metadata_bytes((("flag", _hashable(1)),), shapes)
+    assert b'"flag":true' in as_true and b'"flag":1' in as_one
+    first = schema.Trajectory(0.0, "r1", 3, "U", 0.0, 0.1, ["x", "y"], np.zeros((2, 2)),
+                              np.zeros((2, 2)))
+    second = schema.Trajectory(0.0, "r1", 3, "U", 0.0, 0.1, ["x", "z"], np.zeros((2, 2)),
+                               np.zeros((2, 2)))
+    assert list(schema.decode(schema.encode(first)).state_names) == ["x", "y"]
+    assert list(schema.decode(schema.encode(second)).state_names) == ["x", "z"]
+    summary = schema.MissionStatus(1.0, "running", {"phase": "U", "sequence": ["U", "P"]})
+    decoded = schema.decode(schema.encode(summary))
+    decoded.summary["phase"] = "changed"  # a reader mutating its copy ...
+    assert schema.decode(schema.encode(summary)).summary["phase"] == "U"  # ... changes no other
+
+
+def test_a_reader_changing_its_message_changes_no_later_one():
+    trajectory = schema.Trajectory(0.0, "r1", 3, "U", 0.0, 0.1, ["x", "y"], np.zeros((2, 2)),
+                                   np.zeros((2, 2)))
+    payload = schema.encode(trajectory)
+    first = schema.decode(payload)
+    first.state_names.append("z")  # a careless reader
+    assert list(schema.decode(payload).state_names) == ["x", "y"]
