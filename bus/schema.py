@@ -77,7 +77,8 @@ _PREFIX: Final = struct.Struct("<4sHHdHI")  # magic, format v., type v., stamp, 
 
 COMMAND_KINDS: Final = ("position", "velocity", "hold", "arm")
 HEARTBEAT_STATUSES: Final = ("starting", "ok", "holding", "stale", "error", "stopping")
-MISSION_STATES: Final = ("idle", "running", "paused", "succeeded", "failed", "aborted")
+MISSION_STATES: Final = ("idle", "running", "paused", "succeeded", "failed", "aborted", "unsafe")
+"""``unsafe``: the planner's own check rejected every plan it could make; the robots hold."""
 
 QUATERNION_NORM_TOLERANCE: Final = 1e-4
 

@@ -369,6 +369,9 @@ class LaunchOptions:
     zenoh_config : Path or None
         Zenoh configuration file for every process (e.g. client mode against a router,
         ``configs/zenoh/client.json5``); default: router-less loopback peers on ``peer_port``.
+    drivers : planner.launch_drivers.DriverPlan or None
+        Which robots are driven through a robot protocol (``pdmp up --drivers``), and whose
+        agent is left to the user; None: the drivers of the stack file.
     """
 
     speed: float | None = 1.0
@@ -382,6 +385,7 @@ class LaunchOptions:
     extra_env: dict[str, str] = field(default_factory=dict)
     peer_port: int | None = None
     zenoh_config: Path | None = None
+    drivers: Any = None
 
 
 class Launcher:
@@ -449,7 +453,29 @@ class Launcher:
         if process.role == "sim":
             speed = self.options.speed
             arguments += ["--speed", "max" if speed is None else repr(float(speed))]
+        plan = self.options.drivers
+        if plan is not None and process.role == "sim":
+            arguments += plan.sim_arguments()
+        elif plan is not None and process.role == "agent" and process.robot:
+            arguments = plan.agent_arguments(process.robot, arguments)
         return [sys.executable, "-m", "planner.cli", *arguments]
+
+    def external_agents(self) -> dict[str, str]:
+        """Robot -> the shell command of each agent left to the user (``--external-agent``)."""
+        plan = self.options.drivers
+        if plan is None:
+            return {}
+        zenoh = "" if self.options.zenoh_config is not None else f"tcp/127.0.0.1:{self.peer_port}"
+        commands = {}
+        for process in self.stack.by_role("agent"):
+            if process.robot in plan.external:
+                command = plan.agent_command(process.robot, self.stack.command_line(process),
+                                             zenoh)
+                if self.options.zenoh_config is not None:
+                    command = (f"PDMP_ZENOH_CONFIG={Path(self.options.zenoh_config).resolve()} "
+                               f"{command}")
+                commands[process.robot] = command
+        return commands
 
     # ------------------------------------------------------------ processes
     def start_process(self, process_id: str) -> subprocess.Popen:
@@ -508,8 +534,12 @@ class Launcher:
             self._collector = RunCollector(self.stack.name)
             self._collector.subscribe(self._bus, self.stack.namespace)
         self._subscribe(self._bus)
+        external = self.external_agents()
         for process in self.stack.processes:
-            if only is None or process.id in only:
+            if only is None and process.robot in external:
+                logger.warning("not starting %s; run it yourself: %s", process.id,
+                               external[process.robot])
+            elif only is None or process.id in only:
                 self.start_process(process.id)
 
     def _install_signal_handlers(self) -> None:
@@ -666,9 +696,16 @@ class Launcher:
                 reached.append(entry)
         tracking = {robot: detail.get("max_tracking_error_m") for robot, detail in agents.items()
                     if robot in self.stack.agent_robots}
+        driver_events = {robot: (detail.get("driver") or {}).get("events", {})
+                         for robot, detail in agents.items()
+                         if robot in self.stack.agent_robots and detail.get("driver")}
         clean = all(code == 0 for code in self.exit_codes.values())
+        evaluation = mission.get("evaluation") or {}
+        # success needs the flown motion to pass the scenario's evaluation, not only the phases
+        # to finish (a tracks run left its lane by 1.55 m and was called a success)
+        evaluated = evaluation.get("success", True) is not False
         success = (outcome == "finished" and state == "succeeded"
-                   and bool(physics.get("collision_free")) and clean)
+                   and bool(physics.get("collision_free")) and clean and evaluated)
         failure = None
         if not success:
             if outcome != "finished":
@@ -677,6 +714,8 @@ class Launcher:
                 failure = f"mission {state}: {mission.get('reason')}"
             elif not physics.get("collision_free"):
                 failure = f"collision: {sorted(physics.get('contact_pairs', {}))}"
+            elif not evaluated:
+                failure = f"evaluation failed: {evaluation}"
             else:
                 failure = f"unclean exits: {self.exit_codes}"
         wall = time.monotonic() - self._wall_start
@@ -708,13 +747,27 @@ class Launcher:
             "exit_codes": dict(self.exit_codes),
             "log_dir": str(self.log_dir),
             "record": None if self.options.record is None else str(self.options.record),
+            "drivers": (self.options.drivers.report()["drivers"] if self.options.drivers
+                        else {robot: "sim" for robot in self.stack.agent_robots}),
+            "endpoints": (self.options.drivers.report()["endpoints"] if self.options.drivers
+                          else {}),
+            "endpoint_status": physics.get("endpoints") or {},
+            "external_agents": self.external_agents(),
+            "driver_events": driver_events,
+            "driver_finished": {robot: (detail.get("driver") or {}).get("finished")
+                                for robot, detail in agents.items() if detail.get("driver")},
         }
 
     def finish(self, outcome: str) -> None:
         """Stop the run: after a finished mission first let the simulator exit by itself (it
         ends after its final report; a SIGTERM while Python finalizes would kill it)."""
         if outcome == "finished":
-            self.wait_process(self.stack.by_role("sim")[0].id, self.options.stop_timeout_s)
+            timeout = self.options.stop_timeout_s
+            plan = self.options.drivers
+            if plan is not None and plan.uses_endpoints:
+                # The sim runs on after its report until the robots have landed or disconnected.
+                timeout += plan.release_timeout_s / (self.options.speed or 1.0)
+            self.wait_process(self.stack.by_role("sim")[0].id, timeout)
         self.stop()
 
     def run(self) -> dict[str, Any]:

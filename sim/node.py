@@ -25,6 +25,33 @@ Like the robots' own firmware (ARIA's watchdog, PX4's offboard timeout), a robot
 command is older than ``command_timeout_s`` of sim time (its agent died, or stopped) holds:
 a ground robot stops, an aerial robot hovers where it is.
 
+Protocol endpoints
+------------------
+A robot may instead be served by a protocol endpoint (:mod:`sim.endpoints`: a PX4 vehicle over
+MAVLink for an aerial robot, a Pioneer over ARIA for a ground robot), stepped each control step
+right before the physics. Its agent then drives it through :mod:`drivers.px4` or
+:mod:`drivers.pioneer`, and for that robot the node
+
+- applies no bus command to the base (only ``"arm"`` commands: joint targets of its arm);
+- runs no command watchdog (the endpoint has the firmware's own: PX4's offboard loss, ARIA's
+  watchdog);
+- does not wait for its agent: endpoints need a real-time factor (``speed``), because
+  drivers and firmware time out on wall time. The node still waits for the planner's tick (as
+  in lockstep, at most ``lockstep_timeout_wall_s``), so a re-planning planner does not fall
+  behind the robots; the world stands still meanwhile, the endpoints keep stepping on the wall
+  clock (their clock is sim time plus those pauses), and the pace resumes after it.
+  ``speed = 1`` is the safe choice; up to about 2 the protocols' timeouts still hold (PX4's
+  offboard loss is 1 s of sim time against MAVSDK's 20 Hz re-send; the Pioneer's 2 s watchdog
+  against the driver's 0.5 s wall-time re-send), but the set-point rate per second of sim time
+  falls with the factor;
+- counts its agent present at the start gate once the robot is driven (PX4 armed in OFFBOARD,
+  Pioneer open with its motors on). The world stands still at the gate, but the endpoints are
+  stepped at the control rate on the wall clock, so the drivers can connect, arm and start;
+- after the mission's end keeps the world and the endpoints running until each such robot is
+  released (PX4 landed and disarmed, Pioneer connection closed) or ``release_timeout_s`` of sim
+  time has passed. The final physics report is that of the mission's end; the release is logged
+  and returned in ``released``.
+
 The mission ends when the planner's ``MissionStatus`` is terminal, after ``max_sim_time_s``, or
 on ``stop``. The node then publishes its physics report on ``mission/physics/status``: contacts
 (collisions) seen, minimum clearance between robots or payloads and obstacles, sim and wall time.
@@ -48,6 +75,7 @@ from bus.node import Bus
 from drivers.base import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_command
 from planner.missions.base import SimSetup
 from planner.viz import Viz
+from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
 from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec
 from sim.payloads import Bar, Cloth
@@ -61,7 +89,10 @@ logger = logging.getLogger(__name__)
 PHYSICS_MISSION_ID = "physics"
 """Entity id of the sim's physics report: ``mission/physics/status``."""
 
-_TERMINAL = ("succeeded", "failed", "aborted")
+_TERMINAL = ("succeeded", "failed", "aborted", "unsafe")
+_RELEASE_LINGER_S = 1.5
+"""Sim time the endpoints keep running after the last robot's release [s]: two of a PX4
+vehicle's 2 Hz heartbeats, so that its driver hears the disarm before the vehicle goes."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +123,9 @@ class SimSettings:
         Sim time to keep running after the mission's end [s].
     command_timeout_s : float
         A robot without a command for this long holds (the firmware watchdog) [s, sim time].
+    release_timeout_s : float
+        After the mission's end, the longest wait for robots with a protocol endpoint to land
+        and disarm or disconnect [s, sim time].
     obstacle_timeline : tuple of (float, dict)
         Obstacles that appear during the run: ``(t_s, spec)`` (``sim.obstacles`` formats).
     """
@@ -108,6 +142,7 @@ class SimSettings:
     viz_period_s: float = 0.05
     linger_s: float = 0.2
     command_timeout_s: float = 0.5
+    release_timeout_s: float = 15.0
     obstacle_timeline: tuple[tuple[float, dict], ...] = ()
 
     def __post_init__(self) -> None:
@@ -120,7 +155,7 @@ class SimSettings:
                              f"({self.control_hz})")
         for name in ("max_sim_time_s", "lockstep_timeout_wall_s", "startup_timeout_wall_s",
                      "obstacle_period_s", "clearance_period_s", "status_period_s",
-                     "viz_period_s", "command_timeout_s"):
+                     "viz_period_s", "command_timeout_s", "release_timeout_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
                     math.isfinite(value) and value > 0):
@@ -209,6 +244,14 @@ class SimNode:
         The planner's mission-status id.
     namespace : str
     viz : planner.viz.Viz, optional
+    endpoints : sequence of sim.endpoints.EndpointSpec
+        Robots served by a protocol endpoint (see the module docstring); needs ``speed``.
+
+    Raises
+    ------
+    ValueError
+        Unknown agents or endpoint robots, an endpoint that does not fit its robot, or
+        endpoints in lockstep.
     """
 
     def __init__(
@@ -222,9 +265,11 @@ class SimNode:
         mission_id: str = "main",
         namespace: str = keys.DEFAULT_NAMESPACE,
         viz: Viz | None = None,
+        endpoints: Sequence[EndpointSpec] = (),
     ) -> None:
         if speed is not None and not (math.isfinite(speed) and speed > 0.0):
             raise ValueError(f"speed must be > 0 or None (lockstep), got {speed!r}")
+        check_speed(speed, tuple(endpoints))
         self.bus = bus
         self.world = world
         self.settings = settings
@@ -237,9 +282,31 @@ class SimNode:
             raise ValueError(f"agents {sorted(unknown)} have no robot in the world "
                              f"({sorted(self.robots)})")
         self.expected_agents = list(expected_agents)
+        self.endpoints: dict[str, RobotEndpoint] = {}
+        for spec in endpoints:
+            if spec.robot_id not in self.robots:
+                raise ValueError(f"endpoint {spec.option()}: no robot {spec.robot_id!r} in the "
+                                 f"world ({sorted(self.robots)})")
+            if spec.robot_id in self.endpoints:
+                raise ValueError(f"endpoint {spec.option()}: robot {spec.robot_id!r} has one "
+                                 "already")
+            try:
+                self.endpoints[spec.robot_id] = RobotEndpoint(spec, self.robots[spec.robot_id])
+            except BaseException:
+                self.close()
+                raise
+            logger.info("%s: %s endpoint for %s (agent: --driver %s --connect %s)",
+                        spec.robot_id, spec.protocol, spec.robot_id, spec.protocol, spec.url)
+        # Endpoint time = offset + sim time; while the world waits (start gate, a planner
+        # behind) it runs on with the wall clock from _pause_wall_start, and the offset grows.
+        self._endpoint_offset_s = 0.0
+        self._pause_wall_start: float | None = None
+        self.paused_wall_s = 0.0
+        self.released: dict[str, bool] = {}
         self.planner_id = planner_id
         self._condition = threading.Condition()
         self._commands: dict[str, schema.Command] = {}
+        self._arm_commands: dict[str, schema.Command] = {}
         self._command_stamps: dict[str, float] = {}
         self._agents_present: set[str] = set()
         self._planner_stamp = -math.inf
@@ -278,6 +345,16 @@ class SimNode:
             parse_command(command)
         except ValueError as error:
             return str(error)
+        if command.kind == "arm":
+            joints = 2 if isinstance(robot, Hexacopter) else 4
+            if len(command.values) != joints:
+                return (f"{command.robot_id} has {joints} arm joints, the arm command "
+                        f"{len(command.values)}")
+            return None
+        endpoint = self.endpoints.get(command.robot_id)
+        if endpoint is not None:
+            return (f"{command.robot_id} is driven through its {endpoint.protocol} endpoint; "
+                    f"{command.kind} commands on the bus are not applied to its base")
         accepted = ("position", "hold") if isinstance(robot, Hexacopter) else ("velocity", "hold")
         if command.kind not in accepted:
             return (f"{command.robot_id} takes {' or '.join(accepted)} set-points, "
@@ -290,6 +367,13 @@ class SimNode:
             with self._condition:
                 self.command_errors += 1
             logger.warning("command refused: %s", refusal)
+            return
+        if command.kind == "arm":
+            # Only the arm: never the answer of a lockstep step, never the base's watchdog.
+            with self._condition:
+                held = self._arm_commands.get(command.robot_id)
+                if held is None or command.stamp >= held.stamp:
+                    self._arm_commands[command.robot_id] = command
             return
         with self._condition:
             held = self._commands.get(command.robot_id)
@@ -332,6 +416,14 @@ class SimNode:
     def _apply_commands(self) -> None:
         with self._condition:
             commands = dict(self._commands)
+            arms, self._arm_commands = self._arm_commands, {}
+        for robot_id, command in arms.items():
+            try:
+                self.robots[robot_id].set_arm_targets(np.asarray(command.values, dtype=float))
+            except ValueError as error:
+                with self._condition:
+                    self.command_errors += 1
+                logger.warning("arm command for %s refused: %s", robot_id, error)
         now = self.world.sim_time_s
         for robot_id, command in commands.items():
             robot = self.robots[robot_id]
@@ -485,9 +577,12 @@ class SimNode:
             "real_time_factor": t / wall_s if wall_s > 0 else None,
             "lockstep": self.speed is None,
             "speed": self.speed,
+            "paused_wall_s": self.paused_wall_s,
             "absences": dict(self.absences),
             "watchdog_holds": dict(self.watchdog_holds),
             "command_errors": self.command_errors,
+            "endpoints": {robot_id: endpoint.status()
+                          for robot_id, endpoint in self.endpoints.items()},
             "dropped": self.bus.dropped,
             "mission_state": self._mission_state,
         }
@@ -505,28 +600,104 @@ class SimNode:
             return not self._planner_present or not set(self.expected_agents) <= (
                 self._agents_present)
 
+    def _agents_ready(self) -> set[str]:
+        """Agents that answered (bus commands), or whose robot is driven (endpoints)."""
+        driven = {robot_id for robot_id, endpoint in self.endpoints.items() if endpoint.ready}
+        return (self._agents_present - set(self.endpoints)) | driven
+
     def _gate_open(self) -> bool:
         # The planner must have *started* the mission (status ok): then it has received the
         # obstacles and states of t = 0, and the mission starts at t = 0 in every run.
         return (self._planner_present and self._planner_status == "ok"
-                and set(self.expected_agents) <= self._agents_present)
+                and set(self.expected_agents) <= self._agents_ready())
+
+    def _endpoint_time(self) -> float:
+        """The endpoints' clock [s]: sim time plus every wall-clock pause (times speed) of the
+        world (the start gate, waits for the planner)."""
+        paused = 0.0
+        if self._pause_wall_start is not None:
+            paused = (time.monotonic() - self._pause_wall_start) * (self.speed or 1.0)
+        return self._endpoint_offset_s + self.world.sim_time_s + paused
+
+    def _pause(self) -> None:
+        """The world stops; the endpoints' clock runs on with the wall clock."""
+        if self._pause_wall_start is None:
+            self._pause_wall_start = time.monotonic()
+
+    def _resume(self) -> None:
+        if self._pause_wall_start is not None:
+            paused_wall = time.monotonic() - self._pause_wall_start
+            self._endpoint_offset_s += paused_wall * (self.speed or 1.0)
+            self._pause_wall_start = None
+            self.paused_wall_s += paused_wall
+
+    def _wait_for_planner(self, t: float, stop: threading.Event) -> None:
+        """With endpoints: the world waits for the planner's tick at ``t`` (so a re-planning
+        planner never falls behind the robots), while the endpoints keep stepping on the wall
+        clock, so that drivers and firmware see a live robot. After
+        ``lockstep_timeout_wall_s`` the planner is marked absent and not waited for."""
+        def answered() -> bool:
+            return (not self._planner_present or self._planner_stamp >= t - 1e-9
+                    or stop.is_set())
+
+        with self._condition:
+            if answered():
+                return
+        deadline = time.monotonic() + self.settings.lockstep_timeout_wall_s
+        period = self.world.control_period_s / (self.speed or 1.0)
+        self._pause()
+        try:
+            while True:
+                with self._condition:
+                    if self._condition.wait_for(answered, timeout=period):
+                        return
+                    if time.monotonic() > deadline:
+                        self._planner_present = False
+                        self.absences[self.planner_id] = self.absences.get(self.planner_id,
+                                                                           0) + 1
+                        logger.warning("planner did not answer at %.3f s; not waiting for it",
+                                       t)
+                        return
+                self._step_endpoints()
+        finally:
+            self._resume()
+
+    def _step_endpoints(self) -> None:
+        now = self._endpoint_time()
+        for endpoint in self.endpoints.values():
+            endpoint.step(now)
 
     def _start_gate(self, stop: threading.Event) -> None:
         deadline = time.monotonic() + self.settings.startup_timeout_wall_s
-        while not stop.is_set():
-            self._publish_obstacles(0.0, force=True)
-            self._publish_states(0.0)
-            self._publish_clock(0.0, 0)
-            with self._condition:
-                self._condition.wait_for(self._gate_open, timeout=0.5)
-                if self._gate_open():
+        # With endpoints the robots' firmware runs at the control rate while the world waits.
+        period = 0.5
+        if self.endpoints:
+            period = self.world.control_period_s / (self.speed or 1.0)
+            self._pause()
+        next_publish = time.monotonic()
+        try:
+            while not stop.is_set():
+                if time.monotonic() >= next_publish:
+                    self._publish_obstacles(0.0, force=True)
+                    self._publish_states(0.0)
+                    self._publish_clock(0.0, 0)
+                    next_publish = time.monotonic() + 0.5
+                self._step_endpoints()
+                with self._condition:
+                    self._condition.wait_for(
+                        lambda: self._gate_open() or self._mission_state is not None,
+                        timeout=period)
+                    if self._gate_open() or self._mission_state is not None:
+                        return  # started; or ended before it started (e.g. refused unsafe)
+                    missing = sorted(set(self.expected_agents) - self._agents_ready())
+                    planner = self._planner_present
+                if time.monotonic() > deadline:
+                    logger.warning("start gate timed out; missing agents %s, planner %s",
+                                   missing, "up" if planner else "missing")
                     return
-                missing = sorted(set(self.expected_agents) - self._agents_present)
-                planner = self._planner_present
-            if time.monotonic() > deadline:
-                logger.warning("start gate timed out; missing agents %s, planner %s", missing,
-                               "up" if planner else "missing")
-                return
+        finally:
+            self._resume()
+            self.paused_wall_s = 0.0  # the run's pauses count from the gate on
 
     def _barrier(self, t: float, stop: threading.Event) -> None:
         """Lockstep: wait for every present agent's command and the planner's tick at ``t``."""
@@ -571,26 +742,20 @@ class SimNode:
             t = world.sim_time_s
             if self.speed is None and step % steps_per_mocap == 0:
                 self._barrier(t, stop)
+            elif self.endpoints and step % steps_per_mocap == 0:
+                self._wait_for_planner(t, stop)
             if stop.is_set():
                 final = "aborted"
                 break
-            self._apply_commands()
-            world.step_control()
-            step += 1
+            step = self._control_step(step, steps_per_mocap, obstacles_every)
             t = world.sim_time_s
-            self._publish_obstacles(t, force=step % obstacles_every == 0)
-            if step % steps_per_mocap == 0:
-                self._publish_states(t)
-            self._publish_clock(t, step)
             self._check_physics(t, step % clearance_every == 0)
             if step % viz_every == 0:
                 self._log_poses(t)
             if step % status_every == 0:
                 self._publish_report("running", time.monotonic() - wall_start)
             if self.speed is not None:
-                delay = wall_start + t / self.speed - time.monotonic()
-                if delay > 0:
-                    stop.wait(delay)
+                self._pace(stop, wall_start, t)
             elif self._degraded():
                 stop.wait(period)
             with self._condition:
@@ -609,6 +774,65 @@ class SimNode:
         self._check_physics(world.sim_time_s, True)
         report = self._publish_report(final, time.monotonic() - wall_start)
         report["mission_summary"] = self._mission_summary
+        if self.endpoints:
+            report["released"] = self._release(stop, wall_start, step)
+            self.close()
         logger.info("sim done: %s", json.dumps({k: report[k] for k in (
             "state", "collision_free", "min_clearance_m", "sim_time_s", "wall_time_s")}))
         return report
+
+    def _control_step(self, step: int, steps_per_mocap: int, obstacles_every: int) -> int:
+        """Apply the commands, step the endpoints and the physics, then publish obstacles,
+        states (every ``steps_per_mocap``) and the clock; returns the new step count."""
+        self._apply_commands()
+        self._step_endpoints()
+        self.world.step_control()
+        step += 1
+        t = self.world.sim_time_s
+        self._publish_obstacles(t, force=step % obstacles_every == 0)
+        if step % steps_per_mocap == 0:
+            self._publish_states(t)
+        self._publish_clock(t, step)
+        return step
+
+    def _pace(self, stop: threading.Event, wall_start: float, t: float) -> None:
+        """Real-time factor: wait until sim time ``t`` is due (pauses of the world excluded)."""
+        delay = wall_start + self.paused_wall_s + t / (self.speed or 1.0) - time.monotonic()
+        if delay > 0:
+            stop.wait(delay)
+
+    def _release(self, stop: threading.Event, wall_start: float, step: int) -> dict[str, bool]:
+        """After the mission: run on until every endpoint robot is released (or the timeout).
+
+        The drivers land and disarm (PX4) or close (Pioneer) when the mission ends; the world
+        must keep moving meanwhile. Obstacles, states and clock are published as before; no
+        report.
+        """
+        world = self.world
+        steps_per_mocap = self.settings.control_hz // self.settings.mocap_hz
+        obstacles_every = max(1, round(self.settings.obstacle_period_s / world.control_period_s))
+        deadline = world.sim_time_s + self.settings.release_timeout_s
+        released_at: float | None = None
+        while not stop.is_set() and world.sim_time_s < deadline - 1e-9:
+            if released_at is None and all(endpoint.released
+                                           for endpoint in self.endpoints.values()):
+                released_at = world.sim_time_s
+            if released_at is not None and world.sim_time_s >= released_at + _RELEASE_LINGER_S:
+                break
+            step = self._control_step(step, steps_per_mocap, obstacles_every)
+            self._pace(stop, wall_start, world.sim_time_s)
+        self.released = {robot_id: endpoint.released
+                         for robot_id, endpoint in self.endpoints.items()}
+        for robot_id, endpoint in self.endpoints.items():
+            status = endpoint.status()
+            if endpoint.released:
+                logger.info("%s released at %.2f s: %s", robot_id, world.sim_time_s, status)
+            else:
+                logger.warning("%s not released %.1f s after the mission: %s", robot_id,
+                               self.settings.release_timeout_s, status)
+        return dict(self.released)
+
+    def close(self) -> None:
+        """Close the protocol endpoints (idempotent); the world is the caller's."""
+        for endpoint in self.endpoints.values():
+            endpoint.close()

@@ -4,6 +4,7 @@ aerial-transport adapters (the aerial one on the committed demonstration set).""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -117,6 +118,33 @@ def test_executive_fails_when_the_robot_does_not_arrive():
     final = outputs_of(schema.MissionStatus, outputs)[-1]
     assert final.state == "failed" and final.stamp == pytest.approx(5.0)
     assert "not at the goal" in final.summary["reason"]
+
+
+class _UnsafeOnObstacle(SyntheticMission):
+    """The synthetic mission whose plan fails its own check once an obstacle is known."""
+
+    def plan(self, observations):
+        plan = super().plan(observations)
+        if observations:
+            return dataclasses.replace(plan, safe=False, info={"clearance_m": -0.61})
+        return plan
+
+
+def test_a_plan_that_fails_its_own_check_is_never_flown():
+    """An enlarged box: the planner knew its plan cleared by -0.61 m and flew it anyway."""
+    executive = MissionExecutive(_UnsafeOnObstacle(), ExecutiveSettings(settle_timeout_s=2.0))
+    stamps = [round(0.01 * k, 2) for k in range(0, 400)]
+    outputs = run_mission(executive, stamps, obstacles_at=2.5)
+    trajectories = outputs_of(schema.Trajectory, outputs)
+    assert [t.stamp for t in trajectories] == [0.0, 2.0]  # nothing after the unsafe re-plan
+    final = outputs_of(schema.MissionStatus, outputs)[-1]
+    assert final.state == "unsafe"
+    assert "fails the planner's own check" in final.summary["reason"]
+    assert "-0.61" in final.summary["reason"] and final.summary["plan_safe"] is False
+    assert executive.heartbeat().status == "holding"  # on which every agent holds at once
+    unsafe_at = min(s.stamp for s in outputs_of(schema.MissionStatus, outputs)
+                    if s.state == "unsafe")
+    assert unsafe_at == pytest.approx(2.5)
 
 
 def test_executive_is_a_pure_function_of_its_inputs():

@@ -53,9 +53,9 @@ from planner.ties import stable_argmin
 
 __all__ = ["ExecutiveSettings", "TimeMap", "MissionExecutive", "EXECUTIVE_STATES"]
 
-EXECUTIVE_STATES = ("waiting", "running", "settling", "succeeded", "failed")
+EXECUTIVE_STATES = ("waiting", "running", "settling", "succeeded", "failed", "unsafe")
 _MISSION_STATE = {"waiting": "idle", "running": "running", "settling": "running",
-                  "succeeded": "succeeded", "failed": "failed"}
+                  "succeeded": "succeeded", "failed": "failed", "unsafe": "unsafe"}
 
 
 @dataclass(frozen=True)
@@ -339,9 +339,26 @@ class MissionExecutive:
         self.reason = reason
         self._emit(plan, outputs)
 
+    def _refuse_unsafe(self, plan: NominalPlan, outputs: list[tuple[str, schema.Message]]
+                       ) -> None:
+        """Never fly a plan the planner's own check rejected: end the mission ``unsafe``.
+
+        No trajectory is published; the heartbeat turns ``holding`` (:meth:`heartbeat`), on
+        which every agent holds at once (it does not wait for its old trajectory to end).
+        """
+        self.plan = plan
+        details = {key: value for key, value in (plan.info or {}).items()
+                   if isinstance(value, int | float | str | bool)}
+        self._finish("unsafe", f"{self.reason}: the plan fails the planner's own check "
+                               f"({details or 'no detail'}); the robots hold", outputs)
+
     def _emit(self, plan: NominalPlan, outputs: list[tuple[str, schema.Message]]) -> None:
-        """Publish every robot's trajectory from now on, and the phase."""
+        """Publish every robot's trajectory from now on, and the phase (or, for a plan the
+        planner's own check rejected, nothing: :meth:`_refuse_unsafe`)."""
         assert self.time_map is not None
+        if not plan.safe:
+            self._refuse_unsafe(plan, outputs)
+            return
         self.plan = plan
         self.plan_id += 1
         dt = plan.dt_s
@@ -437,5 +454,6 @@ class MissionExecutive:
 
     def heartbeat(self, detail: str = "") -> schema.Heartbeat:
         """The planner's heartbeat at the current tick: ``starting`` until the mission runs."""
-        status = "starting" if self.state == "waiting" else "ok"
+        status = ("starting" if self.state == "waiting"
+                  else "holding" if self.state == "unsafe" else "ok")
         return schema.Heartbeat(self.now_s, self.settings.planner_id, status, detail)

@@ -141,4 +141,5 @@ class TracksMission(MissionAdapter):
         metrics = self.scenario.metrics(self.environment, path)
         return {"lane_clearance_m": metrics.clearance_m,
                 "max_deviation_m": metrics.max_deviation_m,
-                "mean_deviation_m": metrics.mean_deviation_m}
+                "mean_deviation_m": metrics.mean_deviation_m,
+                "success": bool(metrics.clearance_m >= 0.0)}  # the driven path kept its lane
