@@ -175,35 +175,28 @@ def _json_depth(text: str) -> int:
 
 
 def parse_json(text: str, source: str) -> Any:
-    """Parse a user's JSON strictly: no NaN or Infinity, no integer longer than
-    ``MAX_INT_DIGITS`` digits, no nesting deeper than ``MAX_JSON_DEPTH``.
+    """Parse a user's JSON so that every bad value reaches the field checks that name it.
+
+    ``NaN`` and ``Infinity`` become floats and an integer longer than ``MAX_INT_DIGITS``
+    digits becomes an infinity (a 400-digit integer overflowed inside numpy with a traceback),
+    so the scenario's own validation reports "<field>: must be finite". Nesting deeper than
+    ``MAX_JSON_DEPTH`` is refused here.
 
     Raises
     ------
     ValueError
-        Naming ``source`` and what is wrong (never ``OverflowError``/``RecursionError``).
+        Naming ``source``: not JSON, or nested too deeply (never ``RecursionError``).
     """
 
-    def integer(literal: str) -> int:
+    def integer(literal: str) -> int | float:
         if len(literal.lstrip("-")) > MAX_INT_DIGITS:
-            raise ValueError(f"{source}: the integer {literal[:20]}... has {len(literal)} "
-                             f"digits; at most {MAX_INT_DIGITS} are allowed")
+            return float("-inf") if literal.startswith("-") else float("inf")
         return int(literal)
-
-    def number(literal: str) -> float:
-        value = float(literal)
-        if value != value or value in (float("inf"), float("-inf")):
-            raise ValueError(f"{source}: the number {literal[:20]} is out of range")
-        return value
-
-    def constant(literal: str) -> Any:
-        raise ValueError(f"{source}: {literal} is not allowed (numbers must be finite)")
 
     if _json_depth(text) > MAX_JSON_DEPTH:
         raise ValueError(f"{source}: nested deeper than {MAX_JSON_DEPTH} levels")
     try:
-        return json.loads(text, parse_int=integer, parse_float=number,
-                          parse_constant=constant)
+        return json.loads(text, parse_int=integer)
     except json.JSONDecodeError as error:
         raise ValueError(f"{source}: not valid JSON ({error})") from None
     except RecursionError:

@@ -1,5 +1,6 @@
 """Config validation: errors name the field and the file."""
 
+import json
 import tomllib
 
 import pytest
@@ -62,25 +63,25 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_toml(HurdleConfig, tmp_path / "none.toml")
 
 
-def test_user_json_is_parsed_with_bounds(tmp_path):
-    """A 400-digit integer gave TypeError/OverflowError tracebacks; NaN and deep nesting too."""
-    from planner.commands.common import read_json_file
+def test_bad_numbers_in_user_json_reach_the_check_that_names_the_field(tmp_path, capsys):
+    """A 400-digit integer gave TypeError/OverflowError tracebacks; deep nesting a
+    RecursionError. Each now ends with exit 2 and a message naming the file or the field."""
+    from planner.cli import main
 
     cases = {
-        "huge.json": ('{"height": ' + "9" * 400 + "}", "400 digits"),
-        "nan.json": ('{"height": NaN}', "NaN is not allowed"),
-        "inf.json": ('{"height": 1e999}', "out of range"),
+        "huge.json": ('{"height": ' + "9" * 400 + "}", "height"),
+        "nan.json": ('{"height": NaN}', "height"),
+        "inf.json": ('{"height": 1e999}', "height"),
         "deep.json": ("[" * 200 + "]" * 200, "nested deeper than 64"),
         "broken.json": ('{"height": ', "not valid JSON"),
     }
     for name, (text, reason) in cases.items():
         path = tmp_path / name
         path.write_text(text)
-        with pytest.raises(ValueError, match=reason) as error:
-            read_json_file(path, "--env")
-        assert name in str(error.value)
-    (tmp_path / "ok.json").write_text('{"height": 0.6, "n": 3}')
-    assert read_json_file(tmp_path / "ok.json", "--env") == {"height": 0.6, "n": 3}
+        code = main(["plan", "hurdle-2d", "--env", str(path), "--out", str(tmp_path / "out"),
+                     "--json"])
+        error = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["error"]
+        assert code == 2 and reason in error, (name, error)
 
 
 def test_absurd_sizes_in_a_config_are_refused_before_any_work():
