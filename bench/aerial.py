@@ -99,21 +99,18 @@ def learned_figures(scenario: Any, primitive: Any, count: int, seed: int,
     methods: Counter[str] = Counter()
     learned_ok, overall_ok, plan_ms, feature_ms, failures = 0, 0, [], [], []
     classes = scenario.config.classes
+    failed = []
     for env in envs:
-        # the learned figure is the fixed model's; only failures go on to the fallbacks (whose
-        # online refits then serve later fallbacks, never this figure)
+        # first pass, the fixed model alone: the learned figure and its online time (no
+        # fallback has run yet, so no background refit competes for the CPU)
         result = scenario.plan_learned(primitive, env)
         evaluation = scenario.evaluate(env, result.positions)
         if scenario.learned_ok(result) and evaluation.success:
             learned_ok += 1
+            methods["learned"] += 1
+            overall_ok += 1
         else:
-            if len(failures) < 20:
-                failures.append(scenario.env_to_json(env))
-            result = scenario.plan_with(primitive, env)
-            evaluation = scenario.evaluate(env, result.positions)
-        methods[result.method] += 1
-        overall_ok += bool(evaluation.success and result.method != "none")
-        # online time of the learned plan: features, start and goal to a verified trajectory
+            failed.append(env)
         started = time.perf_counter()
         features = scenario.features(env)
         feature_ms.append((time.perf_counter() - started) * 1e3)
@@ -126,6 +123,14 @@ def learned_figures(scenario: Any, primitive: Any, count: int, seed: int,
                                    classes.learned_max_rank or None)
             samples.append(time.perf_counter() - started)
         plan_ms.append(statistics.median(samples) * 1e3)
+    # second pass: the fallbacks (search, reversed, online OMPL that learns) on the failures
+    for env in failed:
+        failures.append(scenario.env_to_json(env))
+        result = scenario.plan_with(primitive, env)
+        evaluation = scenario.evaluate(env, result.positions)
+        methods[result.method] += 1
+        overall_ok += bool(evaluation.success and result.method != "none")
+    failures = failures[:20]
     return {
         "learned_envs": count,
         "learned_seed": seed,

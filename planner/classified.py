@@ -69,6 +69,7 @@ reuses one closed form per class for every ``tau`` (times scale with ``tau``, ve
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -484,6 +485,40 @@ class ClassifiedPrimitive:
         value, rank, label, positions = best
         return self._learned_result(label, motion(label), positions, q0, goal, False, value,
                                     checked, rank, started)
+
+    def replan_learned(
+        self,
+        env_params: np.ndarray,
+        q0: np.ndarray,
+        goal: np.ndarray,
+        margin: Margin,
+        start_time_s: float,
+        q_init: np.ndarray,
+        qd_init: np.ndarray,
+        duration_s: float,
+        n_steps: int,
+    ) -> ClassifiedPlanResult:
+        """The learned plan of a re-plan part-way through a running motion (the same primitive
+        run continues from ``(q_init, qd_init)`` at ``start_time_s``, see :meth:`plan`): each
+        class in :meth:`vote_order` with its regression style unscaled, one check each; the
+        first accepted is the plan (``method = "learned"``), else the one of largest margin
+        with ``accepted = False``."""
+        started = time.perf_counter()
+        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        best: tuple[float, _ClassCandidates, int] | None = None
+        for rank, label in enumerate(self.vote_order(env_params)):
+            family = self._candidates(label, env_params, q0, goal, float(start_time_s), q_init,
+                                      qd_init, duration_s, int(n_steps))
+            value = float(margin(family.positions(1.0, 1.0)))
+            if value >= 0.0:
+                best = (value, family, rank)
+                break
+            if best is None or value > best[0]:
+                best = (value, family, rank)
+        assert best is not None
+        value, family, rank = best
+        result = self._result(family, 1.0, 1.0, value >= 0.0, value, rank + 1, started)
+        return dataclasses.replace(result, method="learned", learned_rank=rank)
 
     def _fast_class(self, label: str) -> _FastClass:
         if label not in self._fast:

@@ -203,6 +203,7 @@ class _Segment:
     label: str
     accepted: bool
     margin_m: float
+    method: str = ""
 
 
 class AerialMission(MissionAdapter):
@@ -330,7 +331,7 @@ class AerialMission(MissionAdapter):
         dt = float(times[1] - times[0])
         positions, velocities = first.positions, first.velocities
         segments = [_Segment(0, current, first.class_label, bool(first.accepted),
-                             float(first.margin))]
+                             float(first.margin), getattr(first, "method", ""))]
         seen = [max(0, int(math.ceil(t / dt - 1e-9))) for t in known_at]
         passed: set[int] = set()
         cursor = 0
@@ -360,15 +361,24 @@ class AerialMission(MissionAdapter):
             everything_known = self._environment([specs[i] for i, k in enumerate(seen)
                                                   if k <= event])
             remaining = self._environment([specs[i] for i in known])
-            second = self.primitive.plan(
-                features(remaining), q0, goal, margin=self.scenario.acceptance(everything_known),
-                cost=centre_lengths, cost_dims=(0, 1, 2), start_time_s=float(times[event]),
-                q_init=positions[event], qd_init=velocities[event], duration_s=duration,
-                n_steps=positions.shape[0] - event)
+            accept = self.scenario.acceptance(everything_known)
+            second = None
+            if self.scenario.config.classes.learned:  # the learned re-plan first, no search
+                second = self.primitive.replan_learned(
+                    features(remaining), q0, goal, accept, float(times[event]),
+                    positions[event], velocities[event], duration, positions.shape[0] - event)
+                if not self.scenario.learned_ok(second):
+                    second = None
+            if second is None:
+                second = self.primitive.plan(
+                    features(remaining), q0, goal, margin=accept, cost=centre_lengths,
+                    cost_dims=(0, 1, 2), start_time_s=float(times[event]),
+                    q_init=positions[event], qd_init=velocities[event], duration_s=duration,
+                    n_steps=positions.shape[0] - event)
             positions = np.vstack([positions[:event], second.positions])
             velocities = np.vstack([velocities[:event], second.velocities])
             segments.append(_Segment(event, target, second.class_label, bool(second.accepted),
-                                     float(second.margin)))
+                                     float(second.margin), second.method))
             current = target
         return self._nominal(positions, velocities, dt, segments, specs)
 
@@ -399,7 +409,8 @@ class AerialMission(MissionAdapter):
         info = {
             "segments": [{"start_s": segment.start_index * dt, "class": segment.label,
                           "obstacle": segment.obstacle, "accepted": segment.accepted,
-                          "margin_m": segment.margin_m} for segment in segments],
+                          "margin_m": segment.margin_m, "method": segment.method}
+                         for segment in segments],
             "swept_clearance_inflated_m": clearance,
             "obstacles": len(specs),
         }

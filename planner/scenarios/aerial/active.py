@@ -212,15 +212,23 @@ def active_cache_paths(folder: str | Path, key: str) -> tuple[Path, Path]:
     return stem.with_suffix(".npz"), stem.with_suffix(".json")
 
 
+#: every ``_DECIMATION``-th sample (and the last) is stored: 0.04 s between samples of a
+#: minimum-jerk motion, which the fit's cubic spline interpolates to far below a micrometre
+_DECIMATION = 2
+
+
 def save_active(result: ActiveResult, key: str, folder: str | Path,
                 settings: dict[str, Any]) -> tuple[Path, Path]:
-    """Write the set (float32 states: 0.1 um at these scales, half the size) and its curve."""
+    """Write the set and its curve: every second sample (:data:`_DECIMATION`), float32 states
+    (0.1 um at these scales), so that the committed file stays small."""
     demos = result.demos
     npz_path, json_path = active_cache_paths(folder, key)
     arrays: dict[str, np.ndarray] = {"key": np.array(key)}
     for m in range(len(demos)):
-        arrays[f"times_{m}"] = np.asarray(demos.times[m], dtype=float)
-        arrays[f"states_{m}"] = np.asarray(demos.states[m], dtype=np.float32)
+        count = len(demos.times[m])
+        keep = np.unique(np.append(np.arange(0, count, _DECIMATION), count - 1))
+        arrays[f"times_{m}"] = np.asarray(demos.times[m], dtype=float)[keep]
+        arrays[f"states_{m}"] = np.asarray(demos.states[m], dtype=np.float32)[keep]
         arrays[f"path_{m}"] = np.asarray(demos.paths[m], dtype=float)
     header = {"scenario": SCENARIO, "key": key, "settings": settings, "count": len(demos),
               "envs": demos.env, "labels": demos.labels, "info": demos.info,
