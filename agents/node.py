@@ -34,9 +34,24 @@ from bus.node import Bus
 from drivers.base import Driver, DriverError, hold_command
 from planner.viz import Viz
 
-__all__ = ["AgentNode"]
+__all__ = ["AgentNode", "offer_trajectory"]
 
 logger = logging.getLogger(__name__)
+
+
+def offer_trajectory(agent: Agent, lock: threading.Lock, viz: Viz,
+                     trajectory: schema.Trajectory) -> bool:
+    """Offer ``trajectory`` to ``agent`` (holding ``lock``) and log a kept one to Rerun; returns
+    whether it was kept (shared by :class:`AgentNode` and :class:`agents.driven.DrivenAgentNode`).
+    """
+    with lock:
+        kept = agent.on_trajectory(trajectory)
+    if kept:
+        robot_id = agent.settings.robot_id
+        viz.set_time(trajectory.stamp)
+        viz.text(f"{robot_id}: plan {trajectory.plan_id} ({trajectory.phase})",
+                 entity=f"agents/{robot_id}/log")
+    return kept
 
 
 class AgentNode:
@@ -115,12 +130,7 @@ class AgentNode:
 
     # ------------------------------------------------------------ callbacks
     def _on_trajectory(self, trajectory: schema.Trajectory) -> None:
-        with self._lock:
-            kept = self.agent.on_trajectory(trajectory)
-        if kept:
-            self.viz.set_time(trajectory.stamp)
-            self.viz.text(f"{self.robot_id}: plan {trajectory.plan_id} ({trajectory.phase})",
-                          entity=f"agents/{self.robot_id}/log")
+        offer_trajectory(self.agent, self._lock, self.viz, trajectory)
 
     def _on_planner(self, heartbeat: schema.Heartbeat) -> None:
         with self._lock:

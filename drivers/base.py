@@ -2,8 +2,9 @@
 
 An agent computes a set-point at the control rate and hands it to a :class:`Driver`. The driver
 turns it into whatever its robot speaks: a ``Command`` message to the simulator
-(:mod:`drivers.sim`), MAVSDK offboard set-points for a PX4 vehicle, or ARIA ``VEL``/``RVEL``
-packets for a Pioneer (later drivers; :func:`make_driver` says so clearly for now).
+(:mod:`drivers.sim`), MAVSDK offboard set-points for a PX4 vehicle (:mod:`drivers.px4`), or
+ARIA ``VEL``/``RVEL`` packets for a Pioneer (:mod:`drivers.pioneer`); :func:`make_driver`
+builds any of them by name.
 
 Set-points travel as :class:`bus.schema.Command` (``kind`` and a flat ``values`` vector). Their
 layouts are fixed here, once, for every driver:
@@ -15,16 +16,22 @@ aerial    ``"position"``: ``[x, y, z, yaw, vx, vy,   MAVSDK
           vz, ax, ay, az, eta_1, eta_2]`` (world     ``set_position_velocity_acceleration_ned``
           frame W, ENU, m, rad, m/s, m/s^2; arm      (ENU -> NED: ``n = y, e = x, d = -z``,
           joint targets relative to a level body)    ``yaw_ned = pi/2 - yaw``); the arm
-                                                     servos separately
+                                                     servos separately (``"arm"``)
 ground    ``"velocity"``: ``[v, omega]`` (forward    ARIA ``VEL`` [mm/s] and ``RVEL``
           speed of the axle midpoint [m/s], turn     [deg/s] (re-sent every 500 ms)
           rate about world z [rad/s])
 any       ``"hold"``: ``[x, y, z, yaw]``, the pose   aerial: hover there; ground: stop
           latched when holding began (W, m, rad)     (``VEL 0``, ``RVEL 0``)
+any       ``"arm"``: arm joint position targets      not MAVLink or ARIA: the arm's own bus
+          [rad], aerial ``[eta_1, eta_2]``           (``arm_link``; e.g. Dynamixel servos); in
+          (relative to a level body), ground         simulation a ``Command`` to the sim, which
+          ``[q_1, q_2, q_3, q_4]`` (the Pioneer      sets the arm's servo targets and leaves the
+          arm's servos)                              base alone
 ========  =========================================  ==========================================
 
 Every command is stamped with the simulation (or mocap) time of the state it was computed from,
-so a simulator running in lockstep knows which control step it answers.
+so a simulator running in lockstep knows which control step it answers. ``"arm"`` commands never
+answer a lockstep step: they only move the arm.
 """
 
 from __future__ import annotations
@@ -44,15 +51,18 @@ __all__ = [
     "AERIAL_POSITION_LENGTH",
     "GROUND_VELOCITY_LENGTH",
     "HOLD_LENGTH",
+    "ARM_LENGTHS",
     "DriverError",
     "DriverUnavailable",
     "AerialSetpoint",
     "GroundSetpoint",
     "HoldSetpoint",
+    "ArmSetpoint",
     "Driver",
     "aerial_command",
     "ground_command",
     "hold_command",
+    "arm_command",
     "parse_command",
     "make_driver",
 ]
@@ -63,6 +73,8 @@ DRIVER_KINDS: Final = ("sim", "px4", "pioneer")
 AERIAL_POSITION_LENGTH: Final = 12
 GROUND_VELOCITY_LENGTH: Final = 2
 HOLD_LENGTH: Final = 4
+ARM_LENGTHS: Final = (2, 4)
+"""Joint counts of an ``"arm"`` command: the aerial 2-joint arm, the Pioneer's 4-joint arm."""
 
 
 class DriverError(RuntimeError):
@@ -70,7 +82,7 @@ class DriverError(RuntimeError):
 
 
 class DriverUnavailable(DriverError):
-    """The requested driver is not part of this build yet."""
+    """A part of a driver is not there: an arm link that was not given, pyserial missing."""
 
 
 def _finite_vector(values: Sequence[float] | np.ndarray, length: int, field: str) -> np.ndarray:
@@ -167,7 +179,29 @@ class HoldSetpoint:
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
 
 
-Setpoint = AerialSetpoint | GroundSetpoint | HoldSetpoint
+@dataclass(frozen=True)
+class ArmSetpoint:
+    """Joint position targets of a robot's arm; the base is left alone.
+
+    Attributes
+    ----------
+    joints_rad : ndarray, shape (2,) or (4,)
+        Aerial: ``[eta_1, eta_2]`` relative to a level body; ground: the Pioneer arm's four
+        servo targets [rad].
+    """
+
+    joints_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        joints = np.asarray(self.joints_rad, dtype=float)
+        if joints.ndim != 1 or joints.shape[0] not in ARM_LENGTHS:
+            raise ValueError(f"ArmSetpoint.joints_rad must have shape (2,) or (4,), "
+                             f"got {joints.shape}")
+        object.__setattr__(self, "joints_rad",
+                           _finite_vector(joints, joints.shape[0], "ArmSetpoint.joints_rad"))
+
+
+Setpoint = AerialSetpoint | GroundSetpoint | HoldSetpoint | ArmSetpoint
 
 
 def aerial_command(stamp: float, robot_id: str, setpoint: AerialSetpoint) -> schema.Command:
@@ -189,18 +223,30 @@ def hold_command(stamp: float, robot_id: str, setpoint: HoldSetpoint) -> schema.
                           np.concatenate([setpoint.position_m, [setpoint.yaw_rad]]))
 
 
+def arm_command(stamp: float, robot_id: str, joints_rad: Sequence[float] | np.ndarray
+                ) -> schema.Command:
+    """The ``"arm"`` command of arm joint targets (shape (2,) or (4,) [rad]).
+
+    Raises
+    ------
+    ValueError
+        Another number of joints, or a value that is not finite.
+    """
+    return schema.Command(stamp, robot_id, "arm", ArmSetpoint(joints_rad).joints_rad)
+
+
 def parse_command(command: schema.Command) -> Setpoint:
     """The set-point a command carries, checking its layout.
 
     Parameters
     ----------
     command : bus.schema.Command
-        ``"position"`` (aerial, 12 values), ``"velocity"`` (ground, 2 values) or ``"hold"``
-        (4 values).
+        ``"position"`` (aerial, 12 values), ``"velocity"`` (ground, 2 values), ``"hold"``
+        (4 values) or ``"arm"`` (2 or 4 values).
 
     Returns
     -------
-    AerialSetpoint or GroundSetpoint or HoldSetpoint
+    AerialSetpoint or GroundSetpoint or HoldSetpoint or ArmSetpoint
 
     Raises
     ------
@@ -208,6 +254,11 @@ def parse_command(command: schema.Command) -> Setpoint:
         If the number of values does not match the kind's layout.
     """
     values = np.asarray(command.values, dtype=float)
+    if command.kind == "arm":
+        if values.shape not in ((2,), (4,)):
+            raise ValueError(f"Command.values of kind 'arm' must have 2 (aerial) or 4 (ground) "
+                             f"joint values, got {values.shape[0]}")
+        return ArmSetpoint(values)
     expected = {"position": AERIAL_POSITION_LENGTH, "velocity": GROUND_VELOCITY_LENGTH,
                 "hold": HOLD_LENGTH}[command.kind]
     if values.shape != (expected,):
@@ -293,34 +344,51 @@ def make_driver(kind: str, robot_id: str, **options: object) -> Driver:
     Parameters
     ----------
     kind : str
-        ``"sim"`` (needs ``bus=`` a :class:`bus.node.Bus`, optional ``namespace=``), ``"px4"``
-        or ``"pioneer"``.
+        ``"sim"``: needs ``bus=`` a :class:`bus.node.Bus`, optional ``namespace=``.
+        ``"px4"``: needs ``url=`` a MAVSDK URL (``udpin://127.0.0.1:14540``, ``serial://...``),
+        optional ``settings=`` (:class:`drivers.px4.Px4DriverSettings`) and ``arm_link=``.
+        ``"pioneer"``: needs ``url=`` (``tcp://HOST[:PORT]`` or ``serial:///dev/ttyUSB0``),
+        optional ``settings=`` (:class:`drivers.pioneer.PioneerSettings` or a mapping of its
+        fields, e.g. ``origin_pose``) and ``arm_link=``.
     robot_id : str
         The robot.
     **options
-        Driver-specific options.
+        Driver-specific options (above).
+
+    Returns
+    -------
+    Driver
+        Not started: :class:`drivers.px4.Px4Driver` and :class:`drivers.pioneer.PioneerDriver`
+        need ``start()`` before set-points.
 
     Raises
     ------
     ValueError
-        Unknown kind or missing option.
-    DriverUnavailable
-        For ``"px4"`` and ``"pioneer"``: not available in this build yet.
+        Unknown kind, missing or unknown option, or a bad URL.
     """
     if kind not in DRIVER_KINDS:
         raise ValueError(f"driver must be one of {list(DRIVER_KINDS)}, got {kind!r}")
-    if kind == "px4":
-        raise DriverUnavailable(
-            "driver 'px4' (MAVSDK offboard) is not available yet; use --driver sim"
-        )
-    if kind == "pioneer":
-        raise DriverUnavailable(
-            "driver 'pioneer' (ARIA VEL/RVEL over serial or TCP) is not available yet; "
-            "use --driver sim"
-        )
-    from drivers.sim import SimDriver
+    allowed = {"sim": {"bus", "namespace"}, "px4": {"url", "settings", "arm_link"},
+               "pioneer": {"url", "settings", "arm_link"}}[kind]
+    unknown = set(options) - allowed
+    if unknown:
+        raise ValueError(f"driver {kind!r} takes the options {sorted(allowed)}, "
+                         f"got unknown {sorted(unknown)}")
+    if kind == "sim":
+        from drivers.sim import SimDriver
 
-    bus = options.pop("bus", None)
-    if bus is None:
-        raise ValueError("driver 'sim' needs bus=<bus.node.Bus>")
-    return SimDriver(robot_id, bus, **options)  # type: ignore[arg-type]
+        bus = options.pop("bus", None)
+        if bus is None:
+            raise ValueError("driver 'sim' needs bus=<bus.node.Bus>")
+        return SimDriver(robot_id, bus, **options)  # type: ignore[arg-type]
+    url = options.pop("url", None)
+    if url is None:
+        example = "udpin://127.0.0.1:14540" if kind == "px4" else "tcp://127.0.0.1:8101"
+        raise ValueError(f"driver {kind!r} needs url=<robot URL>, e.g. {example!r}")
+    if kind == "px4":
+        from drivers.px4 import Px4Driver
+
+        return Px4Driver(robot_id, url, **options)  # type: ignore[arg-type]
+    from drivers.pioneer import PioneerDriver
+
+    return PioneerDriver(robot_id, url, **options)  # type: ignore[arg-type]

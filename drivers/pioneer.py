@@ -532,6 +532,14 @@ class PioneerDriver(Driver):
         with self._lock:
             return self._link_ok
 
+    @property
+    def telemetry_age_s(self) -> float:
+        """Wall time since the newest SIP arrived [s] (inf before the first); a state
+        estimator extrapolates :meth:`latest_state` over it."""
+        with self._lock:
+            status = self._status
+        return math.inf if status is None else time.monotonic() - status.wall_time_s
+
     def status(self) -> PioneerStatus | None:
         """The newest SIP's content in W, or ``None`` before the first."""
         with self._lock:

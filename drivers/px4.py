@@ -341,6 +341,13 @@ class Px4Driver(Driver):
         return self._link_ok
 
     @property
+    def telemetry_age_s(self) -> float:
+        """Wall time since the newest position or attitude telemetry arrived [s] (inf before
+        the first); a state estimator extrapolates :meth:`latest_state` over it."""
+        with self._lock:
+            return self._clock() - self._last_telemetry_wall
+
+    @property
     def armed(self) -> bool:
         """The vehicle's armed state, as its last heartbeat said."""
         return self._armed

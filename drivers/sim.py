@@ -1,9 +1,9 @@
 """The direct simulator driver: set-points go to the sim process as ``Command`` messages.
 
 The sim process (:mod:`sim.node`) subscribes to ``<ns>/robot/<id>/command`` and applies the
-latest command of each robot before its next control step. Commands are published with
-blocking congestion control: in lockstep the simulator waits for every agent's command of a
-step, so a dropped command would cost a timeout.
+latest command of each robot before its next control step (an ``"arm"`` command moves only the
+arm's servo targets). Commands are published with blocking congestion control: in lockstep the
+simulator waits for every agent's command of a step, so a dropped command would cost a timeout.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class SimDriver(Driver):
     """
 
     name = "sim"
-    command_kinds = ("position", "velocity", "hold")
+    command_kinds = ("position", "velocity", "hold", "arm")
 
     def __init__(self, robot_id: str, bus: Bus, namespace: str = keys.DEFAULT_NAMESPACE) -> None:
         super().__init__(robot_id)

@@ -33,6 +33,10 @@ cross-talk; or ``PDMP_ZENOH_CONFIG`` with ``zenoh_config``, e.g. clients of a ro
 ``getppid``), so a launcher killed with SIGKILL leaves no orphan. The launcher stops its children
 with SIGTERM to their process groups, then SIGKILL after ``stop_timeout_s``, on a normal end,
 on Ctrl-C, on SIGTERM and when a child crashes.
+
+With ``LaunchOptions.drivers`` (``pdmp up --drivers``, :mod:`planner.launch_drivers`) the sim is
+started with an ``--endpoint`` per robot driven through a robot protocol and those agents with
+``--driver px4|pioneer --connect URL``; an external agent is not started, its command is logged.
 """
 
 from __future__ import annotations

@@ -28,7 +28,6 @@ from drivers.base import (
     AerialSetpoint,
     Driver,
     DriverError,
-    DriverUnavailable,
     GroundSetpoint,
     HoldSetpoint,
     aerial_command,
@@ -329,9 +328,16 @@ def test_driver_interface_checks_robot_kind_layout_and_closing():
     assert len(driver.sent) == 1
 
 
-def test_px4_and_pioneer_drivers_are_not_available_yet():
-    for kind in ("px4", "pioneer"):
-        with pytest.raises(DriverUnavailable, match="not available yet"):
+def test_make_driver_builds_every_driver_kind_and_checks_its_options():
+    from drivers.pioneer import PioneerDriver
+    from drivers.px4 import Px4Driver
+
+    for kind, url, cls in (("px4", "udpin://127.0.0.1:14540", Px4Driver),
+                           ("pioneer", "tcp://127.0.0.1:8101", PioneerDriver)):
+        driver = make_driver(kind, "r1", url=url)
+        assert isinstance(driver, cls) and driver.url == url  # not started: nothing opened
+        driver.close()
+        with pytest.raises(ValueError, match="needs url="):
             make_driver(kind, "r1")
     with pytest.raises(ValueError, match="driver must be one of"):
         make_driver("ros", "r1")

@@ -388,11 +388,14 @@ def test_an_agent_joins_a_running_system_with_connect(tmp_path):
             assert agent.wait(20) == 0
 
 
-def test_px4_and_pioneer_agents_say_they_are_not_available_yet():
-    for driver in ("px4", "pioneer"):
-        code, report, stderr = pdmp("agent", "--robot", "r1", "--driver", driver, timeout=60)
+def test_px4_and_pioneer_agents_refuse_a_bad_robot_url_before_anything_starts():
+    # The agents themselves run against the sim's endpoints in tests/test_stack_drivers.py.
+    for driver, url, message in (("px4", "udp://127.0.0.1:14540", "deprecated"),
+                                 ("pioneer", "http://127.0.0.1:8101", "tcp:// or serial://")):
+        code, report, stderr = pdmp("agent", "--robot", "r1", "--driver", driver, "--connect",
+                                    url, timeout=60)
         assert code == 2
-        assert "not available yet" in report["error"] and "not available yet" in stderr
+        assert message in report["error"] and message in stderr
 
 
 # ------------------------------------------------------------------ no orphans

@@ -1,4 +1,10 @@
-"""``pdmp sim-node --stack FILE [--speed X|max]``: the simulator process of a stack."""
+"""``pdmp sim-node --stack FILE [--speed X|max] [--endpoint ROBOT=PROTOCOL:PORT ...]``.
+
+The simulator process of a stack. ``--endpoint`` serves one robot through a protocol endpoint
+(:mod:`sim.endpoints`): ``hexacopter_1=px4:14540`` makes the vehicle send MAVLink to the agent
+listening on ``udpin://127.0.0.1:14540``; ``pioneer=pioneer:8101`` listens for an ARIA host on
+``tcp://127.0.0.1:8101``. Such robots need a real-time factor (``--speed 1``), not ``max``.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="real-time factor, or 'max' for lockstep as fast as possible")
     parser.add_argument("--connect", default=None,
                         help="Zenoh endpoint(s) to connect to, comma-separated")
+    parser.add_argument("--endpoint", action="append", default=[], metavar="ROBOT=PROTOCOL:PORT",
+                        help="serve ROBOT through a protocol endpoint on a loopback port: "
+                             "px4 (aerial; the agent listens with --connect udpin://127.0.0.1:"
+                             "PORT) or pioneer (ground; --connect tcp://127.0.0.1:PORT); "
+                             "repeatable. Needs --speed X, not max")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -26,11 +37,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from planner.launch import NodeRuntime, load_stack, open_bus, parse_speed
     from planner.missions import load_mission
     from planner.viz import Viz
+    from sim.endpoints import EndpointSpec, check_speed
     from sim.node import SimNode, SimSettings, build_world
 
     runtime = NodeRuntime("sim")
     stack = load_stack(args.stack)
     speed = parse_speed(args.speed)
+    endpoints = [EndpointSpec.parse(text) for text in args.endpoint]
+    check_speed(speed, endpoints)
     settings = SimSettings.from_table(stack.sim_settings)
     setup = load_mission(stack.mission, stack.mission_settings).sim_setup()
     viz = Viz.from_environ("sim")
@@ -39,8 +53,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         with open_bus(session_config(connect=args.connect)) as bus:
             node = SimNode(bus, world, settings, stack.agent_robots, speed,
                            planner_id=stack.planner_id, mission_id=stack.mission_id,
-                           namespace=stack.namespace, viz=viz)
-            report = node.run(runtime.stop)
+                           namespace=stack.namespace, viz=viz, endpoints=endpoints)
+            try:
+                report = node.run(runtime.stop)
+            finally:
+                node.close()
     finally:
         world.close()
         viz.close()

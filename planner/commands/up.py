@@ -16,6 +16,18 @@ What the user keeps (by default in ``--out``, ``out/``):
 
 JSON keys added to the launcher's report: ``rerun`` (the ``.rrd`` or the viewer url, or null),
 ``rerun_open`` (the command that opens it), ``summary_png`` (the PNG, or null).
+
+Robot drivers (:mod:`planner.launch_drivers`): ``--drivers px4`` flies every aerial robot
+through the PX4 driver (MAVLink) against a PX4 endpoint of the sim, ``--drivers pioneer``
+drives every ground robot through the Pioneer driver (ARIA) against a Pioneer endpoint
+(``px4,pioneer`` both; ``ROBOT=DRIVER`` items per robot). Such runs need ``--speed`` as a
+real-time factor (the default 1), not ``max``. ``--external-agent ROBOT`` leaves that robot's
+agent to the user and prints the command that runs it; ``--fixed-ports`` uses PX4 14540 + k and
+Pioneer 8101 + k instead of free ports. The report says ``drivers`` (robot -> driver),
+``endpoints`` (robot -> URL its driver connects to), ``endpoint_status`` (robot -> what its
+endpoint reported at the mission's end: mode, set-points received, offboard losses...),
+``external_agents`` (robot -> command), ``driver_events`` (robot -> counts of driver events)
+and ``driver_finished`` (robot -> how its driver finished: "landed and disarmed", "stopped").
 """
 
 from __future__ import annotations
@@ -59,6 +71,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh config file for every process, e.g. client mode against a "
                              "zenohd router (default: router-less loopback peers on a port of "
                              "this run)")
+    parser.add_argument("--drivers", default=None, metavar="DRIVERS",
+                        help="robot drivers: 'px4' (every aerial robot over MAVLink against a "
+                             "PX4 endpoint of the sim), 'pioneer' (every ground robot over "
+                             "ARIA), 'px4,pioneer', or ROBOT=DRIVER items (default: the stack "
+                             "file's, sim); needs --speed X, not max")
+    parser.add_argument("--external-agent", action="append", default=[], metavar="ROBOT",
+                        help="do not start ROBOT's agent: print the command that runs it (e.g. "
+                             "in a second terminal); repeatable")
+    parser.add_argument("--fixed-ports", action="store_true",
+                        help="endpoint ports PX4 14540+k and Pioneer 8101+k (k: that "
+                             "protocol's robots in stack order) instead of free ports")
 
 
 def default_stem(out_dir: Path, stack: str) -> Path:
@@ -146,12 +169,24 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     stem = default_stem(args.out, stack.name)
     viz, rerun_output = viz_from_args(args.rerun, args.headless, stem.with_suffix(".rrd"))
     summary_png = summary_path(args.summary, rerun_output, stem)
-    options = LaunchOptions(speed=parse_speed(args.speed), record=args.record, viz=viz,
+    speed = parse_speed(args.speed)
+    plan = None
+    if args.drivers is not None or args.external_agent or args.fixed_ports:
+        from planner.launch_drivers import DriverPlan
+        from sim.endpoints import check_speed
+
+        plan = DriverPlan.make(stack, args.drivers, args.fixed_ports, args.external_agent)
+        check_speed(speed, list(plan.endpoints.values()))
+    options = LaunchOptions(speed=speed, record=args.record, viz=viz,
                             rerun_output=rerun_output, summary_png=summary_png,
                             timeout_s=args.timeout, log_dir=args.log_dir,
-                            zenoh_config=args.zenoh_config)
+                            zenoh_config=args.zenoh_config, drivers=plan)
     try:
-        report = Launcher(stack, options).run()
+        launcher = Launcher(stack, options)
+        for robot, command in launcher.external_agents().items():
+            print(f"pdmp up: the agent of {robot} is yours to run:\n  {command}", file=sys.stderr,
+                  flush=True)
+        report = launcher.run()
     finally:
         if viz is not None and viz.mode == "save":
             shutil.rmtree(viz.save_dir, ignore_errors=True)  # the parts are merged (or lost)
