@@ -108,3 +108,28 @@ def test_demo_writes_a_plot(workdir):
     report = last_json(proc)
     assert report["success_rate"] == 1.0
     assert Path(workdir / report["plot"]).exists()
+
+
+@pytest.mark.slow
+def test_plan_streams_many_environments_without_keeping_their_trajectories(tmp_path):
+    """100k environments in one call kept every plan in memory (~15 GB projected)."""
+
+    def peak_mb(count: int) -> float:
+        envs = [{"height": 0.1 + 0.9 * (k % 997) / 997} for k in range(count)]
+        path = tmp_path / f"envs-{count}.json"
+        path.write_text(json.dumps(envs))
+        script = (
+            "import resource, sys\n"
+            "from planner.cli import main\n"
+            f"code = main(['plan', 'hurdle-2d', '--env', {str(path)!r}, '--out', "
+            f"{str(tmp_path / str(count))!r}, '--json'])\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, file=sys.stderr)\n"
+            "sys.exit(code)\n")
+        result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                                timeout=300, check=False)
+        assert result.returncode == 0, result.stderr[-2000:]
+        return float(result.stderr.strip().splitlines()[-1])
+
+    small, large = peak_mb(200), peak_mb(2000)
+    assert large - small < 40.0, (small, large)  # was ~36 KB a plan: +65 MB for 1800 more
+    assert len(list((tmp_path / "2000").glob("*.csv"))) == 2000

@@ -14,6 +14,9 @@ from planner.commands.common import (
 )
 from planner.workflow import load_or_learn, plan_environment, write_trajectory_csv
 
+#: plans drawn by --plot at most (the first ones)
+MAX_PLOTTED = 200
+
 NAME = "plan"
 HELP = "plan one or more environments online; write trajectory CSVs and an optional plot"
 
@@ -33,11 +36,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     scenario = scenario_from_args(args)
     envs = scenario.parse_environments(read_json_file(args.env, "--env"), source=str(args.env))
     primitive, model_path, learned = load_or_learn(scenario, args.model, progress_enabled(args))
+    # Trajectories go to their CSV at once and are dropped (100k environments kept every plan,
+    # ~145 KB each, in memory); only the few a plot shows are kept.
     planned, rows = [], []
     refused = 0
-    for index, env in enumerate(envs):
+    from tqdm import tqdm
+
+    for index, env in enumerate(tqdm(envs, desc=f"{scenario.name} plans", unit="plan",
+                                     disable=not progress_enabled(args) or len(envs) < 50)):
         item = plan_environment(scenario, primitive, env)
-        planned.append(item)
+        if args.plot is not None and len(planned) < MAX_PLOTTED:
+            planned.append(item)
         if not getattr(item.result, "accepted", True):
             # failed verification after every fallback: never written out to be flown
             refused += 1
