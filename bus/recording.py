@@ -51,6 +51,7 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import logging
 import math
@@ -228,8 +229,10 @@ class RecordingWriter:
             if self._closed:
                 return
             self._closed = True
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.finish()
+            finally:  # a full disk: the file is still closed, the error still raised
+                self._file.close()
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -283,6 +286,9 @@ class Recorder:
             raise
         self.key_expr = key_expr
         self.errors = 0
+        self.dropped = 0
+        self.failure: str | None = None
+        """Why the recording stopped early (e.g. a full disk), or None."""
 
     def _enqueue(self, key: str, payload: bytes, receive_time_ns: int) -> None:
         self._queue.put((key, payload, receive_time_ns))
@@ -303,11 +309,23 @@ class Recorder:
                     item = self._queue.get_nowait()
                 except queue.Empty:
                     break
-            if batch:
-                try:
-                    self._writer.write_many(batch)
-                except Exception:  # keep recording what comes next
-                    self.errors += 1
+            if not batch:
+                continue
+            if self.failure is not None:  # the disk is full: drop, do not retry each sample
+                self.dropped += len(batch)
+                continue
+            try:
+                self._writer.write_many(batch)
+            except OSError as error:
+                self.failure = (f"recording {self._writer.path} stopped: "
+                                f"{'the disk is full' if error.errno == errno.ENOSPC else error}"
+                                f"; it holds the {self._writer.count} messages before "
+                                "(`pdmp record-repair` finishes the file)")
+                self.dropped += len(batch)
+                logger.error("recorder: %s", self.failure)
+            except Exception:  # a sample that does not convert: keep recording the rest
+                self.errors += 1
+                if self.errors <= 3:
                     logger.exception("recorder: could not write %d samples", len(batch))
 
     @property
@@ -320,9 +338,15 @@ class Recorder:
         self._subscription.close()
         self._queue.put(None)
         self._thread.join()
-        self._writer.close()
-        if self._owns_bus:
-            self._bus.close()
+        try:
+            self._writer.close()
+        except OSError as error:  # never leaves the bus open (a hang at exit, seen)
+            if self.failure is None:
+                self.failure = f"recording {self._writer.path} could not be finished: {error}"
+                logger.error("recorder: %s", self.failure)
+        finally:
+            if self._owns_bus:
+                self._bus.close()
 
     def __enter__(self) -> Recorder:
         return self

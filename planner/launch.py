@@ -597,7 +597,7 @@ class Launcher:
             with self._lock:
                 self._mission = dict(message.summary)
                 self._mission_state = message.state
-            if message.state in ("succeeded", "failed", "aborted"):
+            if message.state in ("succeeded", "failed", "aborted", "unsafe"):
                 self._mission_done.set()
 
         def on_physics(message: schema.MissionStatus) -> None:
@@ -789,6 +789,8 @@ class Launcher:
             except KeyboardInterrupt:  # a second Ctrl-C: stop without waiting
                 self.stop()
         report = self.summary(outcome)
+        if self._recorder is not None and self._recorder.failure is not None:
+            report["record_error"] = self._recorder.failure
         report["rerun"] = self._merge_rerun()
         report["summary_png"] = self._write_summary()
         return report

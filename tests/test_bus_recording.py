@@ -491,3 +491,45 @@ def test_a_recording_cut_by_a_kill_is_repaired_for_the_stock_reader(tmp_path):
                   if channel.topic == "pdmp/robot/r1/state"]
     assert len(states) == 40
     assert [p for _, k, p in read_recording(cut) if k == "pdmp/robot/r1/state"] == sent
+
+
+@pytest.fixture
+def tiny_filesystem(tmp_path):
+    """A 256 KiB tmpfs: a disk that fills up during a recording (needs root to mount)."""
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(folder)],
+                             capture_output=True, text=True, check=False)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({mounted.stderr.strip()})")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+def test_a_full_disk_stops_the_recording_cleanly(tiny_filesystem):
+    """Recording onto a full filesystem: closing raised ENOSPC, the bus was never closed, the
+    process hung at exit with 10,656 tracebacks."""
+    from bus import schema as wire
+
+    port = free_loopback_port()
+    path = tiny_filesystem / "run.mcap"
+    with Bus(session_config(peer_port=port, environ={})) as bus:
+        recorder = Recorder(path, bus)
+        with Bus(session_config(peer_port=port, environ={})) as sender:
+            assert sender.wait_for_subscribers("pdmp/robot/r1/state", 10.0)
+            for i in range(3000):
+                sender.publish("pdmp/robot/r1/state", wire.RobotState(
+                    float(i), "r1", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0],
+                    [0.0, 0.0, 0.0], [0.1, 0.2]), block=True)
+            deadline = time.monotonic() + 20.0
+            while recorder.failure is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+        recorder.close()  # never raises, and the bus closes after it
+        assert recorder.failure is not None and "the disk is full" in recorder.failure
+        assert recorder.errors == 0 and recorder.dropped > 0  # one failure, no traceback storm
+        kept = recorder.count
+    assert 0 < kept < 3000
+    readable = len([k for _, k, _ in read_recording(path)])
+    assert 0 < readable <= kept  # readable up to the cut (a batch cut in half is dropped)

@@ -202,5 +202,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.record is not None:
         print(f"pdmp up: MCAP recording {args.record} (JSON; Foxglove and the mcap tools read "
               "it; `pdmp replay` re-decides it)", file=sys.stderr)
-    report["_exit_code"] = 0 if report["success"] else 1
+    report["_exit_code"] = 0 if report["success"] and not report.get("record_error") else 1
+    if report.get("record_error"):
+        print(f"pdmp up: {report['record_error']}", file=sys.stderr)
     return report
