@@ -384,7 +384,7 @@ class LaunchOptions:
     rerun_output: Path | None = None
     summary_png: Path | None = None
     timeout_s: float = 600.0
-    stop_timeout_s: float = 5.0
+    stop_timeout_s: float = 15.0  # a loaded machine flushing Rerun recordings took over 5 s
     log_dir: Path | None = None
     extra_env: dict[str, str] = field(default_factory=dict)
     peer_port: int | None = None
