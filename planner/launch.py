@@ -192,6 +192,40 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(value)
 
 
+def check_stack_settings(stack: StackSpec) -> None:
+    """Build every process's settings from the stack file before any process starts.
+
+    A wrong type in ``[sim]``, ``[planner]``, ``[agent]`` or ``[mission_settings]`` used to
+    start the processes and fail inside one of them, its reason only in that child's log.
+
+    Raises
+    ------
+    ValueError
+        Naming the stack file and the table.
+    """
+    from planner.commands.agent import agent_settings
+    from planner.commands.planner_node import executive_settings
+    from planner.missions import load_mission
+    from sim.node import SimSettings
+
+    checks = [("[sim]", lambda: SimSettings.from_table(stack.sim_settings)),
+              ("[planner]", lambda: executive_settings(stack)),
+              ("[mission_settings]", lambda: load_mission(stack.mission, stack.mission_settings))]
+    for robot in stack.agent_robots:
+        for driver in ("sim", "px4", "pioneer"):
+            checks.append((f"[agent] of {robot}",
+                           lambda robot=robot, driver=driver: agent_settings(
+                               robot, "auto", stack.agent_settings, driver)))
+    for table, build in checks:
+        try:
+            build()
+        except (TypeError, ValueError, KeyError, AttributeError) as error:
+            text = str(error)
+            if text.startswith(str(stack.path)):
+                text = text[len(str(stack.path)):].lstrip(": ")
+            raise ValueError(f"{stack.path}: {table}: {text}") from None
+
+
 def load_stack(name_or_path: str | Path) -> StackSpec:
     """Read and check a stack file, by name (``configs/stack/<name>.toml``) or path.
 
@@ -519,9 +553,12 @@ class Launcher:
         return self._bus
 
     def start(self, only: Sequence[str] | None = None) -> None:
-        """Open the monitor (and recorder) bus, then start every process (or ``only`` these)."""
+        """Check the stack's settings, open the monitor (and recorder) bus, then start every
+        process (or ``only`` these)."""
         from bus.recording import Recorder
         from bus.session import session_config
+
+        check_stack_settings(self.stack)  # before any process: a bad value fails here, named
 
         self._wall_start = time.monotonic()
         if self.options.zenoh_config is not None:

@@ -4,6 +4,9 @@ each other; malformed files are refused with the field named."""
 
 from __future__ import annotations
 
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -108,3 +111,26 @@ def test_keys_in_stack_files_are_relative_to_the_namespace():
             entity, entity_id, stream = key.split("/")
             assert stream in keys.STREAMS[entity]
             assert not Path(key).is_absolute()
+
+
+@pytest.mark.parametrize(("old", "new", "table"), [
+    ("physics_hz = 400", 'physics_hz = "fast"', "[sim]"),
+    ("settle_timeout_s = 10.0", 'settle_timeout_s = "long"', "[planner]"),
+    ("control_hz = 100.0", "control_hz = -5.0", "[agent]"),
+])
+def test_a_wrong_value_in_a_stack_file_is_named_before_any_process_starts(
+        tmp_path, old, new, table):
+    """It used to start every process and fail in a child, the reason only in its log."""
+    from planner.launch import check_stack_settings
+
+    text = (stack_dir() / "tracks.toml").read_text()
+    assert old in text, old
+    path = tmp_path / "tracks.toml"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ValueError, match=re.escape(f"{path}: {table}")):
+        check_stack_settings(load_stack(path))
+    result = subprocess.run([sys.executable, "-m", "planner.cli", "up", str(path), "--headless",
+                             "--rerun", "none", "--summary", "none", "--json"],
+                            capture_output=True, text=True, timeout=120, check=False)
+    assert result.returncode == 2 and table in result.stdout
+    assert "started" not in result.stderr  # no process was started
