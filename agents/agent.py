@@ -61,6 +61,10 @@ class AgentSettings:
     ground_gains : GroundPIGains
     aerial_lookahead_s : float
         See :class:`agents.controllers.AerialSetpointController`.
+    max_future_s : float
+        A trajectory or planner heartbeat stamped more than this ahead of the newest state is
+        not believed [s, sim time]: the newest stamp wins, so one from the future (forged, or
+        from a clock that jumped) would otherwise shut out every later plan.
     """
 
     robot_id: str
@@ -71,6 +75,7 @@ class AgentSettings:
     heartbeat_period_s: float = 0.1
     ground_gains: GroundPIGains = field(default_factory=GroundPIGains)
     aerial_lookahead_s: float = 0.0
+    max_future_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot_id, str) or not self.robot_id:
@@ -80,7 +85,7 @@ class AgentSettings:
             raise ValueError(f"AgentSettings.kind must be one of {list(ROBOT_KINDS)}, "
                              f"got {self.kind!r}")
         for name in ("control_hz", "planner_timeout_s", "trajectory_timeout_s",
-                     "heartbeat_period_s"):
+                     "heartbeat_period_s", "max_future_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
                     math.isfinite(value) and value > 0.0):
@@ -124,6 +129,9 @@ class Agent:
         self.hold: HoldSetpoint | None = None
         self.hold_since_s = -math.inf
         self.rejected = 0
+        self.future_stamps = 0
+        self.now_s = 0.0  # the newest state's stamp (sim time starts at 0)
+        self._early: schema.Trajectory | None = None  # ahead of the states, offered later
         self.tracking_error_m = 0.0
         self.max_tracking_error_m = 0.0
         self._setpoint_command: schema.Command | None = None
@@ -148,10 +156,20 @@ class Agent:
             return False
         if self.kind is None:
             self.kind = kind
+        if trajectory.stamp > self.now_s + self.settings.max_future_s:
+            # from the future: kept aside and offered once the states catch up (a restarted
+            # agent may see a plan before its first state); a forged one never catches up
+            self.future_stamps += 1
+            if self._early is None or trajectory.stamp >= self._early.stamp:
+                self._early = trajectory
+            return False
         return self.buffer.offer(trajectory)
 
     def on_planner_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
-        """Note the planner's liveness (the newest stamp wins)."""
+        """Note the planner's liveness (the newest stamp wins, if it is not from the future)."""
+        if heartbeat.stamp > self.now_s + self.settings.max_future_s:
+            self.future_stamps += 1
+            return
         if heartbeat.stamp >= self.planner_stamp:
             self.planner_stamp = heartbeat.stamp
             self.planner_status = heartbeat.status
@@ -191,6 +209,11 @@ class Agent:
             raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
                              f"{self.settings.robot_id!r}")
         now = state.stamp
+        self.now_s = max(self.now_s, now)
+        early = self._early
+        if early is not None and early.stamp <= self.now_s + self.settings.max_future_s:
+            self._early = None
+            self.buffer.offer(early)
         yaw = yaw_of(state.quaternion_xyzw)
         allowed, reason = self._tracking_allowed(now)
         previous = self.status
@@ -249,6 +272,7 @@ class Agent:
             "max_tracking_error_m": round(self.max_tracking_error_m, 6),
             "hold_since_s": None if self.hold is None else self.hold_since_s,
             "rejected": self.rejected,
+            "future_stamps": self.future_stamps,
             "dropped": dropped,
         }
         return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,

@@ -236,6 +236,33 @@ def test_agent_holds_when_the_planner_goes_stale_and_resumes_on_a_newer_plan():
     assert agent.on_state(state(0.31)).command.kind == "velocity"
 
 
+def test_a_plan_or_heartbeat_from_the_future_takes_nothing_over():
+    """Six trajectories stamped far in the future took both aerial agents over for good: the
+    newest stamp wins, so every later re-plan was refused."""
+    agent = Agent(AgentSettings("r1", max_future_s=1.0))
+    agent.on_planner_heartbeat(heartbeat(0.0))
+    agent.on_state(state(0.0))
+    assert agent.on_trajectory(ground_trajectory(0.0, 0))
+    forged = ground_trajectory(1e6, 999, speed=-3.0)
+    assert not agent.on_trajectory(forged)
+    agent.on_planner_heartbeat(heartbeat(1e6, "ok"))  # a forged heartbeat is not believed
+    assert agent.planner_stamp == 0.0 and agent.future_stamps == 2
+    for k in range(1, 6):
+        t = round(0.1 * k, 2)
+        agent.on_planner_heartbeat(heartbeat(t))
+        assert agent.on_trajectory(ground_trajectory(t, k, t0=t))  # later plans still win
+        step = agent.on_state(state(t, position=(0.5 * t, 0.0, 0.0)))
+        assert step.command.kind == "velocity"
+    assert agent.buffer.trajectory.plan_id == 5
+    # a plan just ahead of the states (a restarted agent) is offered once they catch up
+    late = Agent(AgentSettings("r1", max_future_s=1.0))
+    late.on_planner_heartbeat(heartbeat(0.0))
+    assert not late.on_trajectory(ground_trajectory(5.0, 7, t0=5.0))
+    late.on_planner_heartbeat(heartbeat(5.0))
+    late.on_state(state(4.5))
+    assert late.buffer.trajectory is not None and late.buffer.trajectory.plan_id == 7
+
+
 def test_agent_holds_after_its_trajectory_ends_and_refuses_foreign_plans():
     agent = Agent(AgentSettings("r1", trajectory_timeout_s=0.5))
     agent.on_trajectory(ground_trajectory(0.0, 0, samples=11, dt=0.1))  # ends at 1.0 s
