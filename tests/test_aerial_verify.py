@@ -73,3 +73,18 @@ def test_accepts_exactly_what_the_fine_bound_proves(stride):
 def test_segment_bound_is_the_lipschitz_bound():
     bound = segment_bound(np.array([1.0, 0.5, 2.0]), np.array([0.2, 1.0]))
     assert np.allclose(bound, [0.65, 0.75])
+
+
+def test_the_horizontal_segment_box_distance_is_exact():
+    from planner.scenarios.aerial.geometry import segment_box_signed_distance
+    from planner.scenarios.aerial.verify import horizontal_segment_box_distance
+
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        box = Box(tuple(rng.uniform(-1, 1, 3)), tuple(rng.uniform(0.1, 1.0, 3)))
+        start = rng.uniform(-2, 2, (200, 3))
+        end = start + np.column_stack([rng.uniform(-1.5, 1.5, (200, 2)), np.zeros(200)])
+        end[:5] = start[:5]  # zero-length segments too
+        expected, _ = segment_box_signed_distance(start, end, box)
+        assert np.allclose(horizontal_segment_box_distance(start, end, box), expected,
+                           rtol=0.0, atol=1e-12)

@@ -46,17 +46,67 @@ from planner.scenarios.aerial.geometry import (
     Box,
     Obstacle,
     obstacle_signed_distances,
-    point_box_signed_distance,
     point_cylinder_signed_distance,
 )
 from planner.scenarios.aerial.settings import AerialGeometry
 
-__all__ = ["EnvelopeVerifier", "segment_bound"]
+__all__ = ["EnvelopeVerifier", "segment_bound", "horizontal_segment_box_distance"]
+
+_CROSSINGS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+
+
+def _rectangle_distance(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """2-D signed distance of points (..., 2) to an axis-aligned rectangle."""
+    excess = np.abs(points - centre) - half
+    outside = np.sqrt(np.sum(np.maximum(excess, 0.0) ** 2, axis=-1))
+    return outside + np.minimum(np.max(excess, axis=-1), 0.0)
+
+
+def horizontal_segment_box_distance(start: np.ndarray, end: np.ndarray, box: Box) -> np.ndarray:
+    """Exact ``min_u sd_box((1 - u) start + u end)`` for horizontal segments, (T,).
+
+    With the segment at height ``z`` the axial excess ``e_z = |z - c_z| - h_z`` is constant, so
+    the 3-D minimum follows from the 2-D one ``s_2`` of the footprint rectangle:
+    ``hypot(s_2, max(e_z, 0))`` when ``s_2 > 0``, else ``e_z`` when ``e_z > 0``, else
+    ``max(s_2, e_z)``. ``s_2`` is attained at an end, at the projection of a rectangle corner (a
+    segment outside a convex polygon is nearest it at an end or a vertex), or, inside, at a kink
+    of ``max(|x - c_x| - h_x, |y - c_y| - h_y)``: a zero of ``x - c_x`` or ``y - c_y`` or a
+    crossing of two of its four planes; all twelve are evaluated.
+
+    Parameters
+    ----------
+    start, end : (T, 3) segment ends with equal z (world frame), metres.
+    """
+    centre, half = np.asarray(box.center), np.asarray(box.half_size)
+    a, delta = start[:, :2] - centre[:2], end[:, :2] - start[:, :2]
+    length_sq = np.einsum("ij,ij->i", delta, delta)
+    safe = np.where(length_sq > 0.0, length_sq, 1.0)
+    corners = np.array([[half[0], half[1]], [half[0], -half[1]], [-half[0], half[1]],
+                        [-half[0], -half[1]]])
+    candidates = [np.zeros(len(a)), np.ones(len(a))]
+    candidates += [np.einsum("ij,ij->i", corner - a, delta) / safe for corner in corners]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        candidates += [-a[:, 0] / delta[:, 0], -a[:, 1] / delta[:, 1]]
+        for sign_x, sign_y in _CROSSINGS:
+            candidates.append((half[0] - half[1] - sign_x * a[:, 0] + sign_y * a[:, 1])
+                              / (sign_x * delta[:, 0] - sign_y * delta[:, 1]))
+    u = np.stack(candidates, axis=1)
+    u = np.where(np.isfinite(u), np.clip(u, 0.0, 1.0), 0.0)  # (T, 12)
+    points = a[:, None, :] + u[..., None] * delta[:, None, :]
+    planar = np.min(_rectangle_distance(points, 0.0, half[:2]), axis=1)
+    axial = np.abs(start[:, 2] - centre[2]) - half[2]
+    return np.where(planar > 0.0, np.hypot(planar, np.maximum(axial, 0.0)),
+                    np.where(axial > 0.0, axial, np.maximum(planar, axial)))
 
 
 def _point_distance(points: np.ndarray, obstacle: Obstacle) -> np.ndarray:
+    """Signed distance of points (..., 3): :func:`.geometry.point_box_signed_distance` (the
+    same formula without ``np.linalg.norm``'s overhead) or the cylinder's."""
     if isinstance(obstacle, Box):
-        return point_box_signed_distance(points, obstacle)
+        excess = np.abs(points - np.asarray(obstacle.center)) - np.asarray(obstacle.half_size)
+        positive = np.maximum(excess, 0.0)
+        return (np.sqrt(np.einsum("...i,...i->...", positive, positive))
+                + np.minimum(np.max(excess, axis=-1), 0.0))
     return point_cylinder_signed_distance(points, obstacle)
 
 
@@ -109,9 +159,21 @@ class EnvelopeVerifier:
     def exact(self, poses: np.ndarray) -> np.ndarray:
         """(P,) exact envelope clearance of poses (P, >= 4) to the nearest obstacle."""
         result = np.full(poses.shape[0], np.inf)
+        geometry = self.geometry
         for obstacle in self.obstacles:
-            parts = obstacle_signed_distances(poses[:, :3], poses[:, 3], obstacle, self.geometry)
-            result = np.minimum(result, parts.min(axis=1))
+            if isinstance(obstacle, Box):
+                offset = self._half * np.stack([np.cos(poses[:, 3]), np.sin(poses[:, 3]),
+                                                np.zeros(poses.shape[0])], axis=1)
+                first, second = poses[:, :3] - offset, poses[:, :3] + offset
+                spheres = np.minimum(_point_distance(first, obstacle),
+                                     _point_distance(second, obstacle))
+                capsule = horizontal_segment_box_distance(first, second, obstacle)
+                parts = np.minimum(spheres - geometry.sphere_radius_m,
+                                   capsule - geometry.capsule_radius_m)
+            else:
+                parts = obstacle_signed_distances(poses[:, :3], poses[:, 3], obstacle,
+                                                  geometry).min(axis=1)
+            result = np.minimum(result, parts)
         return result
 
     def _bounds(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
