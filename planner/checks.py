@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "check_positive", "check_finite"]
+__all__ = ["as_vector", "as_matrix", "check_positive", "check_finite", "json_number", "json_vector"]
 
 
 def check_finite(values: np.ndarray, name: str) -> None:
@@ -54,3 +54,19 @@ def as_matrix(values: object, name: str, n_cols: int | None = None) -> np.ndarra
         raise ValueError(f"{name}: expected {n_cols} columns, got {array.shape[1]}")
     check_finite(array, name)
     return array
+
+
+def json_number(value: object, where: str) -> float:
+    """A finite number read from parsed JSON (booleans refused); errors name ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: must be finite, got {value!r}")
+    return float(value)
+
+
+def json_vector(value: object, length: int, where: str) -> tuple[float, ...]:
+    """A list of ``length`` finite numbers read from parsed JSON; errors name the entry."""
+    if not isinstance(value, list) or len(value) != length:
+        raise ValueError(f"{where}: expected a list of {length} numbers, got {value!r}")
+    return tuple(json_number(v, f"{where}[{i}]") for i, v in enumerate(value))

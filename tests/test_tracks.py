@@ -231,6 +231,35 @@ def test_the_phase_decision_recognises_every_course(scenario: Tracks, seg):
                 assert seg.decider.decide(None, scenario.decision_features(course)) == name
 
 
+def _unlabelled(scenario: Tracks, name: str, curvature: float, direction: str) -> dict:
+    """The JSON of a course given by its lane geometry only (its name withheld)."""
+    shape = scenario.config.courses.shape(name)
+    return {"elements": [list(e) for e in course_elements(CourseSpec(name, curvature, direction),
+                                                          shape)]}
+
+
+def test_an_unlabelled_course_is_decided_from_the_lane_geometry(scenario: Tracks, seg):
+    # a never-demonstrated order and curvatures, every course given as lane geometry only: the
+    # decision sees the turning of the lane ahead, so it can be wrong, and must not be
+    truth = [("U", 0.7, "right"), ("S", 0.85, "left"), ("P", 0.65, "left"), ("S", 0.7, "right")]
+    env = scenario.parse_environments({"courses": [_unlabelled(scenario, *c) for c in truth]})[0]
+    assert env.order == (None, None, None, None)
+    plan = scenario.plan_mission(seg, env)
+    assert plan.phase_names == [name for name, _, _ in truth]
+    assert scenario.metrics(env, plan.positions).success
+    # the same lanes, labelled, give the same plan (the label is never what decides)
+    labelled = scenario.parse_environments({"courses": [
+        {"course": n, "curvature": k, "direction": d} for n, k, d in truth]})[0]
+    np.testing.assert_allclose(scenario.plan_mission(seg, labelled).positions, plan.positions,
+                               atol=1e-9)
+    # a lane that only looks like a U (half turn) is driven as one, whatever it is called
+    u_like = {"courses": [{"elements": [[1.0, 0.0], [math.pi / 0.8, 0.8], [1.2, 0.0]]}]}
+    lane = scenario.reference(scenario.parse_environments(u_like)[0]).paths[0]
+    assert seg.decider.decide(None, scenario.decision_features(lane)) == "U"
+    with pytest.raises(ValueError, match=r"courses\[0\]\.elements\[0\]\[0\]"):
+        scenario.parse_environments({"courses": [{"elements": [[-1.0, 0.5]]}]})
+
+
 def test_via_points_are_met_within_the_stated_tolerance(scenario: Tracks, seg, pdmp4):
     mission = scenario.offset_missions()["c_offsets_via_points"]
     assert len(mission.via_points) == 2

@@ -98,6 +98,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from planner.checks import json_number as _number
+from planner.checks import json_vector as _vector
 from planner.config import config_hash, to_plain
 from planner.demo_cache import load_demos, save_demos
 from planner.dmp import DMP
@@ -293,11 +295,18 @@ class TracksConfig:
 # ---------------------------------------------------------------------------------- missions
 @dataclass(frozen=True)
 class CourseSpec:
-    """One course of a mission: type, curvature (1/m) and direction ('left' or 'right')."""
+    """One course of a mission: type, curvature (1/m) and direction ('left' or 'right').
 
-    course: str
+    An *unlabelled* course has ``course = None`` and its lane geometry in ``elements``
+    (``(length_m, signed_curvature)`` pieces); its curvature is the largest of its arcs' and its
+    direction the side its first arc turns to. The planner decides which phase drives it from
+    the lane's geometry alone (:meth:`Tracks.decision_features`).
+    """
+
+    course: str | None
     curvature: float
     direction: str
+    elements: tuple[tuple[float, float], ...] | None = None
 
     @property
     def sign(self) -> float:
@@ -323,22 +332,9 @@ class Mission:
     via_points: tuple[ViaPoint, ...] = ()
 
     @property
-    def order(self) -> tuple[str, ...]:
+    def order(self) -> tuple[str | None, ...]:
+        """The course names in driving order (None for an unlabelled course)."""
         return tuple(c.course for c in self.courses)
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{where}: must be finite, got {value!r}")
-    return float(value)
-
-
-def _vector(value: Any, length: int, where: str) -> tuple[float, ...]:
-    if not isinstance(value, list) or len(value) != length:
-        raise ValueError(f"{where}: expected a list of {length} numbers, got {value!r}")
-    return tuple(_number(v, f"{where}[{i}]") for i, v in enumerate(value))
 
 
 def _check_fields(item: dict, allowed: set[str], where: str) -> None:
@@ -346,6 +342,25 @@ def _check_fields(item: dict, allowed: set[str], where: str) -> None:
     if unknown:
         raise ValueError(f"{where}: unknown field '{sorted(unknown)[0]}' "
                          f"(known: {', '.join(sorted(allowed))})")
+
+
+def _unlabelled_course(course: dict, at: str) -> CourseSpec:
+    """A course given by its lane geometry only: ``{"elements": [[length, curvature], ...]}``."""
+    _check_fields(course, {"elements"}, at)
+    items = course["elements"]
+    if not isinstance(items, list) or not items:
+        raise ValueError(f"{at}.elements: expected a non-empty list of [length_m, curvature]")
+    elements = []
+    for j, element in enumerate(items):
+        length, kappa = _vector(element, 2, f"{at}.elements[{j}]")
+        if length <= 0:
+            raise ValueError(f"{at}.elements[{j}][0]: length must be > 0 m, got {length}")
+        elements.append((length, kappa))
+    arcs = [kappa for _, kappa in elements if kappa != 0.0]
+    if not arcs:
+        raise ValueError(f"{at}.elements: a course needs at least one arc (curvature != 0)")
+    return CourseSpec(None, max(abs(k) for k in arcs), "left" if arcs[0] > 0 else "right",
+                      tuple(elements))
 
 
 def parse_mission(item: Any, where: str) -> Mission:
@@ -364,6 +379,9 @@ def parse_mission(item: Any, where: str) -> Mission:
         if not isinstance(course, dict):
             raise ValueError(f"{at}: expected an object like "
                              '{"course": "P", "curvature": 1.0, "direction": "left"}')
+        if "elements" in course:
+            courses.append(_unlabelled_course(course, at))
+            continue
         _check_fields(course, {"course", "curvature", "direction"}, at)
         for key in ("course", "curvature", "direction"):
             if key not in course:
@@ -411,6 +429,7 @@ def parse_mission(item: Any, where: str) -> Mission:
 def mission_to_json(mission: Mission) -> dict[str, Any]:
     data: dict[str, Any] = {
         "courses": [{"course": c.course, "curvature": c.curvature, "direction": c.direction}
+                    if c.elements is None else {"elements": [list(e) for e in c.elements]}
                     for c in mission.courses],
     }
     if any(mission.start_offset):
@@ -427,8 +446,11 @@ def mission_to_json(mission: Mission) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------- geometry
-def course_elements(spec: CourseSpec, shape: CourseShape) -> list[tuple[float, float]]:
-    """The course as ``(length_m, signed_curvature)`` pieces (curvature 0 for straights)."""
+def course_elements(spec: CourseSpec, shape: CourseShape | None) -> list[tuple[float, float]]:
+    """The course as ``(length_m, signed_curvature)`` pieces (curvature 0 for straights): its
+    own lane geometry when unlabelled, else its shape's lead, arcs and tail."""
+    if spec.elements is not None:
+        return [tuple(e) for e in spec.elements]
     elements = []
     if shape.lead_m > 0:
         elements.append((shape.lead_m, 0.0))
@@ -774,10 +796,21 @@ class Tracks(Scenario):
         it, so interpolating between two demonstrated radii is nearly exact."""
         return np.array([1.0 / course.curvature, course.sign])
 
-    def decision_features(self, course: CourseSpec) -> np.ndarray:
-        """Turning profile of a course, ``[|net turn| / pi, total |turn| / pi]``."""
-        angles = np.radians(self.config.courses.shape(course.course).arcs_deg) * course.sign
-        return np.array([abs(angles.sum()) / math.pi, np.abs(angles).sum() / math.pi])
+    def decision_features(self, lane: CoursePath | CourseSpec) -> np.ndarray:
+        """Turning profile of the lane ahead, ``[|net turn| / pi, total |turn| / pi]``.
+
+        Measured on the lane's geometry (the polyline of the course ahead, from where the vehicle
+        starts it to where it ends): the headings of consecutive chords, unwrapped; the course's
+        name never enters, so an unlabelled course is decided like a labelled one. A
+        :class:`CourseSpec` is first laid out as its lane from the track's origin."""
+        if isinstance(lane, CourseSpec):
+            shape = None if lane.course is None else self.config.courses.shape(lane.course)
+            lane = CoursePath(course_elements(lane, shape), self.origin)
+        points = lane.polyline(self.config.track.reference_spacing_m * 10.0)
+        steps = np.diff(points, axis=0)
+        headings = np.unwrap(np.arctan2(steps[:, 1], steps[:, 0]))
+        turns = np.diff(headings)
+        return np.array([abs(turns.sum()) / math.pi, np.abs(turns).sum() / math.pi])
 
     def reference(self, env: Mission) -> ReferenceCourse:
         """The exact course of a mission, its start and goal, and its allowance."""
@@ -788,8 +821,8 @@ class Tracks(Scenario):
         largest_offset = max(float(np.hypot(*env.start_offset[:2])),
                              float(np.hypot(*env.goal_offset[:2])))
         for i, course in enumerate(env.courses):
-            path = CoursePath(course_elements(course, self.config.courses.shape(course.course)),
-                              pose)
+            shape = None if course.course is None else self.config.courses.shape(course.course)
+            path = CoursePath(course_elements(course, shape), pose)
             paths.append(path)
             pose = path.end
             if i in vias:
@@ -931,7 +964,8 @@ class Tracks(Scenario):
                                  f"{len(mission.courses)} courses")
             segments.append(demo_segments)
             env_params.append([self.phase_env_params(c) for c in mission.courses])
-            decision.append([self.decision_features(c) for c in mission.courses])
+            decision.append([self.decision_features(path)
+                             for path in self.reference(mission).paths])
         decider = PhaseDecider(self.config.seg.decision, criterion)
         # the turning direction is a homotopy class: regress over curvature within each side
         return SegPDMP.fit(segments, env_params, self.seg_settings(), FrameRule("planar"),
@@ -954,7 +988,7 @@ class Tracks(Scenario):
                 mask = np.array([True, True, via.heading is not None])
             requests.append(PhaseRequest(
                 self.phase_env_params(course), course.course if named else None,
-                self.decision_features(course), goal, mask,
+                self.decision_features(reference.paths[i]), goal, mask,
             ))
         return requests
 
@@ -964,7 +998,8 @@ class Tracks(Scenario):
         plan = planner.plan_mission(self.phase_requests(env), reference.start, None,
                                     anchor=self.origin, dt_s=self.config.seg.plan_dt_s)
         decided = plan.phase_names
-        if decided != list(env.order):
+        if any(name is not None and name != chosen for name, chosen in zip(env.order, decided,
+                                                                          strict=True)):
             raise ValueError(f"phase decision chose {decided} for the courses {list(env.order)}")
         return plan
 
