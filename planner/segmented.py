@@ -98,6 +98,7 @@ __all__ = [
     "segment_demonstration",
     "WorldFrame",
     "PlanarFrame",
+    "TranslationFrame",
     "FrameRule",
     "PhaseData",
     "collect_phase_data",
@@ -502,6 +503,49 @@ class PlanarFrame:
         return self._rotate(velocities, self._to_world)
 
 
+class TranslationFrame:
+    """A frame translated to the centroid of several planar positions of an anchor state.
+
+    For a state holding R planar positions ``(x_r, y_r)`` at the index pairs ``xy_pairs`` (a team
+    of R robots), the origin is their mean ``o = mean_r anchor[(x_r, y_r)]`` and every pair moves
+    by it, ``(x_r, y_r)_l = (x_r, y_r) - o``; headings, joints and velocities are unchanged (the
+    team keeps the world's orientation, so a phase learned once runs wherever the team stands).
+
+    Parameters
+    ----------
+    anchor : (N,) the world state whose position centroid becomes the origin.
+    xy_pairs : R pairs of indices ``(x_index, y_index)``.
+    """
+
+    def __init__(self, anchor: np.ndarray, xy_pairs: Sequence[Sequence[int]]) -> None:
+        anchor = as_vector(anchor, "anchor")
+        pairs = np.asarray(xy_pairs, dtype=int).reshape(-1, 2)
+        if pairs.size == 0 or pairs.min() < 0 or pairs.max() >= anchor.shape[0]:
+            raise ValueError(f"xy_pairs: {pairs.tolist()} outside a state of "
+                             f"{anchor.shape[0]} variables")
+        self.x_indices, self.y_indices = pairs[:, 0], pairs[:, 1]
+        self.origin = np.array([anchor[self.x_indices].mean(), anchor[self.y_indices].mean()])
+
+    def _shift(self, positions: np.ndarray, sign: float) -> np.ndarray:
+        out = np.array(positions, dtype=float, copy=True)
+        flat = out.reshape(-1, out.shape[-1])
+        flat[:, self.x_indices] += sign * self.origin[0]
+        flat[:, self.y_indices] += sign * self.origin[1]
+        return out
+
+    def positions_to_local(self, positions: np.ndarray) -> np.ndarray:
+        return self._shift(positions, -1.0)
+
+    def positions_to_world(self, positions: np.ndarray) -> np.ndarray:
+        return self._shift(positions, 1.0)
+
+    def velocities_to_local(self, velocities: np.ndarray) -> np.ndarray:
+        return np.asarray(velocities, dtype=float).copy()
+
+    def velocities_to_world(self, velocities: np.ndarray) -> np.ndarray:
+        return np.asarray(velocities, dtype=float).copy()
+
+
 @dataclass(frozen=True)
 class FrameRule:
     """Which frame a phase is learned and planned in.
@@ -509,21 +553,31 @@ class FrameRule:
     ``kind = "world"``: the identity (phases keep world coordinates; an arm in a fixed workcell).
     ``kind = "planar"``: a :class:`PlanarFrame` anchored at the phase's start pose, so a phase
     learned once runs from wherever the previous one ended (a vehicle's course, recombined).
+    ``kind = "translation"``: a :class:`TranslationFrame` at the centroid of the ``xy_pairs``
+    positions of the phase's start state (a team of robots moving along a fixed mission axis).
     """
 
     kind: str = "world"
     x_index: int = 0
     y_index: int = 1
     heading_index: int = 2
+    xy_pairs: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.kind not in ("world", "planar"):
-            raise ValueError(f"frame: expected 'world' or 'planar', got {self.kind!r}")
+        if self.kind not in ("world", "planar", "translation"):
+            raise ValueError(
+                f"frame: expected 'world', 'planar' or 'translation', got {self.kind!r}")
+        object.__setattr__(self, "xy_pairs",
+                           tuple((int(x), int(y)) for x, y in self.xy_pairs))
+        if self.kind == "translation" and not self.xy_pairs:
+            raise ValueError("xy_pairs: a translation frame needs at least one (x, y) pair")
 
-    def at(self, anchor: np.ndarray) -> WorldFrame | PlanarFrame:
+    def at(self, anchor: np.ndarray) -> WorldFrame | PlanarFrame | TranslationFrame:
         """The frame anchored at a world state (N,)."""
         if self.kind == "world":
             return WorldFrame()
+        if self.kind == "translation":
+            return TranslationFrame(anchor, self.xy_pairs)
         return PlanarFrame(anchor, self.x_index, self.y_index, self.heading_index)
 
 
@@ -1424,7 +1478,8 @@ class SegPDMP:
             "decider": self.decider.to_json(),
             "frame_rule": {"kind": self.frame_rule.kind, "x_index": self.frame_rule.x_index,
                            "y_index": self.frame_rule.y_index,
-                           "heading_index": self.frame_rule.heading_index},
+                           "heading_index": self.frame_rule.heading_index,
+                           "xy_pairs": [list(pair) for pair in self.frame_rule.xy_pairs]},
             "settings": {f: getattr(self.settings, f) for f in SegSettings.__dataclass_fields__},
         }
         return description, arrays
