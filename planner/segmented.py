@@ -565,8 +565,8 @@ class FrameRule:
 
     def __post_init__(self) -> None:
         if self.kind not in ("world", "planar", "translation"):
-            raise ValueError(
-                f"frame: expected 'world', 'planar' or 'translation', got {self.kind!r}")
+            raise ValueError(f"frame: expected 'world' or 'planar' (or 'translation' with "
+                             f"xy_pairs), got {self.kind!r}")
         object.__setattr__(self, "xy_pairs",
                            tuple((int(x), int(y)) for x, y in self.xy_pairs))
         if self.kind == "translation" and not self.xy_pairs:
