@@ -21,6 +21,7 @@ from planner.segmented import (
     SegModelError,
     SegPDMP,
     SegSettings,
+    TranslationFrame,
     collect_phase_data,
     decode_label_runs,
     demonstration_counts,
@@ -351,6 +352,23 @@ def test_a_planar_frame_maps_poses_and_velocities_both_ways():
     assert isinstance(FrameRule("planar").at(world[0]), PlanarFrame)
     with pytest.raises(ValueError, match="frame: expected 'world' or 'planar'"):
         FrameRule("spherical")
+
+
+def test_a_translation_frame_moves_a_team_to_its_centroid():
+    rule = FrameRule("translation", xy_pairs=((0, 1), (3, 4)))
+    anchor = np.array([1.0, 2.0, 0.3, 3.0, -2.0, 0.1])  # two robots [x, y, heading]
+    frame = rule.at(anchor)
+    assert isinstance(frame, TranslationFrame)
+    np.testing.assert_allclose(frame.origin, [2.0, 0.0])
+    world = np.array([[2.5, 1.0, 0.4, 2.0, -1.0, -0.2]])
+    local = frame.positions_to_local(world)
+    np.testing.assert_allclose(local, [[0.5, 1.0, 0.4, 0.0, -1.0, -0.2]])  # headings kept
+    np.testing.assert_allclose(frame.positions_to_world(local), world)
+    np.testing.assert_allclose(frame.velocities_to_local(world), world)
+    with pytest.raises(ValueError, match="xy_pairs"):
+        FrameRule("translation")
+    with pytest.raises(ValueError, match="xy_pairs"):
+        FrameRule("translation", xy_pairs=((0, 9),)).at(anchor)
 
 
 def test_demonstration_counts_are_table_5_1():
