@@ -41,8 +41,14 @@ import argparse
 import json
 import math
 import statistics
+import sys
 import time
+from pathlib import Path
 from typing import Any
+
+# the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
+# drivers package
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 

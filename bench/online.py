@@ -12,10 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
+
+# the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
+# drivers package
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
-from timing import median_ms  # bench/timing.py; benchmarks run as scripts
 
+from bench.timing import median_ms
 from planner.mapping import GPRMapping
 from planner.pdmp import PDMP
 from planner.primitive import GeneralizedPrimitive, learn_primitive

@@ -18,6 +18,8 @@ timing erratic; the thread count is part of the report.
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 # must precede the first numpy import to take effect
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -25,6 +27,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
+
+# the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
+# drivers package
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np  # noqa: E402
 

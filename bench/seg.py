@@ -20,11 +20,17 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
+from pathlib import Path
+
+# the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
+# drivers package
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
-from timing import median_ms  # bench/timing.py; benchmarks run as scripts
 
+from bench.timing import median_ms
 from planner.dmp import resample_uniform
 from planner.scenarios import load_scenario
 

@@ -31,6 +31,10 @@ import threading
 import time
 from pathlib import Path
 
+# the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
+# drivers package
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
+
 import numpy as np
 
 from bus import keys, schema
@@ -234,6 +238,9 @@ def fleet_load(agent_count: int, duration_s: float, folder: Path) -> dict:
             "malformed": bus.dropped, "achieved_rate_hz": step / wall,
             "agents_cpu_s": cpu_s, "agents_cpu_percent_of_one_core": 100.0 * cpu_s / wall,
             "cpu_percent_per_agent": 100.0 * cpu_s / wall / agent_count,
+            # every state costs one agent one control cycle: decode, decide, encode, publish
+            "agent_cycle_cpu_ms": 1e3 * cpu_s / max(states, 1),
+            "achieved_rate_fraction": step / wall / 100.0,
             "cores": os.cpu_count()}
 
 
@@ -251,14 +258,21 @@ def main() -> None:
         fleet = fleet_load(args.agents, args.duration, Path(folder))
     report = {"replan_latency": replan["replan"], "zenoh_rtt": replan["zenoh_rtt"],
               "replan_p99_over_zenoh_rtt": replan["replan_p99_over_zenoh_rtt"],
-              "fleet": fleet, "targets": {"fleet.dropped": 0}}
+              "fleet": fleet,
+              "targets": {"fleet.dropped": 0, "fleet.achieved_rate_fraction": ">= 0.99",
+                          "fleet.agent_cycle_cpu_ms": "<= 0.3"},
+              "met": {"dropped": fleet["dropped"] == 0,
+                      "achieved_rate": fleet["achieved_rate_fraction"] >= 0.99,
+                      "agent_cycle": fleet["agent_cycle_cpu_ms"] <= 0.3}}
     latency, rtt = replan["replan"], replan["zenoh_rtt"]
     print(f"re-plan p50 {latency['p50_ms']:.2f} ms, p99 {latency['p99_ms']:.2f} ms; Zenoh RTT "
           f"p50 {rtt['p50_ms']:.3f} ms, p99 {rtt['p99_ms']:.3f} ms; ratio "
           f"{replan['replan_p99_over_zenoh_rtt']:.1f}")
     print(f"{fleet['agents']} agents at 100 Hz for {fleet['duration_s']:.1f} s: dropped "
           f"{fleet['dropped']} of {fleet['states_sent']}, agents' CPU "
-          f"{fleet['agents_cpu_percent_of_one_core']:.0f} % of one core")
+          f"{fleet['agents_cpu_percent_of_one_core']:.0f} % of one core, "
+          f"{fleet['agent_cycle_cpu_ms']:.2f} ms of CPU a control cycle, "
+          f"{100 * fleet['achieved_rate_fraction']:.0f} % of the 100 Hz rate achieved")
     print(json.dumps(report))
 
 

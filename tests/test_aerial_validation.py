@@ -11,6 +11,7 @@ from planner.cli import main as pdmp_main
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.demos import demo_environments
 from planner.scenarios.aerial.environment import features_matrix
+from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.workflow import validate
 
 
@@ -28,7 +29,14 @@ def _check_report(report, planned, scenario, n_envs):
     assert report["envs"] == n_envs and len(planned) == n_envs
     assert report["success_rate"] == 1.0, report["failures"]
     assert report["collision_free_rate"] == 1.0
-    assert report["min_clearance_m"] >= scenario.config.classes.accept_margin_m - 1e-9
+    # the reported clearance is swept_clearance's bound (exact at the samples, minus half the
+    # largest step); acceptance proves accept_margin_m with EnvelopeVerifier's tighter bound, so
+    # the report may sit a little below the margin: what acceptance guarantees is checked here
+    assert report["min_clearance_m"] > 0.0
+    margin = scenario.config.classes.accept_margin_m
+    for item in planned:
+        verifier = EnvelopeVerifier(scenario.obstacles(item.env), scenario.geometry, margin)
+        assert verifier.margin(item.result.positions) >= 0.0
     assert report["failures"] == []
     assert report["accepted_rate"] == 1.0
     # object-centre path length against the straight start-goal line

@@ -44,7 +44,7 @@ def test_committed_recordings_are_small_real_mcap_files():
 @pytest.mark.numerics
 def test_a_fresh_planner_reproduces_the_tracks_recording():
     code, report = replay(str(TRACKS))
-    assert code == 0, report
+    assert code == 0, (report.get("mismatch"), report.get("error"), report.get("counts"))
     assert report["match"] is True and report["max_tolerance_ratio"] <= 1.0
     assert report["max_trajectory_diff"] < 1e-9  # another kernel rounds differently, no more
     assert report["phases_recorded"] == report["phases_replayed"] == ["U", "P", "S"]
@@ -55,7 +55,7 @@ def test_a_fresh_planner_reproduces_the_tracks_recording():
 @pytest.mark.numerics
 def test_a_fresh_planner_reproduces_the_aerial_recording():
     code, report = replay(str(AERIAL))
-    assert code == 0, report
+    assert code == 0, (report.get("mismatch"), report.get("error"), report.get("counts"))
     assert report["match"] is True
     # start, the box seen (a new phase sequence), the switch
     assert report["phases_replayed"] == ["avoid-over", "avoid-over", "avoid-left"]
