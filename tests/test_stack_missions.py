@@ -147,6 +147,26 @@ def test_a_plan_that_fails_its_own_check_is_never_flown():
     assert unsafe_at == pytest.approx(2.5)
 
 
+class _NoPlanOnObstacle(SyntheticMission):
+    """The synthetic mission whose planner cannot plan once an obstacle is known."""
+
+    def plan(self, observations):
+        if observations:
+            raise ValueError("phase decision chose ['U', 'U', 'S'] for the courses ['U', 'P', 'S']")
+        return super().plan(observations)
+
+
+def test_a_plan_that_cannot_be_made_ends_the_mission_unsafe_not_a_crash_per_tick():
+    executive = MissionExecutive(_NoPlanOnObstacle(), ExecutiveSettings(settle_timeout_s=2.0))
+    stamps = [round(0.01 * k, 2) for k in range(0, 300)]
+    outputs = run_mission(executive, stamps, obstacles_at=1.0)
+    assert [t.stamp for t in outputs_of(schema.Trajectory, outputs)] == [0.0]
+    final = outputs_of(schema.MissionStatus, outputs)[-1]
+    assert final.state == "unsafe" and "no plan could be made" in final.summary["reason"]
+    assert "phase decision chose" in final.summary["reason"]
+    assert executive.heartbeat().status == "holding"
+
+
 def test_executive_is_a_pure_function_of_its_inputs():
     def encoded():
         executive = MissionExecutive(SyntheticMission())

@@ -288,9 +288,24 @@ class MissionExecutive:
             self._status(outputs)
         return outputs
 
+    def _plan_or_refuse(self, reason: str, outputs: list[tuple[str, schema.Message]]
+                        ) -> NominalPlan | None:
+        """The adapter's plan, or None after ending the mission ``unsafe`` when none can be
+        made (the adapter raised): nothing is flown, the robots hold, the reason is kept. The
+        planner used to fail on every clock tick instead, and the mission never ended."""
+        try:
+            return self.adapter.plan(self._observations())
+        except (ValueError, RuntimeError, ArithmeticError) as error:
+            self.reason = reason
+            self._finish("unsafe", f"{reason}: no plan could be made ({error}); the robots "
+                                   "hold", outputs)
+            return None
+
     def _start(self, states: Mapping[str, schema.RobotState],
                outputs: list[tuple[str, schema.Message]]) -> None:
-        plan = self.adapter.plan(self._observations())
+        plan = self._plan_or_refuse("mission start", outputs)
+        if plan is None:
+            return
         measured = self.adapter.progress(states)
         distance = self.adapter.progress_distance(plan.progress, measured)
         if distance[0] <= self.settings.start_tolerance_m:
@@ -334,7 +349,9 @@ class MissionExecutive:
         return True
 
     def _replan(self, reason: str, outputs: list[tuple[str, schema.Message]]) -> None:
-        plan = self.adapter.plan(self._observations())
+        plan = self._plan_or_refuse(reason, outputs)
+        if plan is None:
+            return
         self.replans += 1
         self.reason = reason
         self._emit(plan, outputs)
