@@ -15,6 +15,7 @@ SCENARIOS: dict[str, tuple[str, str, str]] = {
     "hurdle-2d": ("planner.scenarios.hurdle2d", "Hurdle2D", "HurdleConfig"),
     "tracks": ("planner.scenarios.tracks", "Tracks", "TracksConfig"),
     "aerial-transport": ("planner.scenarios.aerial.scenario", "AerialTransport", "AerialConfig"),
+    "hang-dry": ("planner.scenarios.hangdry.scenario", "HangDry", "HangDryConfig"),
 }
 
 

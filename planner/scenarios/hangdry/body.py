@@ -54,6 +54,8 @@ STATE_NAMES = tuple(f"{robot}_{name}" for robot in ("left", "right") for name in
 SIDES = (-1.0, 1.0)
 
 _ARM_JOINTS = ("arm_joint_1", "arm_joint_2", "arm_joint_3", "arm_joint_4")
+#: link 4 elevations the inverse kinematics tries, -80 .. +80 degrees by 5
+_PITCHES = np.radians(np.arange(-80.0, 81.0, 5.0))
 
 
 @dataclass(frozen=True)
@@ -327,32 +329,27 @@ def arm_joints_for(gripper_base_m: np.ndarray, body: RobotBody, side: float,
     q1 = math.atan2(point[1], point[0])
     radial = math.hypot(point[0], point[1])
     height = point[2] - body.shoulder_height_m
-    candidates = []
-    for phi in np.radians(np.arange(-80.0, 81.0, 5.0)):
-        wr, wz = radial - l4 * math.cos(phi), height - l4 * math.sin(phi)
-        reach = math.hypot(wr, wz)
-        if not abs(l2 - l3) < reach < l2 + l3:
-            continue
-        candidates.append((abs(reach - 0.7 * (l2 + l3)), float(phi), wr, wz, reach))
-    lower = body.joint_lower_rad + margin_rad
-    upper = body.joint_upper_rad - margin_rad
-    feasible = []
-    for rank, phi, wr, wz, reach in candidates:
-        # elbow angle between link 2 and link 3 (law of cosines), elbow up
-        cos_elbow = (l2**2 + l3**2 - reach**2) / (2.0 * l2 * l3)
-        elbow = math.acos(max(-1.0, min(1.0, cos_elbow)))
-        # elevation of link 2 = direction to the wrist + the angle at the shoulder
-        shoulder = math.atan2(wz, wr) + math.asin(l3 * math.sin(elbow) / reach)
-        elevation_3 = shoulder - (math.pi - elbow)
-        q2 = math.pi / 2.0 - shoulder
-        q3 = -elevation_3 - q2
-        q4 = -phi - q2 - q3
-        joints = np.array([q1, q2, q3, q4])
-        if np.all(joints >= lower) and np.all(joints <= upper):
-            if nominal_rad is not None:
-                rank = float(np.sum((joints[1:] - np.asarray(nominal_rad, dtype=float)) ** 2))
-            feasible.append((round(rank, 12), phi, joints))
-    if feasible:
-        return min(feasible, key=lambda item: (item[0], item[1]))[2]
+    phi = _PITCHES
+    wr, wz = radial - l4 * np.cos(phi), height - l4 * np.sin(phi)
+    reach = np.hypot(wr, wz)
+    ok = (reach > abs(l2 - l3)) & (reach < l2 + l3)
+    phi, wr, wz, reach = phi[ok], wr[ok], wz[ok], reach[ok]
+    # elbow angle between links 2 and 3 (law of cosines), elbow up: link 2's elevation is the
+    # direction to the wrist plus the angle at the shoulder
+    elbow = np.arccos(np.clip((l2**2 + l3**2 - reach**2) / (2.0 * l2 * l3), -1.0, 1.0))
+    shoulder = np.arctan2(wz, wr) + np.arcsin(np.clip(l3 * np.sin(elbow) / reach, -1.0, 1.0))
+    q2 = 0.5 * math.pi - shoulder
+    q3 = -(shoulder - (math.pi - elbow)) - q2
+    joints = np.column_stack([np.full(len(phi), q1), q2, q3, -phi - q2 - q3])
+    inside = np.all((joints >= body.joint_lower_rad + margin_rad)
+                    & (joints <= body.joint_upper_rad - margin_rad), axis=1)
+    if inside.any():
+        joints, phi, reach = joints[inside], phi[inside], reach[inside]
+        if nominal_rad is None:
+            rank = np.abs(reach - 0.7 * (l2 + l3))
+        else:
+            rank = np.sum((joints[:, 1:] - np.asarray(nominal_rad, dtype=float)) ** 2, axis=1)
+        best = min(range(len(rank)), key=lambda i: (round(float(rank[i]), 12), float(phi[i])))
+        return joints[best].copy()
     raise ValueError(f"gripper target {np.round(gripper_base_m, 3).tolist()} (base frame) is out "
                      "of the arm's reach within its joint limits")

@@ -14,16 +14,22 @@ stretch     [0, x_hanger - c_x, y_hanger - c_y, h_hanger]
 hang        [0, h_hanger]
 ==========  ===========================================================================
 
-Situation features (the phase decision, nearest centroid): where the team is relative to what it
-senses, ``[pile_ahead, obstacle_ahead, hanger_ahead]`` in metres along the mission axis:
+Situation features (the phase decision, nearest centroid): what the team senses about the
+pile, the obstacles and the hanger from where it stands, ``[pile_ahead, obstacle_ahead,
+alongside, straddling]``:
 
-* ``pile_ahead = clip(x_pile - c_x, -1, 3)``: the pile's stance ahead (approach), at hand
-  (grasp) or behind;
-* ``obstacle_ahead = clip(x_near - c_x, -1, 3)`` for the first obstacle whose far face is still
-  ahead of the team (3 when none): ahead (avoid), alongside (pass, negative), none (stretch);
-* ``hanger_ahead = clip(x_hanger - c_x, -1, 4)``: far, near (stretch) or straddled (hang).
+* ``pile_ahead = clip(x_stance - c_x, -1, 1)`` [m]: the pile's stance ahead (1: approach), at
+  hand (0: grasp) or behind (-1: the cloth has been taken along);
+* ``obstacle_ahead``: 1 when, the pile behind, a box's near face lies between the team and the
+  hanger and the team is not alongside a box, else 0;
+* ``alongside``: 1 when the team's centre is between a box's near and far faces, else 0;
+* ``straddling``: 1 when the two bases stand on the two sides of the hanger's bar, else 0.
 
-No label enters: an obstacle that appears ahead makes the next decision an avoid again.
+Each phase starts in one situation (approach ``[1, 0, 0, 0]``, grasp ``[0, 0, 0, 0]``, avoid
+``[-1, 1, 0, 0]``, pass ``[-1, 0, 1, 0]``, stretch ``[-1, 0, 0, 0]``, hang ``[-1, 0, 0, 1]``)
+whatever the distances and the number of obstacles, so a mission the demonstrations never showed
+(no obstacle, three, one far ahead) is decided like theirs. No label enters: an obstacle that
+appears ahead makes the next decision an avoid again.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from planner.scenarios.hangdry.layout import Layout
 __all__ = ["DECISION_NAMES", "team_centre", "next_obstacle", "situation", "phase_parameters",
            "side_of"]
 
-DECISION_NAMES = ("pile_ahead", "obstacle_ahead", "hanger_ahead")
+DECISION_NAMES = ("pile_ahead", "obstacle_ahead", "alongside", "straddling")
 
 
 def team_centre(q: np.ndarray) -> np.ndarray:
@@ -58,13 +64,22 @@ def side_of(box: BoxObstacle, q: np.ndarray) -> float:
     return 1.0 if team_centre(q)[1] >= box.center[1] else -1.0
 
 
-def situation(env: HangDryEnv, q: np.ndarray) -> np.ndarray:
-    """The decision features (3,) of the team at state ``q`` (see the module docstring)."""
+def situation(env: HangDryEnv, q: np.ndarray, layout: Layout | None = None
+              ) -> np.ndarray:
+    """The decision features (4,) of the team at state ``q`` (see the module docstring).
+
+    The pile's stance is the pile's x (the bases' origins stand beside its middle) unless a
+    layout is given."""
+    q = np.asarray(q, dtype=float)
     x = team_centre(q)[0]
-    box = next_obstacle(env, q)
-    obstacle = 3.0 if box is None else float(np.clip(box.near_x - x, -1.0, 3.0))
-    return np.array([float(np.clip(env.pile_center[0] - x, -1.0, 3.0)), obstacle,
-                     float(np.clip(env.hanger_center[0] - x, -1.0, 4.0))])
+    stance_x = env.pile_center[0] if layout is None else float(team_centre(layout.stance(env))[0])
+    pile = float(np.clip(stance_x - x, -1.0, 1.0))
+    alongside = any(box.near_x <= x <= box.far_x for box in env.obstacles)
+    ahead = (pile < -0.5 and not alongside
+             and any(x < box.near_x < env.hanger_center[0] for box in env.obstacles))
+    x_h = env.hanger_center[0]
+    straddling = (q[0] - x_h) * (q[7] - x_h) < 0.0
+    return np.array([pile, float(ahead), float(alongside), float(straddling)])
 
 
 def phase_parameters(layout: Layout, env: HangDryEnv, phase: str, q0: np.ndarray,

@@ -28,6 +28,7 @@ lengths minus ``L`` (negative: slack).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -82,12 +83,25 @@ def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndar
     return np.linalg.norm(gap, axis=-1)
 
 
+#: clearances beyond this are reported as this [m]: farther obstacles are not even measured
+NEAR_M = 1.0
+
+
+class _Near(NamedTuple):
+    """Which obstacles a trajectory comes near: box indices, the pile, the hanger."""
+
+    boxes: tuple[int, ...]
+    pile: bool
+    hanger: bool
+
+
 @dataclass(frozen=True)
 class Clearances:
     """Per-sample clearances (T,) [m] by body, and the cloth's length excess.
 
     ``base``, ``arm``, ``cloth``: the smallest distance of that body to any obstacle (boxes,
-    pile, hanger); ``robots``: between the two bases; ``stretch_m``: the cloth's needed length
+    pile, hanger), exact up to ``NEAR_M`` and ``NEAR_M`` beyond; ``robots``: between the two
+    bases; ``stretch_m``: the cloth's needed length
     minus its held length (<= 0: never over-stretched; nan while not held); ``slack_m``: gripper
     distance minus the slack minimum (>= 0 wanted; nan while not held).
     """
@@ -142,34 +156,27 @@ class CollisionModel:
                              + layout.config.formation.lift_height_m - 0.02)
 
     # ------------------------------------------------------------ bodies
-    def _base(self, q: np.ndarray) -> np.ndarray:
+    def _base(self, q: np.ndarray, near: _Near) -> np.ndarray:
         centres = footprint_centres(q, self.body)  # (T, 2, 2)
         radius = self.body.base_radius_m
-        distances = [rectangle_distance(centres, self.pile_centre, self.pile_half)]
-        for centre, half in zip(self.box_centres, self.box_halves, strict=True):
-            distances.append(rectangle_distance(centres, centre, half))
-        posts = self.hanger.posts[:, 0, :2]  # (2, 2)
-        distances.append(np.linalg.norm(centres[:, :, None, :] - posts, axis=-1).min(axis=-1)
-                         - self.hanger.post_radius_m)
-        bar = self.hanger.bar
-        flat = np.concatenate([centres, np.zeros(centres.shape[:-1] + (1,))], axis=-1)
-        ground_bar = bar.copy()
-        ground_bar[:, 2] = 0.0
-        distances.append(segment_distance(flat, flat, ground_bar[0], ground_bar[1])
-                         - self.hanger.bar_radius_m)
+        distances = [np.full(centres.shape[:2], NEAR_M + radius)]
+        if near.pile:
+            distances.append(rectangle_distance(centres, self.pile_centre, self.pile_half))
+        for index in near.boxes:
+            distances.append(rectangle_distance(centres, self.box_centres[index],
+                                                self.box_halves[index]))
+        if near.hanger:
+            posts = self.hanger.posts[:, 0, :2]  # (2, 2)
+            distances.append(np.linalg.norm(centres[:, :, None, :] - posts, axis=-1)
+                             .min(axis=-1) - self.hanger.post_radius_m)
+            flat = np.concatenate([centres, np.zeros(centres.shape[:-1] + (1,))], axis=-1)
+            ground_bar = self.hanger.bar.copy()
+            ground_bar[:, 2] = 0.0
+            distances.append(segment_distance(flat, flat, ground_bar[0], ground_bar[1])
+                             - self.hanger.bar_radius_m)
         return np.min(distances, axis=0).min(axis=-1) - radius
 
-    def _hanger_distance(self, points: np.ndarray, bar: bool = True) -> np.ndarray:
-        """Distance (...,) of points (..., 3) to the hanger's surface (posts, and the bar)."""
-        hanger = self.hanger
-        distances = [segment_distance(points, points, post[0], post[1]) - hanger.post_radius_m
-                     for post in hanger.posts]
-        if bar:
-            distances.append(segment_distance(points, points, hanger.bar[0], hanger.bar[1])
-                             - hanger.bar_radius_m)
-        return np.min(distances, axis=0)
-
-    def _arm(self, q: np.ndarray) -> np.ndarray:
+    def _arm(self, q: np.ndarray, near: _Near) -> np.ndarray:
         samples = np.linspace(0.0, 1.0, 5)
         radius = self.body.link_radius_m
         per_robot = []
@@ -178,16 +185,21 @@ class CollisionModel:
             start, end = points[:, :-1], points[:, 1:]
             along = start[:, :, None, :] + samples[:, None] * (end - start)[:, :, None, :]
             along = along.reshape(len(q), -1, 3)  # (T, 16, 3)
-            distances = [box_distance(along, self.pile_centre, self.pile_half)]
-            for centre, half in zip(self.box_centres, self.box_halves, strict=True):
-                distances.append(box_distance(along, centre, half))
-            hanger = self.hanger
-            link_distances = [segment_distance(start, end, post[0], post[1])
-                              - hanger.post_radius_m for post in hanger.posts]
-            link_distances.append(segment_distance(start, end, hanger.bar[0], hanger.bar[1])
-                                  - hanger.bar_radius_m)
-            per_robot.append(np.minimum(np.min(distances, axis=0).min(axis=-1),
-                                        np.min(link_distances, axis=0).min(axis=-1)))
+            distances = [np.full(along.shape[:2], NEAR_M + radius)]
+            if near.pile:
+                distances.append(box_distance(along, self.pile_centre, self.pile_half))
+            for index in near.boxes:
+                distances.append(box_distance(along, self.box_centres[index],
+                                              self.box_halves[index]))
+            nearest = np.min(distances, axis=0).min(axis=-1)
+            if near.hanger:
+                hanger = self.hanger
+                links = [segment_distance(start, end, post[0], post[1]) - hanger.post_radius_m
+                         for post in hanger.posts]
+                links.append(segment_distance(start, end, hanger.bar[0], hanger.bar[1])
+                             - hanger.bar_radius_m)
+                nearest = np.minimum(nearest, np.min(links, axis=0).min(axis=-1))
+            per_robot.append(nearest)
         return np.minimum(*per_robot) - radius
 
     def cloth_triangle(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,7 +218,7 @@ class CollisionModel:
         norm = np.linalg.norm(across, axis=-1, keepdims=True)
         return np.where(norm > 1e-9, across / np.maximum(norm, 1e-9), [1.0, 0.0, 0.0])
 
-    def _cloth(self, q: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    def _cloth(self, q: np.ndarray, phase: np.ndarray, near: _Near) -> np.ndarray:
         first, second, bottom = self.cloth_triangle(q)
         across = self._across(first, second)[:, None, :]
         widths = np.array([-1.0, 0.0, 1.0])[None, :, None] * self.cloth_half_width_m
@@ -217,18 +229,25 @@ class CollisionModel:
         chord = np.linspace(0.0, 1.0, 11)[None, :, None]
         strip = first[:, None] + chord * (second - first)[:, None]
         strip = (strip[:, :, None, :] + widths[:, None] * across[:, None]).reshape(len(q), -1, 3)
-        distances = [np.full(len(q), np.inf)]
-        for centre, half in zip(self.box_centres, self.box_halves, strict=True):
-            distances.append(rectangle_distance(strip, centre, half).min(axis=-1))
-        lifted = (phase > _GRASP) | (np.minimum(first[:, 2], second[:, 2]) > self.lift_level_m)
-        pile = box_distance(sheet, self.pile_centre, self.pile_half).min(axis=-1)
-        distances.append(np.where(lifted, pile, np.inf))
-        hanging = phase == _HANG
-        with_bar = self._hanger_distance(sheet, bar=True).min(axis=-1)
-        posts_only = self._hanger_distance(sheet, bar=False).min(axis=-1)
-        distances.append(np.where(hanging, posts_only, with_bar))
+        distances = [np.full(len(q), NEAR_M)]
+        for index in near.boxes:
+            distances.append(rectangle_distance(strip, self.box_centres[index],
+                                                self.box_halves[index]).min(axis=-1))
+        if near.pile:
+            lifted = (phase > _GRASP) | (np.minimum(first[:, 2], second[:, 2])
+                                         > self.lift_level_m)
+            pile = box_distance(sheet, self.pile_centre, self.pile_half).min(axis=-1)
+            distances.append(np.where(lifted, pile, NEAR_M))
+        if near.hanger:
+            hanger = self.hanger
+            posts = np.min([segment_distance(sheet, sheet, post[0], post[1])
+                            for post in hanger.posts], axis=0).min(axis=-1)
+            bar = segment_distance(sheet, sheet, hanger.bar[0], hanger.bar[1]).min(axis=-1)
+            posts -= hanger.post_radius_m
+            bar -= hanger.bar_radius_m
+            distances.append(np.where(phase == _HANG, posts, np.minimum(posts, bar)))
         held = phase >= _GRASP
-        return np.where(held, np.min(distances, axis=0), np.inf)
+        return np.where(held, np.min(distances, axis=0), NEAR_M)
 
     def _cloth_length(self, q: np.ndarray, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         first, second, bottom = self.cloth_triangle(q)
@@ -266,6 +285,29 @@ class CollisionModel:
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         phase = np.broadcast_to(np.asarray(phase, dtype=int), (len(q),))
+        near = self._near(q)
         stretch, slack = self._cloth_length(q, phase)
-        return Clearances(self._base(q), self._arm(q), self._cloth(q, phase), self._robots(q),
+        return Clearances(np.minimum(self._base(q, near), NEAR_M),
+                          np.minimum(self._arm(q, near), NEAR_M),
+                          np.minimum(self._cloth(q, phase, near), NEAR_M), self._robots(q),
                           stretch, slack)
+
+    def _near(self, q: np.ndarray) -> _Near:
+        """The obstacles within ``NEAR_M`` of the reach of some body of the trajectory (the
+        bases' footprint centres' box grown by a base radius, an arm's reach and the cloth)."""
+        centres = footprint_centres(q, self.body).reshape(-1, 2)
+        grow = NEAR_M + self.body.base_radius_m + self.body.reach_m + self.held_length_m
+        low, high = centres.min(axis=0) - grow, centres.max(axis=0) + grow
+
+        def overlaps(centre: np.ndarray, half: np.ndarray) -> bool:
+            return bool(np.all(centre[:2] + half[:2] >= low) and np.all(centre[:2] - half[:2]
+                                                                     <= high))
+
+        bar = self.hanger.bar
+        hanger_centre = bar.mean(axis=0)
+        hanger_half = np.array([self.hanger.post_radius_m,
+                                0.5 * np.ptp(bar[:, 1]) + self.hanger.post_radius_m])
+        return _Near(tuple(i for i, (c, h) in enumerate(zip(self.box_centres, self.box_halves,
+                                                            strict=True)) if overlaps(c, h)),
+                     overlaps(self.pile_centre, self.pile_half),
+                     overlaps(hanger_centre, hanger_half))

@@ -160,6 +160,8 @@ class OptimizerSettings:
     ``intervals``: control intervals per phase (six values, phase order); ``margin_m``: the
     clearance the optimizer keeps beyond contact (the validation requires only >= 0),
     ``pile_margin_m`` the smaller one at the pile, where the robots stand close to grasp;
+    ``cloth_margin_m``: the grippers stay this much closer than the cloth's held length (once
+    the cloth is lifted), the slack the generalized motions may use;
     ``cruise_fraction``: the phase time is the initial guess's travel over this fraction of the
     top speed; ``sample_dt_s``: the demonstrations are re-integrated at this period.
     """
@@ -167,6 +169,7 @@ class OptimizerSettings:
     intervals: tuple[int, int, int, int, int, int] = (40, 30, 40, 40, 60, 20)
     margin_m: float = 0.08
     pile_margin_m: float = 0.03
+    cloth_margin_m: float = 0.03
     cruise_fraction: float = 0.55
     min_phase_time_s: float = 4.0
     weight_turn: float = 0.3
@@ -180,8 +183,8 @@ class OptimizerSettings:
         if any(n < 4 for n in self.intervals):
             raise ValueError(f"optimizer.intervals: need at least 4 per phase, got "
                              f"{list(self.intervals)}")
-        for name in ("margin_m", "pile_margin_m", "weight_turn", "weight_joint",
-                     "weight_smooth"):
+        for name in ("margin_m", "pile_margin_m", "cloth_margin_m", "weight_turn",
+                     "weight_joint", "weight_smooth"):
             _non_negative(getattr(self, name), f"optimizer.{name}")
         for name in ("cruise_fraction", "min_phase_time_s", "sample_dt_s", "tolerance"):
             _positive(getattr(self, name), f"optimizer.{name}")
