@@ -2,7 +2,7 @@
 # (simulator, planner, one agent per robot), each a client of the router at tcp/zenoh:7447
 # (configs/zenoh/client.json5). One profile per stack:
 #
-#   docker compose --profile tracks up            # or: --profile aerial-transport
+#   docker compose --profile tracks up            # or: --profile aerial-transport, hang-dry
 #
 # The plain launch without Docker is `pdmp up <name>`; tests/test_stack_compose.py checks that
 # this file names exactly the processes, commands and Zenoh configuration of the stack files,
@@ -79,3 +79,26 @@ services:
     profiles: ["aerial-transport"]
     command: ["pdmp", "agent", "--robot", "hexacopter_2", "--driver", "sim",
               "--stack", "configs/stack/aerial-transport.toml"]
+
+  # ------------------------------------------------------------------ hang-dry
+  hang-dry-sim:
+    <<: *stack-process
+    profiles: ["hang-dry"]
+    command: ["pdmp", "sim-node", "--stack", "configs/stack/hang-dry.toml", "--speed", "1.0"]
+
+  hang-dry-planner:
+    <<: *stack-process
+    profiles: ["hang-dry"]
+    command: ["pdmp", "planner-node", "--stack", "configs/stack/hang-dry.toml"]
+
+  hang-dry-agent-pioneer_left:
+    <<: *stack-process
+    profiles: ["hang-dry"]
+    command: ["pdmp", "agent", "--robot", "pioneer_left", "--driver", "sim",
+              "--stack", "configs/stack/hang-dry.toml"]
+
+  hang-dry-agent-pioneer_right:
+    <<: *stack-process
+    profiles: ["hang-dry"]
+    command: ["pdmp", "agent", "--robot", "pioneer_right", "--driver", "sim",
+              "--stack", "configs/stack/hang-dry.toml"]

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.controllers import (
+    GROUND_STATE_NAMES,
     AerialSetpointController,
     GroundPIController,
     GroundPIGains,
@@ -33,7 +34,13 @@ from agents.controllers import (
     yaw_of,
 )
 from bus import schema
-from drivers.base import HoldSetpoint, aerial_command, ground_command, hold_command
+from drivers.base import (
+    HoldSetpoint,
+    aerial_command,
+    arm_command,
+    ground_command,
+    hold_command,
+)
 
 __all__ = ["ROBOT_KINDS", "AgentSettings", "AgentStep", "Agent"]
 
@@ -102,10 +109,15 @@ class AgentStep:
         The set-point for the driver, stamped with the state's time.
     heartbeat : bus.schema.Heartbeat or None
         A heartbeat to publish now (status change or routine), else None.
+    arm : bus.schema.Command or None
+        An ``"arm"`` command with the arm joint targets of a ground robot whose trajectory
+        carries them (:data:`agents.controllers.GROUND_ARM_STATE_NAMES`), at the control rate
+        while tracking; None otherwise (holding leaves the arm at its last target).
     """
 
     command: schema.Command
     heartbeat: schema.Heartbeat | None
+    arm: schema.Command | None = None
 
 
 class Agent:
@@ -135,6 +147,7 @@ class Agent:
         self.tracking_error_m = 0.0
         self.max_tracking_error_m = 0.0
         self._setpoint_command: schema.Command | None = None
+        self._arm_command: schema.Command | None = None
         self._last_control_s = -math.inf
         self._next_heartbeat_s = -math.inf
 
@@ -236,7 +249,8 @@ class Agent:
         if self.status != previous or now >= self._next_heartbeat_s:
             heartbeat = self.heartbeat(now)
             self._next_heartbeat_s = now + self.settings.heartbeat_period_s
-        return AgentStep(command, heartbeat)
+        arm, self._arm_command = self._arm_command, None
+        return AgentStep(command, heartbeat, arm if self.status == "ok" else None)
 
     def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
         desired = self.buffer.sample(now)
@@ -257,6 +271,9 @@ class Agent:
         else:
             command = ground_command(now, self.settings.robot_id,
                                      self.ground.update(desired, state.position_m, yaw, dt))
+            if desired.positions.shape[0] > len(GROUND_STATE_NAMES):
+                self._arm_command = arm_command(now, self.settings.robot_id,
+                                                desired.positions[len(GROUND_STATE_NAMES):])
         self._setpoint_command = command
         return command
 

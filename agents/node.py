@@ -153,6 +153,8 @@ class AgentNode:
                 heartbeat = self.agent.heartbeat(state.stamp, self.bus.dropped)
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
+        if step.arm is not None:
+            self._send(step.arm)  # first: the sim applies it within the step the command answers
         if self._send(step.command):
             self.commands_sent += 1
         if heartbeat is not None:

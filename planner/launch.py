@@ -774,6 +774,7 @@ class Launcher:
             "goal_error_m": mission.get("goal_error_m"),
             "evaluation": mission.get("evaluation"),
             "payloads": physics.get("payloads"),
+            "cloth": physics.get("cloth"),
             "min_clearance_m": physics.get("min_clearance_m"),
             "min_clearance_pair": physics.get("min_clearance_pair"),
             "collision_free": physics.get("collision_free"),

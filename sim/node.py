@@ -77,7 +77,7 @@ from planner.missions.base import SimSetup
 from planner.viz import Viz
 from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
-from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec
+from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec, PileSpec
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
 from sim.world import World
@@ -181,8 +181,13 @@ class SimSettings:
         return cls(**values, obstacle_timeline=tuple(timeline))
 
 
-def obstacle_spec(name: str, shape: BoxSpec | CylinderSpec | HangerSpec) -> dict[str, Any]:
+def obstacle_spec(name: str, shape: BoxSpec | CylinderSpec | HangerSpec | PileSpec
+                  ) -> dict[str, Any]:
     """The bus spec dict (``bus.schema.Obstacles``) of a world obstacle."""
+    if isinstance(shape, PileSpec):
+        return {"name": name, "pile": {"center": shape.center_xy_m.tolist(),
+                                       "half_size": shape.half_size_xy_m.tolist(),
+                                       "height": shape.height_m}}
     if isinstance(shape, BoxSpec):
         return {"name": name, "box": {"center": shape.center_m.tolist(),
                                       "half_size": shape.half_size_m.tolist()}}
@@ -205,7 +210,12 @@ def build_world(setup: SimSetup, settings: SimSettings) -> World:
     ValueError
         Unknown builder or invalid start.
     """
-    from sim.scenarios import build_aerial_transport, build_hang_dry, build_tracks
+    from sim.scenarios import (
+        build_aerial_transport,
+        build_hang_dry,
+        build_hang_dry_mission,
+        build_tracks,
+    )
 
     world = World(settings.physics_hz, settings.control_hz,
                   obstacle_timeline=settings.obstacle_timeline)
@@ -215,6 +225,8 @@ def build_world(setup: SimSetup, settings: SimSettings) -> World:
             build_aerial_transport(world, setup.start_pose, arms)
         elif setup.builder == "tracks":
             build_tracks(world, setup.start_pose)
+        elif setup.builder == "hang_dry" and setup.options:
+            build_hang_dry_mission(world, **setup.options)  # the mission: cloth on its pile
         elif setup.builder == "hang_dry":
             build_hang_dry(world, setup.start_pose[0] if setup.start_pose else 0.0)
         else:
@@ -551,6 +563,16 @@ class SimNode:
                       for end, holder in zip(payload.holder_names, payload.holders, strict=True))
             self.max_grasp_gap_m[name] = max(self.max_grasp_gap_m.get(name, 0.0), gap)
 
+    def _cloth_report(self, cloth: Cloth) -> dict[str, Any]:
+        """Who holds the cloth, its largest length excess while held by both [m], and whether it
+        touches a hanger now (hung)."""
+        hangers = [o for o in self.world.obstacles.values() if o.shape.kind == "hanger"]
+        stretch = cloth.max_held_stretch_m
+        return {"held_by": sorted(cloth.holder_names.values()),
+                "held_length_m": cloth.held_length_m,
+                "max_held_stretch_m": None if not math.isfinite(stretch) else stretch,
+                "on_hanger": any(cloth.touching(o.body_id) for o in hangers)}
+
     def report(self, state: str, wall_s: float) -> dict[str, Any]:
         """The physics report (JSON-able)."""
         t = self.world.sim_time_s
@@ -565,6 +587,8 @@ class SimNode:
             "min_clearance_pair": None if self.min_clearance is None
             else [self.min_clearance[1], self.min_clearance[2]],
             "max_cloth_stretch": max((c.max_stretch for c in cloth), default=None),
+            "cloth": {name: self._cloth_report(payload) for name, payload
+                      in self.world.payloads.items() if isinstance(payload, Cloth)},
             "payloads": {
                 name: {"position_m": payload.state(t).position_m.tolist(),
                        "held_by": sorted(getattr(payload, "holder_names", {}).values()),

@@ -6,9 +6,12 @@ Spec formats (world frame, ENU, metres), one shape key per dict plus an optional
     {"cylinder": {"center": [x, y], "radius": r, "z_min": a, "z_max": b}}  # vertical axis
     {"hanger": {"center": [x, y], "yaw": psi, "bar_length": l, "bar_height": h,
                 "bar_radius": rb, "post_radius": rp}}                   # a bar on two posts
+    {"pile": {"center": [x, y], "half_size": [hx, hy], "height": h}}    # a pile to lie on
 
 The hanger's bar is horizontal at height ``h``, along the direction ``[cos psi, sin psi, 0]``,
-centred above ``center``; its posts stand at the bar's ends from the ground to the bar.
+centred above ``center``; its posts stand at the bar's ends from the ground to the bar. A pile is
+an axis-aligned box from the ground to its top at ``h``; a cloth may lie on it (that is no
+collision, like a cloth on a hanger).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from sim.validation import finite_number, finite_vector, positive_number
 
 OBSTACLE_RGBA = (0.55, 0.55, 0.6, 1.0)
 HANGER_RGBA = (0.6, 0.4, 0.2, 1.0)
+PILE_RGBA = (0.45, 0.35, 0.3, 1.0)
 
 
 @dataclass(frozen=True)
@@ -87,12 +91,33 @@ class HangerSpec:
     kind = "hanger"
 
 
-ObstacleSpec = BoxSpec | CylinderSpec | HangerSpec
+@dataclass(frozen=True)
+class PileSpec:
+    """A pile of clothes: an axis-aligned box on the ground the cloth lies on.
+
+    Attributes
+    ----------
+    center_xy_m : np.ndarray, shape (2,)
+    half_size_xy_m : np.ndarray, shape (2,)
+        Half extents along x and y, each > 0 [m].
+    height_m : float
+        Its top [m], > 0.
+    """
+
+    center_xy_m: np.ndarray
+    half_size_xy_m: np.ndarray
+    height_m: float
+
+    kind = "pile"
+
+
+ObstacleSpec = BoxSpec | CylinderSpec | HangerSpec | PileSpec
 
 _SHAPE_FIELDS = {
     "box": ("center", "half_size"),
     "cylinder": ("center", "radius", "z_min", "z_max"),
     "hanger": ("center", "yaw", "bar_length", "bar_height", "bar_radius", "post_radius"),
+    "pile": ("center", "half_size", "height"),
 }
 
 
@@ -108,7 +133,7 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
     -------
     name : str or None
         The optional ``"name"`` entry.
-    shape : BoxSpec, CylinderSpec or HangerSpec
+    shape : BoxSpec, CylinderSpec, HangerSpec or PileSpec
 
     Raises
     ------
@@ -152,6 +177,12 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
             z_min,
             z_max,
         )
+    if kind == "pile":
+        half_size = finite_vector(fields["half_size"], 2, "pile.half_size")
+        if np.any(half_size <= 0.0):
+            raise ValueError(f"pile.half_size must be positive, got {half_size}")
+        return name, PileSpec(finite_vector(fields["center"], 2, "pile.center"), half_size,
+                              positive_number(fields["height"], "pile.height"))
     return name, HangerSpec(
         finite_vector(fields["center"], 2, "hanger.center"),
         finite_number(fields["yaw"], "hanger.yaw"),
@@ -178,6 +209,13 @@ def create_obstacle_body(client_id: int, shape: ObstacleSpec) -> int:
         visual = p.createVisualShape(p.GEOM_CYLINDER, radius=shape.radius_m, length=height,
                                      rgbaColor=OBSTACLE_RGBA, physicsClientId=client_id)
         position = np.array([*shape.center_xy_m, 0.5 * (shape.z_min_m + shape.z_max_m)])
+        orientation = np.array([0.0, 0.0, 0.0, 1.0])
+    elif isinstance(shape, PileSpec):
+        half = [*shape.half_size_xy_m, 0.5 * shape.height_m]
+        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
+        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=PILE_RGBA,
+                                     physicsClientId=client_id)
+        position = np.array([*shape.center_xy_m, 0.5 * shape.height_m])
         orientation = np.array([0.0, 0.0, 0.0, 1.0])
     elif isinstance(shape, HangerSpec):
         collision, visual = _hanger_shapes(client_id, shape)

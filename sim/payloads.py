@@ -295,7 +295,10 @@ class Cloth:
         self._constraints: dict[int, int] = {}
         self._holders: dict[int, Grasper] = {}
         self._released: list[tuple[int, Grasper]] = []
+        self._offers: dict[int, tuple[Grasper, float]] = {}
+        self._insets: dict[int, float] = {}
         self._max_stretch = self.stretch()
+        self._max_held_stretch_m = -np.inf
 
     @property
     def holder_names(self) -> dict[int, str]:
@@ -306,6 +309,20 @@ class Cloth:
     def holders(self) -> tuple[Grasper, ...]:
         """The robots holding the cloth."""
         return tuple(self._holders.values())
+
+    @property
+    def held_length_m(self) -> float | None:
+        """Strip length between the two pinch points (None unless both ends are held): the rest
+        length less, at each end, how far inside its edge the gripper pinched (along the strip)."""
+        if len(self._insets) < 2:
+            return None
+        return self.properties.rest_length_m - sum(self._insets.values())
+
+    @property
+    def max_held_stretch_m(self) -> float:
+        """Largest ``|g_0 - g_1| - held_length`` while both ends were held [m] (<= 0: never
+        over-stretched; ``-inf`` if never held by both)."""
+        return self._max_held_stretch_m
 
     @property
     def max_stretch(self) -> float:
@@ -373,6 +390,10 @@ class Cloth:
                                holder.body_id, list(holder.arm_link_indices), enabled=False)
         self._released = [entry for entry in self._released if entry[0] != end_index]
         segment = self.segment_link_indices[0 if end_index == 0 else -1]
+        edge = self.end_points_m()[end_index]
+        axis = self.hinge_points_m()[1 if end_index == 0 else -2] - edge
+        axis /= max(float(np.linalg.norm(axis)), 1e-9)
+        self._insets[end_index] = max(float((gripper - edge) @ axis), 0.0)
         self._constraints[end_index] = create_grasp_constraint(
             self.client_id, holder.body_id, holder.end_effector_link_index, self.body_id,
             segment, gripper, p.JOINT_POINT2POINT, GRASP_MAX_FORCE_N,
@@ -388,11 +409,35 @@ class Cloth:
         if end_index in self._constraints:
             p.removeConstraint(self._constraints.pop(end_index), physicsClientId=self.client_id)
             self._released.append((end_index, self._holders.pop(end_index)))
+            self._insets.pop(end_index, None)
+
+    def offer_grasp(self, end_index: int, holder: Grasper, tolerance_m: float = 0.04) -> None:
+        """Let ``holder``'s gripper pinch end ``end_index`` as soon as it comes within
+        ``tolerance_m`` of it (checked at every :meth:`update`: the gripper closes when it is
+        there, as a robot's grasp routine would)."""
+        _check_end_index(end_index)
+        self._offers[end_index] = (holder, positive_number(tolerance_m, "tolerance_m"))
+
+    def touching(self, body_id: int) -> bool:
+        """Whether the strip touches the body ``body_id`` (contacts of the last physics step)."""
+        return bool(p.getContactPoints(self.body_id, body_id, physicsClientId=self.client_id))
 
     def update(self) -> None:
-        """Per-control-step bookkeeping: track the largest stretch; restore contacts with
-        grippers that have moved away."""
+        """Per-control-step bookkeeping: close offered grasps whose gripper has arrived; track
+        the largest stretch (while held by both); restore contacts with grippers that have moved
+        away."""
+        ends = self.end_points_m()
+        for end_index, (holder, tolerance) in list(self._offers.items()):
+            gap = float(np.linalg.norm(holder.end_effector_position_m() - ends[end_index]))
+            if end_index not in self._constraints and gap <= tolerance:
+                self.attach(end_index, holder, tolerance)
+                del self._offers[end_index]
         self._max_stretch = max(self._max_stretch, self.stretch())
+        held = self.held_length_m
+        if held is not None:
+            grippers = self.grasp_points_m()
+            self._max_held_stretch_m = max(self._max_held_stretch_m,
+                                           float(np.linalg.norm(grippers[0] - grippers[1])) - held)
         self._released = _restore_released_contacts(
             self._released, self.end_points_m(), self.client_id, self.body_id,
             self._end_segments)

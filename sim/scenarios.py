@@ -3,7 +3,10 @@
 - :func:`build_aerial_transport`: two hexacopters with 2-DoF arms holding the bar (thesis 6.1);
 - :func:`build_tracks`: one Pioneer-sized ground robot (thesis 5.5);
 - :func:`build_hang_dry`: two ground robots with 4-DoF arms holding the cloth, and the hanger
-  (thesis 6.2).
+  (thesis 6.2);
+- :func:`build_hang_dry_mission`: the whole hang-dry mission's world: the two robots at their
+  starts with their arms mounted toward each other, the cloth lying flat on its pile (grasped
+  when the grippers reach its ends), the hanger.
 
 Obstacles that change per run are added by the caller (``World.add_obstacle`` or the world's
 obstacle timeline).
@@ -17,10 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.hexacopter import Hexacopter, arm_tip_offset_m
-from sim.models import BAR_URDF, HEXACOPTER_ARM_URDF, model_path
+from sim.models import (
+    BAR_URDF,
+    CLOTH_URDF,
+    HEXACOPTER_ARM_URDF,
+    PIONEER_ARM_URDF,
+    model_path,
+    mounted_arm_model,
+)
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
-from sim.properties import BarProperties, HexacopterProperties
+from sim.properties import BarProperties, ClothProperties, HexacopterProperties
 from sim.rotations import rotation_about_z
 from sim.validation import finite_number, finite_vector
 from sim.world import Obstacle, World
@@ -219,3 +229,60 @@ def build_hang_dry(
     spec.setdefault("name", HANGER_NAME)
     hanger = world.add_obstacle(spec)
     return HangDrySetup((left, right), cloth, hanger)
+
+
+PILE_NAME = "pile"
+
+
+def build_hang_dry_mission(
+    world: World,
+    starts: Sequence[Sequence[float]],
+    arm_joints_rad: Sequence[Sequence[float]],
+    arm_mount_offset_m: float,
+    pile: Mapping,
+    cloth_height_m: float,
+    hanger: Mapping,
+    grasp_tolerance_m: float = 0.04,
+) -> HangDrySetup:
+    """The hang-dry mission's world (thesis 6.2): robots at their starts, the cloth on its pile.
+
+    ``pioneer_left`` (``starts[0]``) will hold cloth end 0, ``pioneer_right`` end 1. Each arm is
+    mounted ``arm_mount_offset_m`` off the middle of its top plate toward the partner
+    (:func:`sim.models.mounted_arm_model`: the left robot's to its right, the right robot's to
+    its left). The cloth lies flat on the pile across y, its ends at
+    ``[x_p, y_p +- rest_length / 2, cloth_height_m]``; each gripper pinches its end when it comes
+    within ``grasp_tolerance_m`` (:meth:`sim.payloads.Cloth.offer_grasp`).
+
+    Parameters
+    ----------
+    world : World
+    starts : two base poses ``[x, y, psi]`` [m, m, rad].
+    arm_joints_rad : two sets of 4 arm joint angles at the start [rad].
+    arm_mount_offset_m : the mounts' offset toward the partner [m], >= 0.
+    pile : ``{"center": [x, y], "half_size": [hx, hy], "height": top}`` [m].
+    cloth_height_m : the cloth's mid-plane on the pile [m].
+    hanger : a hanger obstacle spec (:mod:`sim.obstacles`).
+    grasp_tolerance_m : how close a gripper closes on its end [m].
+    """
+    offset = finite_number(arm_mount_offset_m, "arm_mount_offset_m")
+    if offset < 0.0:
+        raise ValueError(f"arm_mount_offset_m must be >= 0, got {offset}")
+    if len(starts) != 2 or len(arm_joints_rad) != 2:
+        raise ValueError("starts and arm_joints_rad: need one entry per robot (two)")
+    world.add_obstacle({"name": PILE_NAME, "pile": dict(pile)})
+    robots = []
+    for name, start, joints, side in zip(HANG_DRY_NAMES, starts, arm_joints_rad, (-1.0, 1.0),
+                                         strict=True):
+        pose = finite_vector(start, 3, f"{name} start")
+        model = mounted_arm_model(PIONEER_ARM_URDF, "arm_joint_1", side * offset)
+        robots.append(world.add_robot(PioneerArm(world.client_id, name, pose[:2], pose[2],
+                                                 joints, urdf_path=model)))
+    rest = ClothProperties.from_urdf(model_path(CLOTH_URDF)).rest_length_m
+    x, y = finite_vector(pile["center"], 2, "pile.center")
+    height = finite_number(cloth_height_m, "cloth_height_m")
+    cloth = world.add_cloth(CLOTH_NAME, [x, y + 0.5 * rest, height], [x, y - 0.5 * rest, height])
+    for end, robot in enumerate(robots):
+        cloth.offer_grasp(end, robot, grasp_tolerance_m)
+    spec = dict(hanger)
+    spec.setdefault("name", HANGER_NAME)
+    return HangDrySetup((robots[0], robots[1]), cloth, world.add_obstacle(spec))

@@ -314,8 +314,8 @@ class World:
 
         Pairs checked: each robot or payload against each obstacle, robot against robot, and
         each payload against the robots that do not hold it. Not collisions: a payload touching
-        its own holders (the grasp), the cloth touching a hanger (that is the task), anything
-        touching the ground.
+        its own holders (the grasp), the cloth touching a hanger or lying on a pile (that is the
+        task), anything touching the ground.
         """
         found = []
         for name_a, body_a, name_b, body_b in self._collision_pairs(include_robot_pairs=True):
@@ -404,8 +404,8 @@ class World:
         for name_a, body_a in movers:
             for obstacle in self._obstacles.values():
                 payload = self._payloads.get(name_a)
-                if isinstance(payload, Cloth) and obstacle.shape.kind == "hanger":
-                    continue
+                if isinstance(payload, Cloth) and obstacle.shape.kind in ("hanger", "pile"):
+                    continue  # a cloth on its hanger or lying on its pile is the task
                 pairs.append((name_a, body_a, obstacle.name, obstacle.body_id))
         if include_robot_pairs:
             robots = list(self._robots.items())

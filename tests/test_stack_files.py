@@ -20,8 +20,8 @@ from sim.node import SimSettings, build_world
 STACKS = sorted(path.stem for path in stack_dir().glob("*.toml"))
 
 
-def test_the_two_missions_have_stack_files():
-    assert STACKS == ["aerial-transport", "tracks"]
+def test_the_three_missions_have_stack_files():
+    assert STACKS == ["aerial-transport", "hang-dry", "tracks"]
 
 
 @pytest.mark.parametrize("name", STACKS)

@@ -286,7 +286,7 @@ def test_tracks_mission_plans_the_recombined_course_order(tracks):
 
 
 def test_mission_registry_and_settings_errors():
-    assert set(MISSIONS) == {"tracks", "aerial-transport"}
+    assert set(MISSIONS) == {"tracks", "aerial-transport", "hang-dry"}
     with pytest.raises(ValueError, match="unknown 'boat'"):
         load_mission("boat", {})
     with pytest.raises(ValueError, match="mission.environment: missing"):
@@ -295,6 +295,10 @@ def test_mission_registry_and_settings_errors():
         load_mission("tracks", {"environment": {}, "colour": "red"})
     with pytest.raises(ValueError, match=r"mission.start: expected 4"):
         load_mission("aerial-transport", {"start": [0, 0, 1], "goal": [1, 0, 1, 0]})
+    with pytest.raises(ValueError, match=r"mission.environment: missing"):
+        load_mission("hang-dry", {})
+    with pytest.raises(ValueError, match=r"mission.environment.obstacles: the boxes come"):
+        load_mission("hang-dry", {"environment": {"obstacles": [{"center": [1, 0]}]}})
 
 
 # ------------------------------------------------------------------ aerial transport

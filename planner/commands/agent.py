@@ -189,7 +189,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     viz = Viz.from_environ(f"agent-{args.robot}")
     try:
         with open_bus(session_config(connect=args.zenoh)) as bus:
-            arm_link = BusArmLink(bus, args.robot, namespace) if args.driver == "px4" else None
+            arm_link = BusArmLink(bus, args.robot, namespace)  # the arm's servos: in the sim
             node = DrivenAgentNode(
                 bus, Agent(settings),
                 lambda: make_driver(args.driver, args.robot, arm_link=arm_link, **options),

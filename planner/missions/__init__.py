@@ -2,7 +2,9 @@
 
 - ``tracks``: :class:`planner.missions.tracks.TracksMission` (one ground robot, seg-PDMP);
 - ``aerial-transport``: :class:`planner.missions.aerial.AerialMission` (two hexacopters and a
-  bar, one avoidance phase per obstacle).
+  bar, one avoidance phase per obstacle);
+- ``hang-dry``: :class:`planner.missions.hangdry.HangDryMission` (two ground robots with arms and
+  a cloth, six phases decided from the situation, avoid and pass repeated per obstacle).
 
 :mod:`planner.missions.executive` turns an adapter into the planner process's decisions.
 Modules are imported on demand (``load_mission``), so ``import planner.missions`` is cheap.
@@ -21,6 +23,7 @@ __all__ = ["MISSIONS", "load_mission", "MissionAdapter"]
 MISSIONS: dict[str, tuple[str, str]] = {
     "tracks": ("planner.missions.tracks", "TracksMission"),
     "aerial-transport": ("planner.missions.aerial", "AerialMission"),
+    "hang-dry": ("planner.missions.hangdry", "HangDryMission"),
 }
 """Mission name -> (module, adapter class)."""
 

@@ -81,11 +81,15 @@ class SimSetup:
         The builder's start pose (aerial: bar ``[x, y, z, yaw]``; tracks: ``[x, y, heading]``).
     arm_joints_rad : tuple of tuple of float
         Initial arm joints per robot (aerial: relative to a level body), may be empty.
+    options : dict
+        Keyword arguments of the builder when it needs more than a start pose (hang-dry's
+        mission world: ``sim.scenarios.build_hang_dry_mission``), JSON-able; empty by default.
     """
 
     builder: str
     start_pose: tuple[float, ...]
     arm_joints_rad: tuple[tuple[float, ...], ...] = ()
+    options: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

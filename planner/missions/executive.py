@@ -433,8 +433,10 @@ class MissionExecutive:
         for robot_id in self.robot_ids:
             state = self._states.get(robot_id)
             if state is not None:
-                self._paths[robot_id].append(np.append(state.position_m,
-                                                       yaw_of(state.quaternion_xyzw)))
+                # [x, y, z, yaw, joints...]: an adapter checking arms and payloads needs them
+                self._paths[robot_id].append(np.concatenate([
+                    state.position_m, [yaw_of(state.quaternion_xyzw)],
+                    np.asarray(state.joint_positions_rad, dtype=float)]))
 
     # ------------------------------------------------------------ reports
     def summary(self) -> dict[str, Any]:

@@ -450,9 +450,11 @@ class HangDry(Scenario):
         """``pdmp compare hang-dry``: thesis Table 6.2 with this machine's numbers.
 
         Per phase: N, distinct demonstrations M_p, styles L_p, samples, the optimizer's time for
-        the phase over all demonstrations, the phase's learning time, and its median online time
-        over ``n_heldout`` held-out missions (0..3 obstacles); the demonstrations a single PDMP
-        would need, ``prod M_p``, computed from the phases (thesis Table 6.1: 204,800).
+        the phase over all demonstrations, the phase's learning time, and its online time (the
+        learned reproduction: GPRs and closed form, median of 20 warm repeats, median over the
+        phase's instances in ``n_heldout`` held-out missions with 0..3 obstacles); the
+        demonstrations a single PDMP would need, ``prod M_p``, computed from the phases (thesis
+        Table 6.1: 204,800).
         """
         from planner.segmented import PhaseModel, collect_phase_data, demonstration_counts
 
@@ -470,10 +472,22 @@ class HangDry(Scenario):
         report, planned = self.validate_missions(planner, n_heldout, seed, None, progress=False)
         online_ms: dict[str, list[float]] = {}
         decision_ms: dict[str, list[float]] = {}
-        for _, mission in planned:
+        rollouts = self.online(planner).rollouts
+        for env, mission in planned:
+            velocity = np.zeros(14)
             for p in mission.phases:
-                online_ms.setdefault(p.phase, []).append(p.plan_ms)
+                # warm: the reproduction repeated (its first call in a mission also pays for
+                # cold caches; the validation's plan_ms keeps that figure)
+                params = phase_parameters(self.layout, env, p.phase, p.positions[0], p.side)
+                rollout = rollouts[p.phase]
+                repeats = []
+                for _ in range(20):
+                    begun = time.perf_counter()
+                    rollout.plan(params, p.positions[0], velocity, p.target)
+                    repeats.append((time.perf_counter() - begun) * 1e3)
+                online_ms.setdefault(p.phase, []).append(float(np.median(repeats)))
                 decision_ms.setdefault(p.phase, []).append(p.decision_ms)
+                velocity = p.velocities[-1]
         distinct = self.distinct_settings(demos)
         counts = demonstration_counts([distinct[p] for p in PHASES])
         thesis_counts = demonstration_counts([THESIS_TABLE_6_2["phases"][p]["M"]
