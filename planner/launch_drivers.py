@@ -158,13 +158,15 @@ class DriverPlan:
             endpoints[robot] = EndpointSpec(robot, kind, port)
         origins = {}
         if any(kind == "pioneer" for kind in chosen.values()):
-            setup = mission().sim_setup()
-            origin = (tuple(float(v) for v in setup.start_pose[:3])
-                      if setup.builder == "tracks" else None)
-            if origin is None:
-                raise ValueError(f"--drivers pioneer: the mission {stack.mission!r} names no "
-                                 "ground start pose for the Pioneer's odometry origin")
-            origins = {robot: origin for robot, kind in chosen.items() if kind == "pioneer"}
+            poses = mission().start_poses()
+            for robot, kind in chosen.items():
+                if kind != "pioneer":
+                    continue
+                if robot not in poses:
+                    raise ValueError(f"--drivers pioneer: the mission {stack.mission!r} names "
+                                     f"no ground start pose of {robot!r} for the Pioneer's "
+                                     "odometry origin")
+                origins[robot] = poses[robot]
         release = 0.0
         if endpoints:
             from sim.node import SimSettings
@@ -197,7 +199,8 @@ class DriverPlan:
             arguments += ["--driver", kind]
         arguments += ["--connect", self.endpoints[robot].url]
         if robot in self.origins:
-            arguments += ["--origin", ",".join(repr(float(v)) for v in self.origins[robot])]
+            # one token: a pose starting with a negative number would read as an option
+            arguments += ["--origin=" + ",".join(repr(float(v)) for v in self.origins[robot])]
         return arguments
 
     def agent_command(self, robot: str, arguments: list[str], zenoh: str) -> str:

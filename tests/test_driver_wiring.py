@@ -302,8 +302,8 @@ def test_driver_plans_choose_drivers_ports_and_agent_command_lines():
     tracks = DriverPlan.make(load_stack("tracks"), "pioneer", fixed_ports=True)
     assert tracks.endpoints["pioneer"].url == "tcp://127.0.0.1:8101"
     assert tracks.origins == {"pioneer": (0.0, 0.0, 0.0)}
-    assert tracks.agent_arguments("pioneer", ["agent", "--driver", "sim"])[-2:] == [
-        "--origin", "0.0,0.0,0.0"]
+    assert tracks.agent_arguments("pioneer", ["agent", "--driver", "sim"])[-1:] == [
+        "--origin=0.0,0.0,0.0"]
     assert DriverPlan.make(load_stack("tracks"), "sim").endpoints == {}
 
 

@@ -94,6 +94,25 @@ def test_the_mission_plan_repeats_avoid_and_pass_for_the_box_that_appears(missio
                                    before.robot_positions[robot][:seen], atol=1e-12)
 
 
+def test_pioneer_drivers_get_each_robots_start_as_odometry_origin(mission):
+    from planner.launch_drivers import DriverPlan
+
+    plan = DriverPlan.make(load_stack("hang-dry"), "pioneer", fixed_ports=True)
+    env = mission.environment
+    assert plan.origins == {"pioneer_left": env.start_left, "pioneer_right": env.start_right}
+    assert sorted(plan.endpoints) == ["pioneer_left", "pioneer_right"]
+    # a start with negative coordinates reaches the agent's parser as the value of --origin
+    arguments = plan.agent_arguments("pioneer_right", ["agent", "--driver", "sim"])
+    from planner.commands.agent import parse_origin
+
+    assert parse_origin(arguments[-1].split("=", 1)[1]) == pytest.approx(env.start_right)
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--origin")
+    assert parser.parse_args(arguments[-1:]).origin.startswith("-")
+
+
 @pytest.mark.slow
 def test_hang_dry_through_every_process(tmp_path):
     code, report, stderr = pdmp("up", "hang-dry", "--headless", "--speed", "max", "--log-dir",

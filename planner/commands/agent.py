@@ -106,15 +106,11 @@ def parse_origin(text: str) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
-def mission_origin(stack: Any) -> tuple[float, float, float] | None:
-    """The ground robot's start pose ``(x, y, yaw)`` of a stack's mission, or None."""
+def mission_origin(stack: Any, robot_id: str) -> tuple[float, float, float] | None:
+    """A ground robot's start pose ``(x, y, yaw)`` in a stack's mission, or None."""
     from planner.missions import load_mission
 
-    setup = load_mission(stack.mission, stack.mission_settings).sim_setup()
-    if setup.builder != "tracks":
-        return None
-    x, y, yaw = (float(value) for value in setup.start_pose[:3])
-    return x, y, yaw
+    return load_mission(stack.mission, stack.mission_settings).start_poses().get(robot_id)
 
 
 def driver_settings(kind: str, table: dict[str, Any], origin: tuple[float, float, float] | None,
@@ -177,7 +173,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if args.origin is not None:
             origin = parse_origin(args.origin)
         elif stack is not None:
-            origin = mission_origin(stack)
+            origin = mission_origin(stack, args.robot)
     options = {"url": url, "settings": driver_settings(args.driver, table, origin, url)}
     from drivers.base import make_driver
 

@@ -227,6 +227,11 @@ class MissionAdapter(abc.ABC):
         """JSON-able facts about the mission (for logs and summaries)."""
         return {"mission": self.name, "robots": [r.robot_id for r in self.robots]}
 
+    def start_poses(self) -> dict[str, tuple[float, float, float]]:
+        """Each ground robot's start pose ``(x, y, yaw)`` in W [m, rad] (a Pioneer driver's
+        odometry origin); empty when the mission has none."""
+        return {}
+
     # ------------------------------------------------------------ planning
     @abc.abstractmethod
     def prepare(self) -> dict[str, Any]:

@@ -125,6 +125,11 @@ class HangDryMission(MissionAdapter):
         }
         return SimSetup("hang_dry", tuple(float(v) for v in env.start_left), arms, options)
 
+    def start_poses(self) -> dict[str, tuple[float, float, float]]:
+        env = self.environment
+        return {ROBOT_IDS[0]: tuple(float(v) for v in env.start_left),
+                ROBOT_IDS[1]: tuple(float(v) for v in env.start_right)}
+
     def describe(self) -> dict[str, Any]:
         return {**super().describe(),
                 "environment": self.scenario.env_to_json(self.environment),

@@ -12,7 +12,9 @@ observations are accepted and ignored.
 key                 meaning
 ==================  =====================================================================
 environment         the tracks mission JSON (``courses``, optional ``start_offset``,
-                    ``goal_offset``, ``via_points``), see :mod:`planner.scenarios.tracks`
+                    ``goal_offset``, ``via_points``), see :mod:`planner.scenarios.tracks`; a
+                    course may be given unlabelled, as lane ``elements``: each phase is
+                    decided from the lane geometry ahead, never from a course's name
 scenario_config     scenario TOML (default ``configs/tracks.toml``)
 goal_tolerance_m    success radius around the final pose [m] (default 0.1)
 heading_weight_m    metres counted per radian of heading error when locating the robot along
@@ -78,6 +80,10 @@ class TracksMission(MissionAdapter):
     def sim_setup(self) -> SimSetup:
         start, _ = self.scenario.start_goal(self.environment)
         return SimSetup("tracks", tuple(float(v) for v in start))
+
+    def start_poses(self) -> dict[str, tuple[float, float, float]]:
+        start, _ = self.scenario.start_goal(self.environment)
+        return {ROBOT_ID: (float(start[0]), float(start[1]), float(start[2]))}
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "courses": list(self.environment.order),
