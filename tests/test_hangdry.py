@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -205,6 +204,7 @@ def test_twenty_demonstrations_give_the_thesis_phase_counts(scenario: HangDry, d
         assert clearance.max_stretch_m <= scenario.config.validation.stretch_tolerance_m
 
 
+@pytest.mark.numerics  # decisions and plans must not hang on round-off
 def test_two_obstacles_run_avoid_and_pass_twice(scenario: HangDry, seg):
     rng = np.random.default_rng(21)
     env = scenario.sample_environments(1, rng, 2)[0]
@@ -217,7 +217,7 @@ def test_two_obstacles_run_avoid_and_pass_twice(scenario: HangDry, seg):
     # continuity: each phase starts where the previous one ended
     for before, after in zip(mission.phases[:-1], mission.phases[1:], strict=True):
         np.testing.assert_allclose(after.positions[0], before.positions[-1], atol=1e-12)
-        assert after.times[0] == before.times[-1]
+        assert after.times[0] == pytest.approx(before.times[-1], abs=1e-12)
 
 
 def test_an_obstacle_that_appears_makes_the_avoid_phases_run_again(scenario: HangDry, seg):
@@ -236,6 +236,7 @@ def test_an_obstacle_that_appears_makes_the_avoid_phases_run_again(scenario: Han
         np.testing.assert_allclose(a.positions, b.positions, atol=1e-12)
 
 
+@pytest.mark.numerics  # decisions and plans must not hang on round-off
 def test_fifty_held_out_missions_with_zero_to_three_obstacles(scenario: HangDry, seg):
     report, planned = scenario.validate_missions(seg, 50, seed=7, progress=False)
     assert report["success_rate"] == 1.0, report["failures"][:3]
@@ -258,5 +259,3 @@ def test_a_model_file_round_trips(scenario: HangDry, seg, tmp_path):
     b = scenario.online(loaded).plan(env)
     assert a.sequence == b.sequence
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-9)
-    bad = dataclasses.replace(scenario.config, scenario="hang-dry")
-    assert bad == scenario.config

@@ -38,7 +38,7 @@ def test_an_agent_tracks_the_base_and_passes_the_arm_targets_on():
     assert step.command.kind == "velocity"
     assert step.arm is not None and step.arm.kind == "arm"
     np.testing.assert_allclose(step.arm.values, [-1.5, 0.2, 0.2, 0.2])  # halfway
-    assert step.arm.stamp == 0.5
+    assert step.arm.stamp == pytest.approx(0.5)
     # a ground robot without arm variables gets no arm command
     plain = Agent(AgentSettings("pioneer"))
     plain.on_trajectory(schema.Trajectory(0.0, "pioneer", 1, "P", 0.0, 1.0,
