@@ -30,6 +30,14 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(plt: Any, fig: Any, title: str, path: Path) -> Path:
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def draw_world(ax: Any, scenario: Any, env: Any) -> None:
     """The pile, the boxes and the hanger seen from above."""
     from matplotlib.patches import Rectangle
@@ -70,12 +78,8 @@ def plot_demonstrations(plot_dir: Path, scenario: Any, demos: Any) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"demonstration {m + 1}", fontsize=8)
         ax.tick_params(labelsize=6)
-    fig.suptitle("Fig. 6.7: demonstrations from the trajectory optimizer (casadi/IPOPT)")
-    fig.tight_layout()
-    path = Path(plot_dir) / "hang-dry_fig6_7_demonstrations.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, "Fig. 6.7: demonstrations from the trajectory optimizer (casadi/IPOPT)",
+                 Path(plot_dir) / "hang-dry_fig6_7_demonstrations.png")
 
 
 def plot_phases(plot_dir: Path, scenario: Any, demos: Any) -> Path:
@@ -98,12 +102,8 @@ def plot_phases(plot_dir: Path, scenario: Any, demos: Any) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-    fig.suptitle("Fig. 6.8: the six phases of the hang-dry demonstrations")
-    fig.tight_layout()
-    path = Path(plot_dir) / "hang-dry_fig6_8_phases.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, "Fig. 6.8: the six phases of the hang-dry demonstrations",
+                 Path(plot_dir) / "hang-dry_fig6_8_phases.png")
 
 
 def plot_missions(plot_dir: Path, scenario: Any, missions: list[tuple[Any, Any]]) -> Path:
@@ -130,9 +130,5 @@ def plot_missions(plot_dir: Path, scenario: Any, missions: list[tuple[Any, Any]]
         bar.set_yticks([])
         bar.set_xlabel("time [s]")
         bar.set_title("phase bar", fontsize=9)
-    fig.suptitle("Fig. 6.9: missions planned online in environments never demonstrated")
-    fig.tight_layout()
-    path = Path(plot_dir) / "hang-dry_fig6_9_missions.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, "Fig. 6.9: missions planned online in environments never demonstrated",
+                 Path(plot_dir) / "hang-dry_fig6_9_missions.png")
