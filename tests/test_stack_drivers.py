@@ -136,7 +136,10 @@ def test_an_agent_started_by_hand_drives_its_robot_against_a_separately_started_
         # The printed command, as a user would type it in a second terminal.
         assert command[:7] == ["pdmp", "agent", "--robot", "pioneer", "--driver", "pioneer",
                                "--stack"]
-        assert "--connect" in command and "--zenoh" in command and "--origin" in command
+        assert "--connect" in command and "--zenoh" in command
+        # One token, so that a negative start is not read as an option.
+        origins = [token for token in command if token.startswith("--origin=")]
+        assert len(origins) == 1 and len(origins[0].split("=", 1)[1].split(",")) == 3
         url = command[command.index("--connect") + 1]
         assert url.startswith("tcp://127.0.0.1:")
         with open(tmp_path / "agent.stdout", "wb") as agent_out, \
