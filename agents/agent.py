@@ -25,15 +25,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.controllers import (
-    GROUND_STATE_NAMES,
     AerialSetpointController,
     GroundPIController,
     GroundPIGains,
     TrajectoryBuffer,
-    robot_kind_of,
-    yaw_of,
 )
 from bus import schema
+from bus.frames import yaw_from_quaternion_xyzw
+from bus.robots import GROUND_STATE_NAMES, robot_kind_of
 from drivers.base import (
     HoldSetpoint,
     aerial_command,
@@ -227,7 +226,7 @@ class Agent:
         if early is not None and early.stamp <= self.now_s + self.settings.max_future_s:
             self._early = None
             self.buffer.offer(early)
-        yaw = yaw_of(state.quaternion_xyzw)
+        yaw = yaw_from_quaternion_xyzw(state.quaternion_xyzw)
         allowed, reason = self._tracking_allowed(now)
         previous = self.status
         if not allowed:

@@ -23,58 +23,12 @@ from bus import schema
 from drivers.base import AerialSetpoint, GroundSetpoint
 
 __all__ = [
-    "GROUND_STATE_NAMES",
-    "GROUND_ARM_STATE_NAMES",
-    "AERIAL_STATE_NAMES",
     "DesiredState",
     "TrajectoryBuffer",
     "GroundPIGains",
     "GroundPIController",
     "AerialSetpointController",
-    "robot_kind_of",
-    "yaw_of",
 ]
-
-GROUND_STATE_NAMES = ("x", "y", "heading")
-"""Trajectory variables of a ground robot: base position [m] and heading [rad] in W."""
-
-GROUND_ARM_STATE_NAMES = (*GROUND_STATE_NAMES, "q1", "q2", "q3", "q4")
-"""Trajectory variables of a ground robot with a 4-DoF arm (hang-dry): the base's, then the arm's
-joint position targets [rad]; the agent tracks the base and passes the joints on (``"arm"``)."""
-
-AERIAL_STATE_NAMES = ("x", "y", "z", "yaw", "eta_1", "eta_2")
-"""Trajectory variables of an aerial robot: base position [m], heading [rad] and arm joints
-relative to a level body [rad]."""
-
-
-def robot_kind_of(state_names: list[str] | tuple[str, ...]) -> str:
-    """``"aerial"`` or ``"ground"`` from a trajectory's variable names.
-
-    Raises
-    ------
-    ValueError
-        If the names are neither :data:`AERIAL_STATE_NAMES` nor :data:`GROUND_STATE_NAMES`
-        (or :data:`GROUND_ARM_STATE_NAMES`).
-    """
-    names = tuple(state_names)
-    if names == AERIAL_STATE_NAMES:
-        return "aerial"
-    if names in (GROUND_STATE_NAMES, GROUND_ARM_STATE_NAMES):
-        return "ground"
-    raise ValueError(
-        f"trajectory state_names {list(names)} are neither aerial {list(AERIAL_STATE_NAMES)} "
-        f"nor ground {list(GROUND_STATE_NAMES)}"
-    )
-
-
-def yaw_of(quaternion_xyzw: np.ndarray) -> float:
-    """Heading of the body x axis about world z [rad] from a quaternion ``[x, y, z, w]``.
-
-    ``psi = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))``.
-    """
-    x, y, z, w = (float(v) for v in quaternion_xyzw)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
 
 @dataclass(frozen=True)
 class DesiredState:

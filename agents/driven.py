@@ -69,7 +69,7 @@ from agents.node import offer_trajectory
 from bus import keys, schema
 from bus.node import Bus
 from drivers.base import Driver, DriverError, arm_command, hold_command
-from planner.viz import Viz
+from viz import Viz
 
 __all__ = ["MAX_PREDICTION_S", "BusArmLink", "predict_state", "ground_twist",
            "DrivenAgentNode"]
@@ -251,7 +251,7 @@ class DrivenAgentNode:
         Key namespace.
     mission_id : str
         Whose ``mission/<id>/status`` ends the mission (then the driver finishes).
-    viz : planner.viz.Viz, optional
+    viz : viz.Viz, optional
     state_timeout_wall_s : float
         Wall time without a clock tick after which the clock is run on by the wall clock [s].
     start_retry_wall_s : float

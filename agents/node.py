@@ -32,7 +32,7 @@ from agents.agent import Agent
 from bus import keys, schema
 from bus.node import Bus
 from drivers.base import Driver, DriverError, hold_command
-from planner.viz import Viz
+from viz import Viz
 
 __all__ = ["AgentNode", "offer_trajectory"]
 
@@ -65,7 +65,7 @@ class AgentNode:
         Receives every command (its robot id must be the agent's).
     namespace : str
         Key namespace.
-    viz : planner.viz.Viz, optional
+    viz : viz.Viz, optional
         Rerun logging (set-points, tracking error, status changes).
     state_timeout_wall_s : float
         Wall time without any state after which the node holds and reports ``stale`` [s].

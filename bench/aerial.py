@@ -52,7 +52,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
-from planner.config import configs_dir
+from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.planning import plan_with_ompl
 from planner.scenarios.aerial.scenario import centre_lengths

@@ -22,9 +22,9 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 import numpy as np
 
 from bench.timing import median_ms
-from planner.mapping import GPRMapping
-from planner.pdmp import PDMP
-from planner.primitive import GeneralizedPrimitive, learn_primitive
+from pdmp._mapping import GPRMapping
+from pdmp._parametric import PDMP
+from pdmp._primitive import GeneralizedPrimitive, learn_primitive
 
 N_DIMS, N_DEMOS, N_ENV, N_STEPS, N_STYLES_TARGET = 7, 24, 8, 1001, 25
 

@@ -34,8 +34,8 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np  # noqa: E402
 
-from planner.primitive import learn_primitive  # noqa: E402
-from planner.safety import Ball, Bounds, Cylinder, HalfSpace, PrimitiveSafety  # noqa: E402
+from pdmp._primitive import learn_primitive  # noqa: E402
+from pdmp._safety import Ball, Bounds, Cylinder, HalfSpace, PrimitiveSafety  # noqa: E402
 
 THESIS_CRITERION_S = 23.16
 STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")

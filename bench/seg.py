@@ -31,7 +31,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 import numpy as np
 
 from bench.timing import median_ms
-from planner.dmp import resample_uniform
+from pdmp._dmp import resample_uniform
 from planner.scenarios import load_scenario
 
 THESIS_PER_PHASE_MS = (0.54, 5.25)

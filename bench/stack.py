@@ -40,7 +40,7 @@ import numpy as np
 from bus import keys, schema
 from bus.node import Bus
 from bus.session import free_loopback_port, session_config
-from planner.launch import Launcher, LaunchOptions, load_stack
+from stack.launch import Launcher, LaunchOptions, load_stack
 
 TALL_BOX = {"name": "tall_box", "box": {"center": [1.4, -0.8, 0.9],
                                         "half_size": [0.1, 0.9, 0.9]}}
@@ -179,7 +179,7 @@ def fleet_load(agent_count: int, duration_s: float, folder: Path) -> dict:
                 received[command.robot_id].add(round(command.stamp, 2))
 
     bus.subscribe(keys.wildcard("robot", "command"), on_command, schema.Command)
-    agents = [subprocess.Popen([sys.executable, "-m", "planner.cli", "agent", "--robot", robot,
+    agents = [subprocess.Popen([sys.executable, "-m", "stack.cli", "agent", "--robot", robot,
                                 "--driver", "sim"], env=environ, stdout=subprocess.DEVNULL,
                                stderr=open(folder / f"{robot}.log", "wb"))
               for robot in robots]

@@ -741,8 +741,26 @@ def _hashable(value: Any) -> Any:
     return (type(value).__name__, value)
 
 
+_INT_LIMIT: Final = 2**63 - 1  # metadata integers are int64, both ways
+
+
+def _check_ints(value: Any, where: str) -> None:
+    """Refuse integers a decoder would refuse (beyond int64), anywhere in a metadata value."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        if abs(value) > _INT_LIMIT:
+            raise MessageError(f"{where}: integer out of range (int64)")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            _check_ints(item, f"{where}.{key}")
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            _check_ints(item, f"{where}[{index}]")
+
+
 def _dump_metadata(scalars: Mapping[str, Any], shapes: tuple[tuple[str, tuple[int, ...]], ...]
                    ) -> bytes:
+    for name, value in scalars.items():
+        _check_ints(value, name)
     metadata = {
         "fields": dict(scalars),
         "arrays": [{"name": name, "dtype": ARRAY_DTYPE, "shape": list(shape)}
@@ -765,10 +783,10 @@ def _reject_constant(constant: str) -> None:
 
 
 def _bounded_int(literal: str) -> int:
-    # more digits than float64 holds exactly is never a value of ours; 10**400 overflowed later
-    if len(literal.lstrip("-")) > 18:
-        raise MessageError(f"metadata integer of {len(literal)} digits is out of range")
-    return int(literal)
+    # int64, as the encoder enforces; 10**400 used to overflow later, as a float
+    if len(literal.lstrip("-")) > 19 or abs(value := int(literal)) > _INT_LIMIT:
+        raise MessageError(f"metadata integer {literal[:24]} is out of range (int64)")
+    return value
 
 
 def _parse_metadata(raw: memoryview, type_name: str) -> tuple[dict[str, Any], list[Any]]:

@@ -32,7 +32,7 @@ from typing import Any
 from bus import keys, schema
 from bus.node import Bus
 from planner.missions.executive import MissionExecutive
-from planner.viz import Viz
+from viz import Viz
 
 __all__ = ["PlannerNode"]
 
@@ -46,7 +46,7 @@ class PlannerNode:
     ----------
     bus : bus.node.Bus
     executive : MissionExecutive
-    viz : planner.viz.Viz, optional
+    viz : viz.Viz, optional
         Rerun logging: planned paths, phase changes, mission status.
     subscriber_timeout_s : float
         Longest wall time to wait for every robot's trajectory subscriber before starting.

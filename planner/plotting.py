@@ -20,9 +20,9 @@ def save_figure(figure: Any, path: Path, **options: Any) -> Path:
 
     A path without a suffix gets ``.png`` (matplotlib adds it anyway; the path reported must be
     the file that exists); the suffix picks the format. Refuses non-regular targets and keeps
-    the previous file on any error (:func:`planner.files.write_atomically`).
+    the previous file on any error (:func:`pdmp._files.write_atomically`).
     """
-    from planner.files import write_atomically
+    from pdmp._files import write_atomically
 
     path = Path(path)
     if not path.suffix:

@@ -28,9 +28,8 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
-from planner.plotting import save_figure  # noqa: E402
-from planner.primitive import GeneralizedPrimitive  # noqa: E402
-from planner.safety import (  # noqa: E402
+from pdmp._primitive import GeneralizedPrimitive  # noqa: E402
+from pdmp._safety import (  # noqa: E402
     Ball,
     Bounds,
     Box,
@@ -40,6 +39,7 @@ from planner.safety import (  # noqa: E402
     UnsafeSet,
     trajectory_signed_distances,
 )
+from planner.plotting import save_figure  # noqa: E402
 
 __all__ = ["style_slice", "plot_style_space", "plot_trajectories", "draw_unsafe_sets",
            "plot_management"]
@@ -223,7 +223,7 @@ def plot_management(out_dir: Path, scenario: Any, result: Any,
 
     Parameters
     ----------
-    result : a :class:`planner.management.ManagementResult`.
+    result : a :class:`pdmp._management.ManagementResult`.
     n_motions : generalized motions drawn per panel, evenly spread over the range.
     """
     out_dir = Path(out_dir)

@@ -1,6 +1,6 @@
 """The generic offline/online workflow over any scenario: learn, plan, validate.
 
-Library functions (no argument parsing, no printing): the CLI in :mod:`planner.cli` and the
+Library functions (no argument parsing, no printing): the CLI in :mod:`stack.cli` and the
 planner process call them.
 """
 
@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from planner.demo_cache import default_cache_dir
-from planner.files import write_text_atomically
-from planner.model_io import ModelFileError
-from planner.primitive import PlanResult
+from pdmp._files import write_text_atomically
+from pdmp._model_io import ModelFileError
+from pdmp._primitive import PlanResult
 from planner.scenarios import DemoSet, Evaluation, Scenario
+from planner.scenarios.demo_cache import default_cache_dir
 
 __all__ = [
     "PlannedEnvironment",

@@ -13,7 +13,7 @@
 
 Frames: world ENU (x east/forward, y north/left, z up), metres, radians, quaternions x, y, z, w.
 The URDF models live in ``sim/models/``; their physical constants are parsed by
-:mod:`sim.properties`.
+:mod:`bus.properties`.
 """
 
 from sim.bodies import BodyState

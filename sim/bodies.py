@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 import pybullet as p
 
-from sim.rotations import (
+from bus.frames import (
     matrix_from_quaternion_xyzw,
     quaternion_conjugate_xyzw,
     yaw_from_quaternion_xyzw,

@@ -20,20 +20,19 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from bus.frames import (
+    matrix_from_quaternion_xyzw,
+    quaternion_xyzw_from_yaw,
+    vee,
+)
+from bus.models import HEXACOPTER_ARM_URDF, model_path
+from bus.properties import STANDARD_GRAVITY_MPS2, HexacopterProperties
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     ArmedRobotMixin,
     base_frame_state,
     joint_indices_by_name,
     link_indices_by_name,
-)
-from sim.models import HEXACOPTER_ARM_URDF, model_path
-from sim.properties import STANDARD_GRAVITY_MPS2, HexacopterProperties
-from sim.rotations import (
-    matrix_from_quaternion_xyzw,
-    quaternion_xyzw_from_yaw,
-    rotation_about_y,
-    vee,
 )
 from sim.validation import finite_number, finite_vector
 
@@ -379,35 +378,6 @@ def composite_inertia(client_id: int, body_id: int) -> tuple[float, np.ndarray, 
     return mass, center, inertia
 
 
-def arm_tip_offset_m(
-    arm_mount_m: np.ndarray, link_lengths_m: tuple[float, float], joint_positions_rad: np.ndarray
-) -> np.ndarray:
-    """Grasp point of the hanging 2-DoF arm in the body frame.
-
-    ``p_e = p_mount + R_y(eta_1) [0, 0, -l_1] + R_y(eta_1 + eta_2) [0, 0, -l_2]``.
-
-    Parameters
-    ----------
-    arm_mount_m : np.ndarray, shape (3,)
-        Joint-1 origin in the body frame [m].
-    link_lengths_m : tuple of float
-        ``(l_1, l_2)`` [m].
-    joint_positions_rad : np.ndarray, shape (2,)
-        ``(eta_1, eta_2)`` [rad].
-
-    Returns
-    -------
-    np.ndarray, shape (3,)
-    """
-    eta = np.asarray(joint_positions_rad, dtype=float)
-    down = np.array([0.0, 0.0, -1.0])
-    return (
-        np.asarray(arm_mount_m, dtype=float)
-        + rotation_about_y(eta[0]) @ (link_lengths_m[0] * down)
-        + rotation_about_y(eta[0] + eta[1]) @ (link_lengths_m[1] * down)
-    )
-
-
 class Hexacopter(ArmedRobotMixin):
     """A hexacopter with a 2-DoF arm in a PyBullet world.
 
@@ -452,7 +422,7 @@ class Hexacopter(ArmedRobotMixin):
         which one of the four arm joints is fixed by the other three (thesis 2.2.2: eta_22
         follows from eta_11, eta_12, eta_21); powering all four makes the servos fight.
     urdf_path : Path, optional
-        Model file; defaults to ``sim/models/hexacopter_arm.urdf``.
+        Model file; defaults to ``bus/models/hexacopter_arm.urdf``.
     """
 
     ARM_JOINT_NAMES = ("arm_joint_1", "arm_joint_2")

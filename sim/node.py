@@ -71,16 +71,17 @@ from typing import Any
 import numpy as np
 
 from bus import keys, schema
+from bus.commands import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_command
 from bus.node import Bus
-from drivers.base import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_command
-from planner.missions.base import SimSetup
-from planner.viz import Viz
+from bus.setup import SimSetup
 from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
 from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec, PileSpec
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
 from sim.world import World
+from sim.world_viz import WorldLog
+from viz import Viz
 
 __all__ = ["PHYSICS_MISSION_ID", "SimSettings", "SimNode", "build_world", "obstacle_spec"]
 
@@ -255,7 +256,7 @@ class SimNode:
     mission_id : str
         The planner's mission-status id.
     namespace : str
-    viz : planner.viz.Viz, optional
+    viz : viz.Viz, optional
     endpoints : sequence of sim.endpoints.EndpointSpec
         Robots served by a protocol endpoint (see the module docstring); needs ``speed``.
 
@@ -288,6 +289,7 @@ class SimNode:
         self.speed = speed
         self.namespace = namespace
         self.viz = viz if viz is not None else Viz.disabled()
+        self.world_log = WorldLog(self.viz)
         self.robots = world.robots
         unknown = set(expected_agents) - set(self.robots)
         if unknown:
@@ -532,7 +534,7 @@ class SimNode:
                          block=self.speed is None)
 
     def _log_poses(self, t: float) -> None:
-        self.viz.world(self.world, t)  # bodies, flown paths, clearances (a no-op when disabled)
+        self.world_log.log(self.world, t)  # bodies, flown paths, clearances (a no-op when disabled)
 
     # ------------------------------------------------------------ physics checks
     def _check_physics(self, t: float, measure_clearance: bool) -> None:

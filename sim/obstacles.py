@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from sim.rotations import quaternion_xyzw_from_yaw
+from bus.frames import quaternion_xyzw_from_yaw
 from sim.validation import finite_number, finite_vector, positive_number
 
 OBSTACLE_RGBA = (0.55, 0.55, 0.6, 1.0)

@@ -21,6 +21,9 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
+from bus.models import BAR_URDF, CLOTH_URDF, model_path
+from bus.properties import BarProperties, ClothProperties
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     BodyState,
@@ -31,9 +34,6 @@ from sim.bodies import (
     link_indices_by_name,
     set_collisions_between,
 )
-from sim.models import BAR_URDF, CLOTH_URDF, model_path
-from sim.properties import BarProperties, ClothProperties
-from sim.rotations import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
 from sim.validation import finite_number, finite_vector, positive_number
 
 # Largest force a grasp constraint applies [N]; PyBullet's own default, well above any load here.
@@ -57,7 +57,7 @@ class Bar:
     yaw_rad : float
         Initial heading of the bar axis [rad].
     urdf_path : Path, optional
-        Model file; defaults to ``sim/models/bar.urdf``.
+        Model file; defaults to ``bus/models/bar.urdf``.
     """
 
     def __init__(
@@ -237,7 +237,7 @@ class Cloth:
     end_a_m, end_b_m : array-like, shape (3,)
         Initial positions of ends 0 and 1, world frame; at most the rest length apart [m].
     urdf_path : Path, optional
-        Model file; defaults to ``sim/models/cloth.urdf``.
+        Model file; defaults to ``bus/models/cloth.urdf``.
     """
 
     def __init__(

@@ -12,15 +12,15 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from bus.frames import quaternion_xyzw_from_yaw
+from bus.models import PIONEER_ARM_URDF, model_path
+from bus.properties import PioneerProperties
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     ArmedRobotMixin,
     joint_indices_by_name,
     link_indices_by_name,
 )
-from sim.models import PIONEER_ARM_URDF, model_path
-from sim.properties import PioneerProperties
-from sim.rotations import quaternion_xyzw_from_yaw
 from sim.validation import finite_number, finite_vector
 
 # Servo gains of PyBullet's position motors for the arm joints (constraint-based, unitless).
@@ -85,7 +85,7 @@ class PioneerArm(ArmedRobotMixin):
     arm_joint_positions_rad : array-like, shape (4,)
         Initial arm joint angles, also the initial arm targets [rad].
     urdf_path : Path, optional
-        Model file; defaults to ``sim/models/pioneer_arm.urdf``.
+        Model file; defaults to ``bus/models/pioneer_arm.urdf``.
     """
 
     ARM_JOINT_NAMES = ("arm_joint_1", "arm_joint_2", "arm_joint_3", "arm_joint_4")

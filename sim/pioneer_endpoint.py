@@ -46,9 +46,9 @@ from typing import Protocol
 import numpy as np
 
 from bus import aria
+from bus.frames import yaw_from_quaternion_xyzw
 from sim.bodies import base_frame_state
 from sim.pioneer import PioneerArm, wheel_speeds_from_twist
-from sim.rotations import yaw_from_quaternion_xyzw
 from sim.validation import finite_number, finite_vector, positive_number
 
 __all__ = [

@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING, Any, Final, NamedTuple, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.rotations import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
+from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
 from sim.validation import finite_number, finite_vector, positive_number
 
 if TYPE_CHECKING:

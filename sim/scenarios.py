@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.hexacopter import Hexacopter, arm_tip_offset_m
-from sim.models import (
+from bus.frames import rotation_about_z
+from bus.models import (
     BAR_URDF,
     CLOTH_URDF,
     HEXACOPTER_ARM_URDF,
@@ -28,10 +28,10 @@ from sim.models import (
     model_path,
     mounted_arm_model,
 )
+from bus.properties import BarProperties, ClothProperties, HexacopterProperties, arm_tip_offset_m
+from sim.hexacopter import Hexacopter
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
-from sim.properties import BarProperties, ClothProperties, HexacopterProperties
-from sim.rotations import rotation_about_z
 from sim.validation import finite_number, finite_vector
 from sim.world import Obstacle, World
 
@@ -248,7 +248,7 @@ def build_hang_dry_mission(
 
     ``pioneer_left`` (``starts[0]``) will hold cloth end 0, ``pioneer_right`` end 1. Each arm is
     mounted ``arm_mount_offset_m`` off the middle of its top plate toward the partner
-    (:func:`sim.models.mounted_arm_model`: the left robot's to its right, the right robot's to
+    (:func:`bus.models.mounted_arm_model`: the left robot's to its right, the right robot's to
     its left). The cloth lies flat on the pile across y, its ends at
     ``[x_p, y_p +- rest_length / 2, cloth_height_m]``; each gripper pinches its end when it comes
     within ``grasp_tolerance_m`` (:meth:`sim.payloads.Cloth.offer_grasp`).

@@ -71,7 +71,7 @@ def _message_target() -> FuzzTarget:
 
 
 def _env_target() -> FuzzTarget:
-    from planner.config import parse_json
+    from pdmp._config import parse_json
     from planner.scenarios import load_scenario
 
     scenarios = [load_scenario(name) for name in ("hurdle-2d", "tracks")]
@@ -94,7 +94,7 @@ def _env_target() -> FuzzTarget:
 def _config_target() -> FuzzTarget:
     import importlib
 
-    from planner.config import configs_dir, load_toml
+    from pdmp._config import configs_dir, load_toml
     from planner.scenarios import SCENARIOS
 
     files = {name: configs_dir() / f"{name}.toml" for name in ("hurdle-2d", "tracks")}
@@ -119,7 +119,7 @@ def _config_target() -> FuzzTarget:
 
 
 def _stack_target() -> FuzzTarget:
-    from planner.launch import load_stack, stack_dir
+    from stack.launch import load_stack, stack_dir
 
     seeds = tuple(path.read_bytes() for path in sorted(stack_dir().glob("*.toml")))
 
@@ -133,14 +133,14 @@ def _stack_target() -> FuzzTarget:
 
 
 def _model_target() -> FuzzTarget:
-    from planner.model_io import (
+    from pdmp._model_io import (
         FORMAT_NAME,
         FORMAT_VERSION,
         ModelFileError,
         model_arrays,
         read_checked,
     )
-    from planner.primitive import learn_primitive
+    from pdmp._primitive import learn_primitive
 
     times = np.linspace(0.0, 1.0, 21)
     demos = [np.column_stack([times, np.sin(times * (1 + k))]) for k in range(3)]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.safety import PrimitiveSafety
+from pdmp._safety import PrimitiveSafety
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.scenario import swept_clearance
 from planner.workflow import validate
@@ -132,7 +132,7 @@ def test_pdmp_safety_command_manages_the_cylinder_case(tmp_path):
 
     env = dict(os.environ, PDMP_CACHE_DIR=str(tmp_path / "cache"))
     proc = subprocess.run(
-        [sys.executable, "-m", "planner.cli", "safety", "aerial-transport", "--out",
+        [sys.executable, "-m", "stack.cli", "safety", "aerial-transport", "--out",
          str(tmp_path / "managed.npz"), "--validate", "40", "--seed", "5", "--json"],
         capture_output=True, text=True, timeout=600, env=env,
     )

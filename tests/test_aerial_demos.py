@@ -10,7 +10,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from planner.config import configs_dir
+from pdmp._config import configs_dir
 from planner.scenarios.aerial.demos import (
     AVOIDANCE_CASES,
     avoidance_label,

@@ -120,7 +120,7 @@ def test_environment_files_round_trip_and_report_the_file(tmp_path):
     assert load_environments(path) == [VALID, VALID]
     bad = tmp_path / "bad.json"
     bad.write_text('{"start": [-3, NaN, 1, 0], "goal": [3, 0, 1, 0], "obstacles": []}')
-    # strict JSON refuses the NaN before the field check (planner.config's reader)
+    # strict JSON refuses the NaN before the field check (pdmp._config's reader)
     with pytest.raises(ValueError, match=r"bad.json: .*(must be finite|NaN is not allowed)"):
         load_environments(bad)
     (tmp_path / "broken.json").write_text("{")

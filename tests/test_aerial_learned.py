@@ -13,7 +13,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from planner.config import configs_dir
+from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.active import space_filling_environments
 from planner.workflow import validate

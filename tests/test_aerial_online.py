@@ -14,10 +14,10 @@ import json
 
 import pytest
 
-from planner.cli import main as pdmp_main
-from planner.config import configs_dir
-from planner.model_io import load_model
+from pdmp._config import configs_dir
+from pdmp._model_io import load_model
 from planner.scenarios import load_scenario
+from stack.cli import main as pdmp_main
 
 WALL = {"start": [-3.0, 0.0, 1.0, 0.0], "goal": [3.0, 0.0, 1.0, 0.0],
         "obstacles": [{"box": {"center": [0.5, 0.0, 1.0], "half_size": [0.25, 2.0, 1.0]}}]}

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from planner.pdmp import PDMP
-from planner.rollout import ClosedForm, Stepper
+from pdmp._parametric import PDMP
+from pdmp._rollout import ClosedForm, Stepper
 from planner.scenarios import load_scenario
 
 

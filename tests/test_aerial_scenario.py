@@ -10,12 +10,11 @@ import json
 import numpy as np
 import pytest
 
-from planner.classified import ClassifiedPrimitive
-from planner.cli import main as pdmp_main
-from planner.config import ConfigError, configs_dir, from_dict, load_toml
-from planner.model_io import load_model, save_model
-from planner.primitive import learn_primitive
-from planner.rollout import ClosedForm
+from pdmp._classified import ClassifiedPrimitive
+from pdmp._config import ConfigError, configs_dir, from_dict, load_toml
+from pdmp._model_io import load_model, save_model
+from pdmp._primitive import learn_primitive
+from pdmp._rollout import ClosedForm
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.geometry import Box, body_positions
 from planner.scenarios.aerial.scenario import (
@@ -27,6 +26,7 @@ from planner.scenarios.aerial.scenario import (
     swept_clearance_margin,
 )
 from planner.workflow import write_trajectory_csv
+from stack.cli import main as pdmp_main
 
 CENTRED = {"start": [-3.0, 0.0, 1.0, 0.0], "goal": [3.0, 0.0, 1.0, 0.0],
            "obstacles": [{"box": {"center": [0.0, 0.0, 0.95], "half_size": [0.25, 0.6, 0.95]}}]}

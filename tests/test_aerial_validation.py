@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from planner.cli import main as pdmp_main
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.demos import demo_environments
 from planner.scenarios.aerial.environment import features_matrix
 from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.workflow import validate
+from stack.cli import main as pdmp_main
 
 
 @pytest.fixture(scope="module")

@@ -187,6 +187,7 @@ def test_a_generic_json_decoder_gets_every_field_as_published(tmp_path):
 
 
 FLOATS = st.floats(allow_nan=False, allow_infinity=False, width=64)
+INT64 = st.integers(min_value=-(2**63 - 1), max_value=2**63 - 1)  # wider is refused to encode
 
 
 @settings(max_examples=60, deadline=None)
@@ -194,7 +195,7 @@ FLOATS = st.floats(allow_nan=False, allow_infinity=False, width=64)
        joints=st.lists(FLOATS, max_size=5),
        samples=st.lists(st.lists(FLOATS, min_size=2, max_size=2), min_size=1, max_size=6),
        stamp=st.floats(min_value=0.0, max_value=1e9),
-       extra=st.dictionaries(st.text(max_size=5), st.one_of(FLOATS, st.integers(), st.text(
+       extra=st.dictionaries(st.text(max_size=5), st.one_of(FLOATS, INT64, st.text(
            max_size=5), st.none(), st.booleans()), max_size=4))
 def test_json_round_trip_is_bit_exact_for_any_finite_floats(tmp_path_factory, position, joints,
                                                             samples, stamp, extra):
@@ -480,7 +481,7 @@ def test_a_recording_cut_by_a_kill_is_repaired_for_the_stock_reader(tmp_path):
         stream.write(b"\x05\x99\x00")  # ... plus a record cut in half
     with open(cut, "rb") as stream, pytest.raises(Exception):  # noqa: B017 - any refusal
         list(make_reader(stream).iter_messages())
-    result = subprocess.run([sys.executable, "-m", "planner.cli", "record-repair", str(cut),
+    result = subprocess.run([sys.executable, "-m", "stack.cli", "record-repair", str(cut),
                              "--json"], capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout.strip().splitlines()[-1])["messages"] == 40
@@ -533,3 +534,15 @@ def test_a_full_disk_stops_the_recording_cleanly(tiny_filesystem):
     assert 0 < kept < 3000
     readable = len([k for _, k, _ in read_recording(path)])
     assert 0 < readable <= kept  # readable up to the cut (a batch cut in half is dropped)
+
+
+def test_an_integer_beyond_int64_is_refused_when_encoded_and_when_decoded():
+    with pytest.raises(schema.MessageError, match="int64"):
+        schema.encode(schema.MissionStatus(0.0, "running", {"n": 2**63}))
+    with pytest.raises(schema.MessageError, match="int64"):
+        schema.encode(schema.MissionStatus(0.0, "running", {"deep": [{"n": -(2**64)}]}))
+    fine = schema.encode(schema.MissionStatus(0.0, "running", {"n": 2**63 - 1}))
+    assert schema.decode(fine).summary == {"n": 2**63 - 1}
+    forged = fine.replace(str(2**63 - 1).encode(), str(2**63 + 1).encode())
+    with pytest.raises(schema.MessageError, match="int64"):
+        schema.decode(forged)

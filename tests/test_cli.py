@@ -12,7 +12,7 @@ import pytest
 def run_pdmp(*args: str, cwd: Path, cache: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, PDMP_CACHE_DIR=str(cache), MPLBACKEND="Agg")
     return subprocess.run(
-        [sys.executable, "-m", "planner.cli", *args],
+        [sys.executable, "-m", "stack.cli", *args],
         cwd=cwd,
         env=env,
         capture_output=True,
@@ -120,7 +120,7 @@ def test_plan_streams_many_environments_without_keeping_their_trajectories(tmp_p
         path.write_text(json.dumps(envs))
         script = (
             "import resource, sys\n"
-            "from planner.cli import main\n"
+            "from stack.cli import main\n"
             f"code = main(['plan', 'hurdle-2d', '--env', {str(path)!r}, '--out', "
             f"{str(tmp_path / str(count))!r}, '--json'])\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, file=sys.stderr)\n"

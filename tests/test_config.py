@@ -5,7 +5,7 @@ import tomllib
 
 import pytest
 
-from planner.config import ConfigError, config_hash, configs_dir, from_dict, load_toml
+from pdmp._config import ConfigError, config_hash, configs_dir, from_dict, load_toml
 from planner.scenarios.hurdle2d import HurdleConfig
 
 
@@ -66,7 +66,7 @@ def test_bad_toml_and_missing_file(tmp_path):
 def test_bad_numbers_in_user_json_reach_the_check_that_names_the_field(tmp_path, capsys):
     """A 400-digit integer gave TypeError/OverflowError tracebacks; deep nesting a
     RecursionError. Each now ends with exit 2 and a message naming the file or the field."""
-    from planner.cli import main
+    from stack.cli import main
 
     cases = {
         "huge.json": ('{"height": ' + "9" * 400 + "}", "height"),
@@ -85,7 +85,7 @@ def test_bad_numbers_in_user_json_reach_the_check_that_names_the_field(tmp_path,
 
 
 def test_absurd_sizes_in_a_config_are_refused_before_any_work():
-    from planner.config import ConfigError, from_dict
+    from pdmp._config import ConfigError, from_dict
     from planner.scenarios.base import PrimitiveSettings
 
     with pytest.raises(ConfigError, match="n_steps: need 2 to 100000, got 1000000000"):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from planner.basis import KernelBasis
-from planner.dmp import DMP, DMPGains, euler_step, phase, resample_uniform, target_forcing
+from pdmp._basis import KernelBasis
+from pdmp._dmp import DMP, DMPGains, euler_step, phase, resample_uniform, target_forcing
 
 
 def min_jerk(t: np.ndarray) -> np.ndarray:

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 
 from agents.agent import Agent, AgentSettings
-from agents.controllers import AERIAL_STATE_NAMES
 from agents.driven import BusArmLink, DrivenAgentNode, ground_twist, predict_state
 from bus import keys, schema
+from bus.robots import AERIAL_STATE_NAMES
+from bus.setup import SimSetup
 from drivers.base import (
     AerialSetpoint,
     ArmSetpoint,
@@ -28,16 +29,15 @@ from drivers.base import (
     aerial_command,
     arm_command,
     hold_command,
-    make_driver,
     parse_command,
 )
+from drivers.factory import make_driver
 from drivers.pioneer import PioneerDriver
 from drivers.px4 import Px4Driver, Px4DriverSettings
-from planner.launch import load_stack
-from planner.launch_drivers import DriverPlan
-from planner.missions.base import SimSetup
 from sim.endpoints import EndpointSpec, check_speed
 from sim.node import SimNode, SimSettings, build_world
+from stack.launch import load_stack
+from stack.launch_drivers import DriverPlan
 
 
 class FakeBus:
@@ -308,7 +308,7 @@ def test_driver_plans_choose_drivers_ports_and_agent_command_lines():
 
 
 def test_agent_settings_of_a_driver_table_override_the_agent_table():
-    from planner.commands.agent import agent_settings, driver_settings
+    from agents.main import agent_settings, driver_settings
 
     table = {"planner_timeout_s": 0.1, "px4": {"planner_timeout_s": 0.5, "hold_then_land_s": 3.0},
              "pioneer": {"sip_timeout_s": 0.7}}

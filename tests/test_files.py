@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.files import (
+from pdmp._files import (
     FileWriteError,
     finish_interrupted_writes,
     write_atomically,
@@ -110,7 +110,7 @@ def test_a_crash_between_the_renames_is_completed_by_the_next_reader(tmp_path, m
 
 
 def test_loading_a_model_completes_an_interrupted_group_write(tmp_path):
-    from planner.model_io import read_checked
+    from pdmp._model_io import read_checked
 
     model = tmp_path / "m.npz"
     journal = tmp_path / ".m.npz.commit.json"
@@ -124,7 +124,7 @@ def test_loading_a_model_completes_an_interrupted_group_write(tmp_path):
 
 
 def test_a_model_whose_meta_is_a_list_is_a_clear_error(tmp_path):
-    from planner.model_io import ModelFileError, read_checked
+    from pdmp._model_io import ModelFileError, read_checked
 
     model = tmp_path / "list.npz"
     np.savez(model, meta=np.frombuffer(b"[1, 2]", dtype=np.uint8))

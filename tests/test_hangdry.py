@@ -78,7 +78,7 @@ def test_the_body_model_is_the_simulated_robot(scenario: HangDry):
     arm mounted toward the partner (one source of dimensions: the URDF)."""
     import pybullet as p
 
-    from sim.models import PIONEER_ARM_URDF, mounted_arm_model
+    from bus.models import PIONEER_ARM_URDF, mounted_arm_model
     from sim.pioneer import PioneerArm
 
     body = scenario.layout.body
@@ -195,7 +195,7 @@ def test_twenty_demonstrations_give_the_thesis_phase_counts(scenario: HangDry, d
     # every demonstration keeps clear of everything and never over-stretches the cloth
     for env, times, positions, labels in zip(demos.envs, demos.times, demos.positions,
                                              demos.labels, strict=True):
-        from planner.segmented import labels_from_runs
+        from pdmp._segmented import labels_from_runs
 
         phase = np.array([PHASES.index(label) for label in labels_from_runs(labels,
                                                                             len(times))])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from planner.primitive import learn_primitive
+from pdmp._primitive import learn_primitive
 from planner.scenarios import load_scenario
 from planner.scenarios.hurdle2d import optimize_hurdle_path, rectangle_sdf
 from planner.workflow import plan_environment, validate

@@ -9,9 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.cli import main
-from planner.demo_cache import load_demos
-from planner.management import (
+from pdmp._management import (
     ManagedScenario,
     ManagementError,
     ManagementSettings,
@@ -19,10 +17,12 @@ from planner.management import (
     manage_demonstrations,
     validate_safety,
 )
-from planner.model_io import load_model
-from planner.safety import Ball, Box
+from pdmp._model_io import load_model
+from pdmp._safety import Ball, Box
 from planner.scenarios import load_scenario
+from planner.scenarios.demo_cache import load_demos
 from planner.scenarios.hurdle2d import Hurdle2D
+from stack.cli import main
 
 pytestmark = pytest.mark.numerics  # the loop's path is what round-off used to change
 

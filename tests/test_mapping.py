@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from planner.mapping import GPRMapping, LinearMapping, LWRMapping, make_mapping
+from pdmp._mapping import GPRMapping, LinearMapping, LWRMapping, make_mapping
 
 
 @pytest.fixture

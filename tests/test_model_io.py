@@ -6,8 +6,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from planner.model_io import ModelFileError, load_model, save_model
-from planner.primitive import learn_primitive
+from pdmp._model_io import ModelFileError, load_model, save_model
+from pdmp._primitive import learn_primitive
 from tests.test_pdmp import bump_demos
 
 

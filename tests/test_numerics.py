@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.management import ManagementError, manage_demonstrations
+from pdmp._management import ManagementError, manage_demonstrations
+from pdmp._scp import solve_scp
+from pdmp._ties import stable_argmin, stable_order, tie_groups
 from planner.scenarios import load_scenario
 from planner.scenarios.base import DemoSet
-from planner.scp import solve_scp
-from planner.ties import stable_argmin, stable_order, tie_groups
 
 REPO = Path(__file__).resolve().parent.parent
 UNSAFE = REPO / "configs/hurdle-2d-unsafe.toml"
@@ -159,8 +159,8 @@ def test_a_stall_that_cannot_be_fixed_says_what_was_tried():
 
 # ----------------------------------------------------------------------------- verdicts
 def test_safety_verdicts_and_plan_acceptance_survive_perturbed_inputs():
-    from planner.management import check_range
-    from planner.primitive import learn_primitive
+    from pdmp._management import check_range
+    from pdmp._primitive import learn_primitive
 
     scenario = load_scenario("hurdle-2d", UNSAFE)
     demos = scenario.demonstrations(None, progress=False)
@@ -196,7 +196,7 @@ def test_the_aerial_class_choice_survives_perturbed_features():
 
 
 def test_the_tracks_phase_decision_survives_perturbed_features():
-    from planner.segmented import NearestCentroid
+    from pdmp._segmented import NearestCentroid
 
     rng = np.random.default_rng(2)
     features = rng.normal(size=(12, 3))

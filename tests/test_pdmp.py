@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from planner.pdmp import PDMP, styles_for_energy
-from planner.rollout import ClosedForm
+from pdmp._parametric import PDMP, styles_for_energy
+from pdmp._rollout import ClosedForm
 
 
 def bump_demos(heights, n=301, duration=2.0):

@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
+from bus.frames import quaternion_xyzw_from_yaw
 from sim.px4_endpoint import (
     PX4_AUTO_LAND,
     PX4_AUTO_LOITER,
@@ -29,7 +30,6 @@ from sim.px4_endpoint import (
     px4_custom_mode,
     swap_enu_ned,
 )
-from sim.rotations import quaternion_xyzw_from_yaw
 
 GCS_SYSTEM, GCS_COMPONENT = 245, 190
 DT = 0.01

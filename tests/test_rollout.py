@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from planner.pdmp import PDMP
-from planner.rollout import ClosedForm, Stepper
+from pdmp._parametric import PDMP
+from pdmp._rollout import ClosedForm, Stepper
 from tests.test_pdmp import bump_demos
 
 

@@ -1,4 +1,4 @@
-"""The PNG summary of a run (planner/run_summary.py): one planned and one flown line per robot in
+"""The PNG summary of a run (stack/run_summary.py): one planned and one flown line per robot in
 both views, the obstacles, the phase bar; collected from bus messages or from a recording."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from matplotlib.patches import Circle, Rectangle
 
 from bus import schema
-from planner.run_summary import (
+from stack.run_summary import (
     RunCollector,
     collect_recording,
     planned_path,

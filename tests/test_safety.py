@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from planner.config import ConfigError, load_toml
-from planner.primitive import learn_primitive
-from planner.safety import (
+from pdmp._config import ConfigError, load_toml
+from pdmp._primitive import learn_primitive
+from pdmp._safety import (
     Ball,
     Bounds,
     Box,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.segmented import (
+from pdmp._segmented import (
     FrameRule,
     NearestCentroid,
     PhaseData,

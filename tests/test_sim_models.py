@@ -8,25 +8,25 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from sim.hexacopter import (
-    CascadedPositionController,
-    HexacopterGains,
-    HexacopterSetpoint,
-    allocate_rotor_thrusts,
-    arm_tip_offset_m,
-    rotor_mixer_matrix,
-)
-from sim.models import BAR_URDF, CLOTH_URDF, HEXACOPTER_ARM_URDF, PIONEER_ARM_URDF, model_path
-from sim.payloads import hanging_strip_layout
-from sim.pioneer import wheel_speeds_from_twist
-from sim.properties import (
+from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
+from bus.models import BAR_URDF, CLOTH_URDF, HEXACOPTER_ARM_URDF, PIONEER_ARM_URDF, model_path
+from bus.properties import (
     STANDARD_GRAVITY_MPS2,
     BarProperties,
     ClothProperties,
     HexacopterProperties,
     PioneerProperties,
+    arm_tip_offset_m,
 )
-from sim.rotations import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
+from sim.hexacopter import (
+    CascadedPositionController,
+    HexacopterGains,
+    HexacopterSetpoint,
+    allocate_rotor_thrusts,
+    rotor_mixer_matrix,
+)
+from sim.payloads import hanging_strip_layout
+from sim.pioneer import wheel_speeds_from_twist
 from sim.world import World
 
 

@@ -12,17 +12,15 @@ import pytest
 
 from agents.agent import Agent, AgentSettings
 from agents.controllers import (
-    AERIAL_STATE_NAMES,
-    GROUND_STATE_NAMES,
     AerialSetpointController,
     GroundPIController,
     GroundPIGains,
     TrajectoryBuffer,
-    robot_kind_of,
-    yaw_of,
 )
 from bus import keys, schema
+from bus.frames import yaw_from_quaternion_xyzw
 from bus.node import Bus
+from bus.robots import AERIAL_STATE_NAMES, GROUND_STATE_NAMES, robot_kind_of
 from bus.session import free_loopback_port, session_config
 from drivers.base import (
     AerialSetpoint,
@@ -33,9 +31,9 @@ from drivers.base import (
     aerial_command,
     ground_command,
     hold_command,
-    make_driver,
     parse_command,
 )
+from drivers.factory import make_driver
 from drivers.sim import SimDriver
 
 
@@ -118,7 +116,7 @@ def test_robot_kind_and_yaw():
     with pytest.raises(ValueError, match="neither aerial"):
         robot_kind_of(["x", "y"])
     for yaw in (0.0, 0.7, -2.5, 3.1):
-        assert yaw_of(quaternion(yaw)) == pytest.approx(yaw)
+        assert yaw_from_quaternion_xyzw(quaternion(yaw)) == pytest.approx(yaw)
 
 
 # ------------------------------------------------------------------ ground PI controller

@@ -26,7 +26,7 @@ import yaml
 import zenoh
 
 from bus.session import describe, session_config
-from planner.launch import Launcher, LaunchOptions, load_stack, stack_dir
+from stack.launch import Launcher, LaunchOptions, load_stack, stack_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,8 +87,8 @@ def test_every_stack_process_is_a_service_with_the_launchers_command(tmp_path):
             expected.add(name)
             assert name in services, f"docker-compose.yml lacks service {name}"
             service = services[name]
-            plain = launcher.command(process)  # [python, -m, planner.cli, <pdmp arguments>]
-            assert plain[1:3] == ["-m", "planner.cli"]
+            plain = launcher.command(process)  # [python, -m, stack.cli, <pdmp arguments>]
+            assert plain[1:3] == ["-m", "stack.cli"]
             arguments = [relative if item == str(stack.path) else item for item in plain[3:]]
             assert service["command"] == ["pdmp", *arguments], name
             assert service["profiles"] == [stack.name]

@@ -30,8 +30,8 @@ import numpy as np
 import pytest
 
 from bus import keys, schema
-from planner.launch import Launcher, LaunchOptions, load_stack
-from planner.launch_drivers import DriverPlan
+from stack.launch import Launcher, LaunchOptions, load_stack
+from stack.launch_drivers import DriverPlan
 from tests.test_stack_e2e import AERIAL_TRACKING_BOUND_M, pdmp
 from tests.test_stack_support import Listener
 
@@ -119,7 +119,7 @@ def clean_environment() -> dict[str, str]:
 def test_an_agent_started_by_hand_drives_its_robot_against_a_separately_started_sim(tmp_path):
     stderr_path, stdout_path = tmp_path / "up.stderr", tmp_path / "up.stdout"
     with open(stderr_path, "wb") as stderr, open(stdout_path, "wb") as stdout:
-        up = subprocess.Popen([sys.executable, "-m", "planner.cli", "up", "tracks", "--drivers",
+        up = subprocess.Popen([sys.executable, "-m", "stack.cli", "up", "tracks", "--drivers",
                                "pioneer", "--external-agent", "pioneer", *UP, "--log-dir",
                                str(tmp_path / "logs"), "--json"],
                               stdout=stdout, stderr=stderr, env=clean_environment())
@@ -144,7 +144,7 @@ def test_an_agent_started_by_hand_drives_its_robot_against_a_separately_started_
         assert url.startswith("tcp://127.0.0.1:")
         with open(tmp_path / "agent.stdout", "wb") as agent_out, \
                 open(tmp_path / "agent.stderr", "wb") as agent_err:
-            agent = subprocess.Popen([sys.executable, "-m", "planner.cli", *command[1:],
+            agent = subprocess.Popen([sys.executable, "-m", "stack.cli", *command[1:],
                                       "--json"], stdout=agent_out, stderr=agent_err,
                                      env=clean_environment())
         assert up.wait(150) == 0, (stdout_path.read_text()[-3000:],

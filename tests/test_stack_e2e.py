@@ -25,9 +25,9 @@ import pytest
 
 from bus import keys, schema
 from bus.recording import read_recording
-from planner.launch import Launcher, LaunchOptions, load_stack
-from planner.viz import rerun_command
+from stack.launch import Launcher, LaunchOptions, load_stack
 from tests.test_stack_support import Listener
+from viz import rerun_command
 
 GROUND_TRACKING_BOUND_M = 0.05
 """Stated tracking-error bound of a ground agent (PI on the base), metres."""
@@ -44,7 +44,7 @@ def pdmp(*arguments: str, timeout: float = 240.0) -> tuple[int, dict, str]:
     """
     if arguments[:1] == ("up",) and "--out" not in arguments:
         arguments = (*arguments, "--out", tempfile.mkdtemp(prefix="pdmp-up-"))
-    result = subprocess.run([sys.executable, "-m", "planner.cli", *arguments, "--json"],
+    result = subprocess.run([sys.executable, "-m", "stack.cli", *arguments, "--json"],
                             capture_output=True, text=True, timeout=timeout, check=False)
     lines = result.stdout.strip().splitlines()
     return result.returncode, json.loads(lines[-1]) if lines else {}, result.stderr
@@ -376,7 +376,7 @@ def test_an_agent_joins_a_running_system_with_connect(tmp_path):
     # itself so that it reaches nobody else's default rendezvous port).
     with Bus(session_config(listen=[endpoint], connect=[endpoint], environ={})) as bus:
         heartbeats = Listener(bus, keys.robot_heartbeat("scout"), schema.Heartbeat)
-        agent = subprocess.Popen([sys.executable, "-m", "planner.cli", "agent", "--robot",
+        agent = subprocess.Popen([sys.executable, "-m", "stack.cli", "agent", "--robot",
                                   "scout", "--driver", "sim", "--connect", endpoint],
                                  env=environ, stdout=subprocess.DEVNULL,
                                  stderr=open(tmp_path / "agent.log", "wb"))
@@ -407,7 +407,7 @@ def start_up(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, Path, list[
     stderr_path = tmp_path / "up.stderr"
     with open(stderr_path, "wb") as stderr, open(tmp_path / "up.stdout", "wb") as stdout:
         process = subprocess.Popen(
-            [sys.executable, "-m", "planner.cli", "up", "tracks", "--headless", "--speed", "0.5",
+            [sys.executable, "-m", "stack.cli", "up", "tracks", "--headless", "--speed", "0.5",
              "--log-dir", str(tmp_path / "logs"), "--out", str(tmp_path / "out"), *extra],
             stdout=stdout, stderr=stderr)
     deadline = time.monotonic() + 60

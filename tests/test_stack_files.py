@@ -13,9 +13,9 @@ import pytest
 import zenoh
 
 from bus import keys
-from planner.launch import load_stack, parse_speed, stack_dir
 from planner.missions import load_mission
 from sim.node import SimSettings, build_world
+from stack.launch import load_stack, parse_speed, stack_dir
 
 STACKS = sorted(path.stem for path in stack_dir().glob("*.toml"))
 
@@ -121,7 +121,7 @@ def test_keys_in_stack_files_are_relative_to_the_namespace():
 def test_a_wrong_value_in_a_stack_file_is_named_before_any_process_starts(
         tmp_path, old, new, table):
     """It used to start every process and fail in a child, the reason only in its log."""
-    from planner.launch import check_stack_settings
+    from stack.launch import check_stack_settings
 
     text = (stack_dir() / "tracks.toml").read_text()
     assert old in text, old
@@ -129,7 +129,7 @@ def test_a_wrong_value_in_a_stack_file_is_named_before_any_process_starts(
     path.write_text(text.replace(old, new, 1))
     with pytest.raises(ValueError, match=re.escape(f"{path}: {table}")):
         check_stack_settings(load_stack(path))
-    result = subprocess.run([sys.executable, "-m", "planner.cli", "up", str(path), "--headless",
+    result = subprocess.run([sys.executable, "-m", "stack.cli", "up", str(path), "--headless",
                              "--rerun", "none", "--summary", "none", "--json"],
                             capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 2 and table in result.stdout

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from agents.agent import Agent, AgentSettings
-from agents.controllers import GROUND_ARM_STATE_NAMES
 from bus import schema
-from planner.launch import load_stack
+from bus.robots import GROUND_ARM_STATE_NAMES
 from planner.missions import load_mission
 from planner.missions.base import ObstacleObservation
 from sim.node import SimSettings, build_world
+from stack.launch import load_stack
 from tests.test_stack_e2e import GROUND_TRACKING_BOUND_M, pdmp
 
 
@@ -95,7 +95,7 @@ def test_the_mission_plan_repeats_avoid_and_pass_for_the_box_that_appears(missio
 
 
 def test_pioneer_drivers_get_each_robots_start_as_odometry_origin(mission):
-    from planner.launch_drivers import DriverPlan
+    from stack.launch_drivers import DriverPlan
 
     plan = DriverPlan.make(load_stack("hang-dry"), "pioneer", fixed_ports=True)
     env = mission.environment
@@ -103,7 +103,7 @@ def test_pioneer_drivers_get_each_robots_start_as_odometry_origin(mission):
     assert sorted(plan.endpoints) == ["pioneer_left", "pioneer_right"]
     # a start with negative coordinates reaches the agent's parser as the value of --origin
     arguments = plan.agent_arguments("pioneer_right", ["agent", "--driver", "sim"])
-    from planner.commands.agent import parse_origin
+    from agents.main import parse_origin
 
     assert parse_origin(arguments[-1].split("=", 1)[1]) == pytest.approx(env.start_right)
     import argparse

@@ -336,8 +336,8 @@ def test_inflated_obstacles_grow_but_not_below_the_floor():
 
 
 def test_vehicle_kinematics_match_the_simulator_and_invert():
-    from sim.models import HEXACOPTER_ARM_URDF, model_path
-    from sim.properties import HexacopterProperties
+    from bus.models import HEXACOPTER_ARM_URDF, model_path
+    from bus.properties import HexacopterProperties
     from sim.scenarios import aerial_vehicle_positions
 
     properties = HexacopterProperties.from_urdf(model_path(HEXACOPTER_ARM_URDF))

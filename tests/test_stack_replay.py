@@ -14,7 +14,7 @@ import pytest
 
 from bus import schema
 from bus.recording import read_recording
-from planner.commands.replay import Tolerance, compare, planner_outputs, recorded_stack
+from stack.commands.replay import Tolerance, compare, planner_outputs, recorded_stack
 from tests.test_stack_support import DATA, derived_stack
 
 TRACKS = DATA / "replay-tracks.mcap"
@@ -22,7 +22,7 @@ AERIAL = DATA / "replay-aerial-transport.mcap"
 
 
 def replay(*arguments: str) -> tuple[int, dict]:
-    result = subprocess.run([sys.executable, "-m", "planner.cli", "replay", *arguments,
+    result = subprocess.run([sys.executable, "-m", "stack.cli", "replay", *arguments,
                              "--json"], capture_output=True, text=True, timeout=240,
                             check=False)
     return result.returncode, json.loads(result.stdout.strip().splitlines()[-1])

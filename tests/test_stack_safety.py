@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from planner.launch import stack_dir
+from stack.launch import stack_dir
 
 
 @pytest.mark.slow
@@ -20,7 +20,7 @@ def test_a_course_the_planner_cannot_keep_is_refused_not_flown(tmp_path):
     stack = tmp_path / "tracks.toml"
     stack.write_text(text.replace('course = "P", curvature = 0.7', 'course = "P", curvature = 80'))
     result = subprocess.run(
-        [sys.executable, "-m", "planner.cli", "up", str(stack), "--headless", "--speed", "max",
+        [sys.executable, "-m", "stack.cli", "up", str(stack), "--headless", "--speed", "max",
          "--rerun", "none", "--summary", "none", "--log-dir", str(tmp_path / "logs"), "--json"],
         capture_output=True, text=True, timeout=240, check=False)
     report = json.loads(result.stdout.strip().splitlines()[-1])

@@ -18,9 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers import GROUND_STATE_NAMES
 from bus import schema
-from planner.launch import stack_dir
+from bus.robots import GROUND_STATE_NAMES
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -30,6 +29,7 @@ from planner.missions.base import (
     SimSetup,
     wrap_angle,
 )
+from stack.launch import stack_dir
 
 DATA = Path(__file__).resolve().parent / "data"
 

@@ -9,8 +9,16 @@ import math
 import numpy as np
 import pytest
 
-from planner.config import ConfigError, configs_dir, from_dict, load_toml
-from planner.primitive import PlanResult
+from pdmp._config import ConfigError, configs_dir, from_dict, load_toml
+from pdmp._primitive import PlanResult
+from pdmp._segmented import (
+    SegmentationError,
+    SegModelError,
+    labels_from_runs,
+    max_steps,
+    segment_demonstration,
+    switch_jumps,
+)
 from planner.scenarios import load_scenario
 from planner.scenarios.tracks import (
     CoursePath,
@@ -21,14 +29,6 @@ from planner.scenarios.tracks import (
     course_elements,
     plan_single_pdmp,
     time_law,
-)
-from planner.segmented import (
-    SegmentationError,
-    SegModelError,
-    labels_from_runs,
-    max_steps,
-    segment_demonstration,
-    switch_jumps,
 )
 
 
@@ -368,7 +368,7 @@ def test_the_generic_workflow_learns_and_plans(scenario: Tracks, tmp_path):
 
 
 def test_pdmp_compare_tracks_reports_table_5_2(capsys, tmp_path, monkeypatch):
-    from planner.cli import main
+    from stack.cli import main
 
     monkeypatch.setenv("PDMP_CACHE_DIR", str(tmp_path))
     assert main(["compare", "tracks", "--json", "--heldout", "4", "--plot",

@@ -20,11 +20,12 @@ from rerun.chunk import RrdReader
 
 from bus import schema
 from bus.recording import read_recording
-from planner.launch import load_stack
+from bus.setup import SimSetup
 from planner.missions import load_mission
-from planner.missions.base import SimSetup
-from planner.viz import Viz, VizConfig, pybullet_link_shapes
 from sim.node import SimSettings, build_world, obstacle_spec
+from sim.world_viz import WorldLog, pybullet_link_shapes
+from stack.launch import load_stack
+from viz import Viz, VizConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -71,6 +72,7 @@ def test_the_aerial_world_logs_obstacles_bodies_payload_clearances_and_plans(tmp
     world = build_world(load_mission(stack.mission, stack.mission_settings).sim_setup(),
                         SimSettings.from_table(stack.sim_settings))
     viz, path = recorded_to(tmp_path, "sim")
+    world_log = WorldLog(viz)
     try:
         world.add_obstacle({"name": "pillar", "cylinder": {"center": [0.0, 2.5], "radius": 0.3,
                                                            "z_min": 0.0, "z_max": 2.0}})
@@ -79,7 +81,7 @@ def test_the_aerial_world_logs_obstacles_bodies_payload_clearances_and_plans(tmp
         viz.obstacles(specs)
         for _ in range(3):
             world.step_control(5)
-            viz.world(world, world.sim_time_s)
+            world_log.log(world, world.sim_time_s)
         viz.set_time(world.sim_time_s)
         viz.obstacles([spec for spec in specs if spec["name"] != "pillar"])  # it went away
         positions = np.column_stack([np.linspace(0, 1, 5), np.zeros(5), np.full(5, 1.5),
@@ -145,7 +147,7 @@ def test_the_cloth_the_hanger_and_the_tracks_lanes(tmp_path):
     try:
         viz.set_time(0.0)
         viz.obstacles([obstacle_spec(name, o.shape) for name, o in world.obstacles.items()])
-        viz.world(world, 0.0)
+        WorldLog(viz).log(world, 0.0)
         cloth = pybullet_link_shapes(world.client_id, world.payloads["cloth"].body_id)
         tracks = load_mission("tracks", load_stack("tracks").mission_settings)
         viz.mission_scene(tracks)
@@ -196,7 +198,7 @@ def tracks_run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("up")
     record = folder / "run.mcap"
     result = subprocess.run(
-        [sys.executable, "-m", "planner.cli", "up", "tracks", "--headless", "--speed", "max",
+        [sys.executable, "-m", "stack.cli", "up", "tracks", "--headless", "--speed", "max",
          "--out", str(folder / "out"), "--record", str(record), "--log-dir",
          str(folder / "logs"), "--json"], capture_output=True, text=True, timeout=300,
         check=False)

@@ -52,8 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers import AERIAL_STATE_NAMES
 from bus import schema
+from bus.robots import AERIAL_STATE_NAMES
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -143,9 +143,8 @@ class VehicleKinematics:
         (relative to a level body); vehicle 1 (at ``-L/2``) mirrors them (negated), so a
         positive shoulder angle makes both arms reach inwards.
         """
-        from sim.hexacopter import arm_tip_offset_m
-        from sim.models import HEXACOPTER_ARM_URDF, model_path
-        from sim.properties import HexacopterProperties
+        from bus.models import HEXACOPTER_ARM_URDF, model_path
+        from bus.properties import HexacopterProperties, arm_tip_offset_m
 
         properties = HexacopterProperties.from_urdf(model_path(HEXACOPTER_ARM_URDF))
         joints = np.asarray(arm_joints_rad, dtype=float)
@@ -213,7 +212,7 @@ class AerialMission(MissionAdapter):
 
     def __init__(self, settings: Mapping[str, Any]) -> None:
         super().__init__(settings)
-        from planner.config import configs_dir
+        from pdmp._config import configs_dir
         from planner.scenarios import load_scenario
 
         unknown = set(self.settings) - _MISSION_KEYS
@@ -257,9 +256,9 @@ class AerialMission(MissionAdapter):
 
     # ------------------------------------------------------------ learning
     def prepare(self) -> dict[str, Any]:
-        from planner.demo_cache import default_cache_dir
         from planner.scenarios.aerial import load_demonstrations
         from planner.scenarios.base import DemoSet
+        from planner.scenarios.demo_cache import default_cache_dir
 
         folder = self.settings.get("demonstrations_dir")
         if folder is not None:
@@ -295,7 +294,7 @@ class AerialMission(MissionAdapter):
         """The scenario's plan for one obstacle (or the plain transfer without one)."""
         if spec is not None:
             return self.scenario.plan_with(self.primitive, self._environment([spec]))
-        from planner.classified import ClassifiedPlanResult
+        from pdmp._classified import ClassifiedPlanResult
 
         # No obstacle: the primitive's spring-damper transfer (zero style, no forcing).
         primitive = next(iter(self.primitive.primitives.values()))

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from bus import schema
+from bus.setup import SimSetup
 
 __all__ = [
     "RobotSpec",
@@ -67,29 +68,6 @@ class RobotSpec:
     def __post_init__(self) -> None:
         if self.kind not in ("aerial", "ground"):
             raise ValueError(f"RobotSpec.kind must be 'aerial' or 'ground', got {self.kind!r}")
-
-
-@dataclass(frozen=True)
-class SimSetup:
-    """How the simulator builds the mission's robots and payloads.
-
-    Attributes
-    ----------
-    builder : str
-        ``"aerial_transport"``, ``"tracks"`` or ``"hang_dry"`` (``sim.scenarios.build_*``).
-    start_pose : tuple of float
-        The builder's start pose (aerial: bar ``[x, y, z, yaw]``; tracks: ``[x, y, heading]``).
-    arm_joints_rad : tuple of tuple of float
-        Initial arm joints per robot (aerial: relative to a level body), may be empty.
-    options : dict
-        Keyword arguments of the builder when it needs more than a start pose (hang-dry's
-        mission world: ``sim.scenarios.build_hang_dry_mission``), JSON-able; empty by default.
-    """
-
-    builder: str
-    start_pose: tuple[float, ...]
-    arm_joints_rad: tuple[tuple[float, ...], ...] = ()
-    options: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

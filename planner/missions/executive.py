@@ -46,10 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers import yaw_of
 from bus import keys, schema
+from bus.frames import yaw_from_quaternion_xyzw
+from pdmp._ties import stable_argmin
 from planner.missions.base import MissionAdapter, NominalPlan, ObstacleObservation
-from planner.ties import stable_argmin
 
 __all__ = ["ExecutiveSettings", "TimeMap", "MissionExecutive", "EXECUTIVE_STATES"]
 
@@ -435,7 +435,7 @@ class MissionExecutive:
             if state is not None:
                 # [x, y, z, yaw, joints...]: an adapter checking arms and payloads needs them
                 self._paths[robot_id].append(np.concatenate([
-                    state.position_m, [yaw_of(state.quaternion_xyzw)],
+                    state.position_m, [yaw_from_quaternion_xyzw(state.quaternion_xyzw)],
                     np.asarray(state.joint_positions_rad, dtype=float)]))
 
     # ------------------------------------------------------------ reports

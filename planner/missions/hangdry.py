@@ -40,8 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers import GROUND_ARM_STATE_NAMES, yaw_of
 from bus import schema
+from bus.frames import yaw_from_quaternion_xyzw
+from bus.robots import GROUND_ARM_STATE_NAMES
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -137,7 +138,7 @@ class HangDryMission(MissionAdapter):
 
     # ------------------------------------------------------------ planning
     def prepare(self) -> dict[str, Any]:
-        from planner.demo_cache import default_cache_dir
+        from planner.scenarios.demo_cache import default_cache_dir
 
         demos = self.scenario.demonstration_set(default_cache_dir(), progress=False)
         seg = self.scenario.learn_planner(demos)
@@ -223,7 +224,8 @@ class HangDryMission(MissionAdapter):
         values = []
         for robot_id in ROBOT_IDS:
             state = states[robot_id]
-            values += [state.position_m[0], state.position_m[1], yaw_of(state.quaternion_xyzw)]
+            values += [state.position_m[0], state.position_m[1],
+                       yaw_from_quaternion_xyzw(state.quaternion_xyzw)]
         return np.array(values)
 
     def progress_distance(self, plan_progress: np.ndarray, measured: np.ndarray) -> np.ndarray:

@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers import GROUND_STATE_NAMES, yaw_of
 from bus import schema
+from bus.frames import yaw_from_quaternion_xyzw
+from bus.robots import GROUND_STATE_NAMES
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -91,7 +92,7 @@ class TracksMission(MissionAdapter):
 
     # ------------------------------------------------------------ planning
     def prepare(self) -> dict[str, Any]:
-        from planner.demo_cache import default_cache_dir
+        from planner.scenarios.demo_cache import default_cache_dir
 
         demos = self.scenario.demonstrations(default_cache_dir(), progress=False)
         self._planner = self.scenario.learn_planner(demos)
@@ -129,7 +130,7 @@ class TracksMission(MissionAdapter):
     def progress(self, states: Mapping[str, schema.RobotState]) -> np.ndarray:
         state = states[ROBOT_ID]
         return np.array([state.position_m[0], state.position_m[1],
-                         yaw_of(state.quaternion_xyzw)])
+                         yaw_from_quaternion_xyzw(state.quaternion_xyzw)])
 
     def progress_distance(self, plan_progress: np.ndarray, measured: np.ndarray) -> np.ndarray:
         position = np.hypot(plan_progress[:, 0] - measured[0], plan_progress[:, 1] - measured[1])

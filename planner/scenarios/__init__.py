@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 
-from planner.config import configs_dir, load_toml
+from pdmp._config import configs_dir, load_toml
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
 
 __all__ = ["SCENARIOS", "load_scenario", "DemoSet", "Evaluation", "Scenario"]

@@ -3,86 +3,14 @@
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from planner.config import config_hash
+from pdmp import DemoSet, Evaluation, PrimitiveSettings, config_hash
 
 __all__ = ["DemoSet", "Evaluation", "PrimitiveSettings", "Scenario"]
-
-
-@dataclass(frozen=True)
-class PrimitiveSettings:
-    """``[primitive]`` of a scenario config: the PDMP and its GPR (see ``learn_primitive``).
-
-    Scenarios with other defaults or extra settings subclass it.
-    """
-
-    n_phase_points: int = 201
-    energy_threshold: float = 0.9
-    n_kernels: int = 50
-    basis_fit: str = "lwr"
-    mapping: str = "gpr"
-    n_steps: int = 1001
-    max_gp_variance: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not 0 < self.energy_threshold <= 1:
-            raise ValueError("energy_threshold: must be in (0, 1]")
-        if self.basis_fit not in ("lwr", "least_squares"):
-            raise ValueError("basis_fit: expected 'lwr' or 'least_squares'")
-        if self.mapping != "gpr":
-            # the linear and LWR mappings stay in planner.mapping for comparisons; model files
-            # hold GPR mappings only
-            raise ValueError(f"mapping: only 'gpr' can be saved to a model file, got "
-                             f"{self.mapping!r}")
-        # upper bounds: a plan of 10^9 steps is a typo that would end in a MemoryError
-        if not 2 <= self.n_steps <= 100_000:
-            raise ValueError(f"n_steps: need 2 to 100000, got {self.n_steps}")
-        if not 3 <= self.n_phase_points <= 100_000:
-            raise ValueError(f"n_phase_points: need 3 to 100000, got {self.n_phase_points}")
-        if not 2 <= self.n_kernels <= 10_000:
-            raise ValueError(f"n_kernels: need 2 to 10000, got {self.n_kernels}")
-        if not 0 < self.max_gp_variance <= 1:
-            raise ValueError("max_gp_variance: must be in (0, 1]")
-
-
-@dataclass
-class DemoSet:
-    """M demonstrations with the environments they were made in.
-
-    Attributes
-    ----------
-    envs : M scenario environments.
-    times : M arrays (T_m,) seconds.
-    positions : M arrays (T_m, N).
-    labels : M strings (e.g. an avoidance class), or empty.
-    """
-
-    envs: list[Any]
-    times: list[np.ndarray]
-    positions: list[np.ndarray]
-    labels: list[str] = field(default_factory=list)
-
-    def __len__(self) -> int:
-        return len(self.positions)
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """Safety and quality of one trajectory in one environment.
-
-    ``clearance_m`` is the smallest signed distance to any obstacle (negative: penetration);
-    ``success`` means collision-free with the scenario's margin and at the goal.
-    """
-
-    clearance_m: float
-    goal_error_m: float
-    path_length_m: float
-    success: bool
 
 
 class Scenario(abc.ABC):
@@ -133,7 +61,7 @@ class Scenario(abc.ABC):
     # one generalizing PDMP (one per homotopy class, a seg-PDMP) overrides them.
     def learn_planner(self, demos: DemoSet) -> Any:
         """Fit the scenario's online planner to its demonstrations (default: one PDMP + GPR)."""
-        from planner.primitive import learn_primitive
+        from pdmp._primitive import learn_primitive
 
         env_params = np.array([self.features(env) for env in demos.envs], dtype=float)
         return learn_primitive(demos.times, demos.positions, env_params,
@@ -146,14 +74,14 @@ class Scenario(abc.ABC):
 
     def save_planner(self, path: Path, planner: Any, extra: dict[str, Any] | None = None) -> Path:
         """Write a learned planner to one model file."""
-        from planner.model_io import save_model
+        from pdmp._model_io import save_model
 
         return save_model(path, planner, self.name, self.config_hash, list(self.state_names),
                           list(self.env_param_names), extra=extra)
 
     def load_planner(self, path: Path) -> Any:
         """Read a model file of this scenario and config (``ModelFileError`` otherwise)."""
-        from planner.model_io import load_model
+        from pdmp._model_io import load_model
 
         return load_model(path, self.name, self.config_hash)[0]
 
@@ -174,7 +102,7 @@ class Scenario(abc.ABC):
         return {}
 
     def primitive_settings(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`planner.primitive.learn_primitive` from the config."""
+        """Keyword arguments of :func:`pdmp._primitive.learn_primitive` from the config."""
         settings = self.config.primitive
         return {
             "n_phase_points": settings.n_phase_points,

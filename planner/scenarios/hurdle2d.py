@@ -7,17 +7,17 @@ Start and goal are fixed by the config.
 Demonstrations come from a real trajectory optimizer: minimum acceleration energy plus a small
 length (kinetic-energy) term over ``n_knots`` samples uniform in time, with fixed ends at rest and
 the constraint that every knot keeps ``clearance`` from the hurdle (signed distance to the
-rectangle), solved by sequential convex programming (:mod:`planner.scp`: the exact quadratic
+rectangle), solved by sequential convex programming (:mod:`pdmp._scp`: the exact quadratic
 cost, linearized constraints, proxsuite QPs) from an initial guess that goes over the hurdle.
 SLSQP was used before and dropped: from the same input it reached different local optima on
 different BLAS kernels (6.6 cm apart), so the managed model depended on the machine.
 
-Unsafe sets (thesis 4.3.1, :mod:`planner.safety`) can be added as constraints: every knot and
+Unsafe sets (thesis 4.3.1, :mod:`pdmp._safety`) can be added as constraints: every knot and
 segment midpoint, with its finite-difference velocity, keeps ``unsafe_clearance`` from each set.
 A planar obstacle over ``(x, y)`` (a disk, a 2-D box) can be passed over or under; the side is
 taken from a reference motion (``initial_guess``: the demonstration a new one continues from), so
 a family of demonstrations stays in one homotopy class, and the initial guess is bent to that side.
-The optional ``[safety]`` table (:class:`planner.management.SafetyConfig`) declares the sets.
+The optional ``[safety]`` table (:class:`pdmp._management.SafetyConfig`) declares the sets.
 """
 
 from __future__ import annotations
@@ -29,12 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from planner.config import to_plain
-from planner.demo_cache import load_demos, save_demos
-from planner.management import SafetyConfig
-from planner.safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
+from pdmp._config import to_plain
+from pdmp._management import SafetyConfig
+from pdmp._safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
+from pdmp._scp import solve_scp
 from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
-from planner.scp import solve_scp
+from planner.scenarios.demo_cache import load_demos, save_demos
 
 #: the demonstration optimizer, part of the demonstration cache key (a new one re-plans)
 OPTIMIZER = "scp-1"
@@ -468,7 +468,7 @@ class Hurdle2D(Scenario):
 
         It reaches ``GROUND_DEPTH`` below the ground, like the optimizer's. A box, so slightly
         conservative at the corners (the grown rectangle is rounded there);
-        used by :mod:`planner.management` to check generalized motions against the
+        used by :mod:`pdmp._management` to check generalized motions against the
         environment's own obstacle, exactly at every sampled step.
         """
         center, half = self.hurdle_box(env)
@@ -504,7 +504,7 @@ class Hurdle2D(Scenario):
 
         With ``unsafe_sets`` the path keeps ``[safety] generator_clearance`` from each; planar
         obstacles are passed on the side ``initial_guess`` (T', 2) passes them (the generator of
-        :class:`planner.management.ManagedScenario`).
+        :class:`pdmp._management.ManagedScenario`).
         """
         demo = self.config.demonstrations
         safety = self.config.safety
@@ -520,7 +520,7 @@ class Hurdle2D(Scenario):
     def demonstrations(self, cache_dir: Path | None, progress: bool = True) -> DemoSet:
         """The config's demonstrations; with ``[safety] constrain_demonstrations`` they keep out
         of the unsafe sets, each continuing from the previous one (one homotopy class)."""
-        from planner.config import config_hash
+        from pdmp._config import config_hash
 
         settings = {
             "optimizer": OPTIMIZER,

@@ -5,7 +5,7 @@ State and frames
 The vehicle state is ``q = [x, y, heading]`` (m, m, rad; heading unwrapped, counter-clockwise
 from the world x axis) in the flat world frame. Each course is expressed in its *course frame*:
 the pose where it begins (x forward, y to the left). Seg-PDMP phases are learned and planned in
-that frame (:class:`planner.segmented.PlanarFrame`), so a course learned once runs after any
+that frame (:class:`pdmp._segmented.PlanarFrame`), so a course learned once runs after any
 other course, in any order and any number of times.
 
 Courses
@@ -98,14 +98,12 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from planner.checks import json_number as _number
-from planner.checks import json_vector as _vector
-from planner.config import config_hash, to_plain
-from planner.demo_cache import load_demos, save_demos
-from planner.dmp import DMP
-from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
-from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
-from planner.segmented import (
+from pdmp._checks import json_number as _number
+from pdmp._checks import json_vector as _vector
+from pdmp._config import config_hash, to_plain
+from pdmp._dmp import DMP
+from pdmp._primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from pdmp._segmented import (
     FrameRule,
     MissionPlan,
     PhaseDecider,
@@ -118,6 +116,8 @@ from planner.segmented import (
     save_seg_model,
     segment_demonstration,
 )
+from planner.scenarios.base import DemoSet, Evaluation, PrimitiveSettings, Scenario
+from planner.scenarios.demo_cache import load_demos, save_demos
 
 __all__ = [
     "COURSE_NAMES",
@@ -1099,7 +1099,7 @@ class Tracks(Scenario):
         ``offset_other_courses_deviation_m`` (mean deviation of the courses after the first in
         the initial-offset mission), ``heldout_curvatures`` and ``recombination``.
         """
-        from planner.segmented import demonstration_counts, max_steps, switch_jumps
+        from pdmp._segmented import demonstration_counts, max_steps, switch_jumps
 
         started = time.perf_counter()
         demos4 = self.demonstrations(cache_dir)

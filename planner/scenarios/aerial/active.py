@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.config import to_plain
-from planner.files import write_atomically
+from pdmp._config import to_plain
+from pdmp._files import write_atomically
 from planner.scenarios.aerial.demos import DemoSet, _worker
 from planner.scenarios.aerial.family import _acceptable
 from planner.scenarios.aerial.settings import AerialSettings

@@ -61,8 +61,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
-from planner.config import to_plain
-from planner.files import write_atomically
+from pdmp._config import to_plain
+from pdmp._files import write_atomically
 from planner.scenarios.aerial.environment import (
     features_matrix,
     obstacles_of,

@@ -221,7 +221,7 @@ def load_environments(
 ) -> list[dict]:
     """Read and validate an environment file; errors are prefixed by the file name."""
     path = Path(path)
-    from planner.config import parse_json
+    from pdmp._config import parse_json
 
     try:
         data = parse_json(path.read_text(), str(path))

@@ -49,6 +49,7 @@ import numpy as np
 from planner.scenarios.aerial.settings import AerialGeometry
 
 __all__ = [
+    "centre_lengths",
     "Box",
     "Cylinder",
     "Obstacle",
@@ -494,3 +495,9 @@ def in_collision(
 ) -> np.ndarray:
     """(T,) bool: clearance below ``margin_m`` (with 0: the envelope enters an obstacle)."""
     return clearance(q, obstacles, geometry) < margin_m
+
+
+def centre_lengths(positions: np.ndarray) -> np.ndarray:
+    """Object-centre path lengths of a batch (B, K + 1, >= 3) -> (B,) metres."""
+    steps = np.diff(np.asarray(positions, dtype=float)[..., :3], axis=-2)
+    return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.classified import ClassifiedPlanResult, ClassifiedPrimitive
+from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
 from planner.scenarios.aerial.demos import avoidance_label, plan_demonstration
 from planner.scenarios.base import DemoSet
 

@@ -10,8 +10,8 @@ Generalization (DESIGN.md §1.3)
 The 24 OMPL demonstrations (:mod:`.demos`) pass their obstacle over, left or right: three
 homotopy classes. One GPR over all of them would blend a left and a right pass into a motion
 through the obstacle, so :meth:`AerialTransport.learn_planner` learns one
-:class:`planner.primitive.GeneralizedPrimitive` per class and wraps them in a
-:class:`planner.classified.ClassifiedPrimitive`. Online (:meth:`AerialTransport.plan`) every
+:class:`pdmp._primitive.GeneralizedPrimitive` per class and wraps them in a
+:class:`pdmp._classified.ClassifiedPrimitive`. Online (:meth:`AerialTransport.plan`) every
 class proposes its regressed motion and the same motion with its avoidance (the y, z and yaw
 style slices) scaled by ``alpha`` from ``[classes] scales``; the shortest candidate whose swept
 clearance (:func:`swept_clearance`) is at least ``accept_margin_m``, with the object centre inside
@@ -24,7 +24,7 @@ with ``reversed_fallback``, the mirrored environment is planned and its motion r
 Demonstration management (thesis 4.3.2)
 ---------------------------------------
 :meth:`AerialTransport.with_cylinder` is the world with the ``[cylinder]``;
-:meth:`AerialTransport.manage_demonstrations` runs :func:`planner.management.manage_demonstrations`
+:meth:`AerialTransport.manage_demonstrations` runs :func:`pdmp._management.manage_demonstrations`
 once per class against the ``[safety]`` unsafe sets, with :class:`ClassDemonstrator` as the
 generator (OMPL with the unsafe sets as obstacles, walled into the class and onto the side of the
 set the loop continues from), so classes never mix there either. The demonstrations it plans are
@@ -61,22 +61,22 @@ from typing import Any, Literal
 
 import numpy as np
 
-from planner.checks import as_matrix
-from planner.classified import ClassifiedPlanResult, ClassifiedPrimitive
-from planner.config import config_hash, to_plain
-from planner.files import save_npz_atomically
-from planner.management import (
+from pdmp._checks import as_matrix
+from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
+from pdmp._config import config_hash, to_plain
+from pdmp._files import save_npz_atomically
+from pdmp._management import (
     ManagedDemo,
     ManagementResult,
     ManagementSettings,
     SafetyConfig,
     manage_demonstrations,
 )
-from planner.mapping import make_mapping
-from planner.pdmp import PDMP
-from planner.primitive import GeneralizedPrimitive, PlanResult, learn_primitive
-from planner.safety import Cylinder as SafetyCylinder
-from planner.safety import UnsafeSet
+from pdmp._mapping import make_mapping
+from pdmp._parametric import PDMP
+from pdmp._primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from pdmp._safety import Cylinder as SafetyCylinder
+from pdmp._safety import UnsafeSet
 from planner.scenarios.aerial.active import (
     ActiveResult,
     ActiveSettings,
@@ -114,6 +114,7 @@ from planner.scenarios.aerial.geometry import (
     Cylinder,
     Obstacle,
     body_positions,
+    centre_lengths,
     envelope_clearance,
     obstacle_signed_distances,
     point_box_signed_distance,
@@ -169,7 +170,7 @@ class PrimitiveSettings(BasePrimitiveSettings):
     ``energy_threshold`` is higher than the thesis's 0.9: the OMPL demonstrations keep only
     ``trajectory_margin_m`` (1 cm) of clearance, and at 0.9 the reproduced training motions lose
     up to 0.2 m of their shape and touch their own obstacles.
-    ``targets = "spline"`` and ``rollout = "exact"`` (:class:`planner.pdmp.PDMP`) make a
+    ``targets = "spline"`` and ``rollout = "exact"`` (:class:`pdmp._parametric.PDMP`) make a
     reproduction independent of the step count (continuous target derivatives, exact
     first-order-hold integration): within 1 mm of the demonstration at 201, 1001 and 4001 steps
     with ``energy_threshold = 0.999`` and 100 kernels.
@@ -495,12 +496,6 @@ def swept_clearance_margin(
                                               geometry).min(axis=1)
             value = min(value, float(np.min(exact - need[undecided])))
     return value
-
-
-def centre_lengths(positions: np.ndarray) -> np.ndarray:
-    """Object-centre path lengths of a batch (B, K + 1, >= 3) -> (B,) metres."""
-    steps = np.diff(np.asarray(positions, dtype=float)[..., :3], axis=-2)
-    return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
 
 
 def obstacle_to_json(obstacle: Obstacle) -> dict[str, Any]:
@@ -916,8 +911,8 @@ class AerialTransport(Scenario):
 
     def _learn_class(self, times: list[np.ndarray], positions: list[np.ndarray],
                      env_params: np.ndarray, settings: dict[str, Any]) -> GeneralizedPrimitive:
-        """One class's PDMP and GPR (:func:`planner.primitive.learn_primitive` with the
-        ``[primitive] targets`` and ``rollout`` options of :class:`planner.pdmp.PDMP`)."""
+        """One class's PDMP and GPR (:func:`pdmp._primitive.learn_primitive` with the
+        ``[primitive] targets`` and ``rollout`` options of :class:`pdmp._parametric.PDMP`)."""
         primitive = self.config.primitive
         if (primitive.targets, primitive.rollout, primitive.drop_constant_features) == (
                 "discrete", "euler", False):
@@ -1019,7 +1014,7 @@ class AerialTransport(Scenario):
         default the scenario's own set, and ``primitive``; versions go to ``model_dir``, default
         ``[online] model_dir`` or ``<cache>/aerial-online``)."""
         if self._online_learner is None:
-            from planner.demo_cache import default_cache_dir
+            from planner.scenarios.demo_cache import default_cache_dir
 
             if demos is None:
                 demos = self.demonstrations(default_cache_dir(), progress=False)
@@ -1086,7 +1081,7 @@ class AerialTransport(Scenario):
     ) -> ClassManagement:
         """Demonstration management (thesis 4.2) per homotopy class, never across classes.
 
-        Each class runs :func:`planner.management.manage_demonstrations` on its own
+        Each class runs :func:`pdmp._management.manage_demonstrations` on its own
         demonstrations with :class:`ClassDemonstrator` as the generator (OMPL with the unsafe
         sets as obstacles, forced into the class); the managed class primitives are combined
         into one :class:`ClassifiedPrimitive` like :meth:`learn_planner`'s.
@@ -1200,7 +1195,7 @@ class AerialTransport(Scenario):
 @dataclasses.dataclass
 class ClassManagement:
     """Per-class demonstration management: the managed per-class primitive, each class's
-    :class:`planner.management.ManagementResult`, how many demonstrations OMPL planned (the
+    :class:`pdmp._management.ManagementResult`, how many demonstrations OMPL planned (the
     others came from the cache) and the names of the cache files the generator used."""
 
     primitive: ClassifiedPrimitive

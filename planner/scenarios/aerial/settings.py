@@ -3,7 +3,7 @@
 Each TOML section of ``configs/aerial-transport.toml`` maps onto one frozen dataclass below:
 ``[geometry]`` -> :class:`AerialGeometry`, ``[bounds]`` -> :class:`PlanningBounds`,
 ``[environment_family]`` -> :class:`EnvironmentFamily`, ``[demonstrations]`` ->
-:class:`DemoSettings`. The field types are the ones :func:`planner.config.from_dict` checks
+:class:`DemoSettings`. The field types are the ones :func:`pdmp._config.from_dict` checks
 (numbers, strings, booleans, fixed-length tuples); each ``__post_init__`` adds the range checks and
 raises ``ValueError`` naming the field, so a dataclass built in code is validated the same way as
 one read from a file. :func:`load_settings` reads the four sections out of a parsed config.
@@ -19,7 +19,7 @@ import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
-from planner.config import from_dict
+from pdmp._config import from_dict
 
 __all__ = [
     "AerialGeometry",
@@ -342,7 +342,7 @@ def load_settings(config: Mapping[str, Any], source: str = "<config>") -> Aerial
 
     Raises
     ------
-    ValueError (:class:`planner.config.ConfigError`) naming the field, e.g.
+    ValueError (:class:`pdmp._config.ConfigError`) naming the field, e.g.
     ``"<config>: demonstrations.budget_s: must be positive, got -1.0"``.
     """
     if not isinstance(config, Mapping):

@@ -25,14 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from planner.classified import ClassifiedPlanResult, ClassifiedPrimitive
+from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
 from planner.scenarios.aerial.environment import (
     obstacles_of,
     primary_obstacle,
     travel_extent,
     travel_frame,
 )
-from planner.scenarios.aerial.scenario import AerialTransport, centre_lengths
+from planner.scenarios.aerial.geometry import centre_lengths
 
 __all__ = ["TwinPlan", "passed_index", "plan_twin", "example_twin_environments"]
 
@@ -118,7 +118,7 @@ def passed_index(
 
 
 def plan_twin(
-    scenario: AerialTransport, primitive: ClassifiedPrimitive, env: Mapping[str, Any]
+    scenario: Any, primitive: ClassifiedPrimitive, env: Mapping[str, Any]
 ) -> TwinPlan:
     """Plan a two-obstacle environment with the re-plan after the first (module docstring).
 

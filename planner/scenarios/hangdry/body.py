@@ -1,9 +1,9 @@
 """The hang-dry robots' body model, read from the simulator's URDF files, and its kinematics.
 
 One source of dimensions: :func:`read_robot_body` and :func:`read_cloth` parse the same URDF files
-the simulator loads (``sim/models/pioneer_arm.urdf``, ``sim/models/cloth.urdf``): joint origins and
+the simulator loads (``bus/models/pioneer_arm.urdf``, ``bus/models/cloth.urdf``): joint origins and
 limits, the top plate's collision box and the ``<properties .../>`` tag, with ElementTree as
-:mod:`sim.properties` does (this package does not import the simulator).
+:mod:`bus.properties` does (this package does not import the simulator).
 
 State of one robot ``q_i = [x_b, y_b, psi_b, q1, q2, q3, q4]`` (world frame W: base origin on the
 ground below the drive axle, heading psi counter-clockwise from x; arm joints), of the pair

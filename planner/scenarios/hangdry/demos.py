@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from planner.config import config_hash, to_plain
-from planner.demo_cache import load_demos, save_demos
-from planner.files import write_text_atomically
+from pdmp._config import config_hash, to_plain
+from pdmp._files import write_text_atomically
+from pdmp._segmented import encode_label_runs
+from planner.scenarios.demo_cache import load_demos, save_demos
 from planner.scenarios.hangdry.environment import (
     HangDryEnv,
     environment_to_json,
@@ -31,7 +32,6 @@ from planner.scenarios.hangdry.environment import (
 )
 from planner.scenarios.hangdry.layout import Layout
 from planner.scenarios.hangdry.optimizer import OPTIMIZER, demonstrate
-from planner.segmented import encode_label_runs
 
 __all__ = ["HangDryDemos", "committed_dir", "settings_hash", "load_set", "generate_set"]
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.checks import json_number, json_vector
+from pdmp._checks import json_number, json_vector
 
 __all__ = ["BoxObstacle", "HangDryEnv", "parse_environment", "environment_to_json"]
 

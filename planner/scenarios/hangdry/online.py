@@ -29,7 +29,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from planner.rollout import ClosedForm
+from pdmp._rollout import ClosedForm
+from pdmp._segmented import PhaseModel, SegPDMP
 from planner.scenarios.hangdry.environment import HangDryEnv
 from planner.scenarios.hangdry.features import (
     next_obstacle,
@@ -40,7 +41,6 @@ from planner.scenarios.hangdry.features import (
 from planner.scenarios.hangdry.geometry import Clearances, CollisionModel
 from planner.scenarios.hangdry.layout import Layout
 from planner.scenarios.hangdry.settings import PHASES
-from planner.segmented import PhaseModel, SegPDMP
 
 __all__ = ["METHODS", "PhasePlanned", "MissionResult", "HangDryPlanner", "cloth_on_hanger"]
 

@@ -4,7 +4,7 @@ Why casadi + IPOPT: each phase is a nonlinear program (unicycle bases, forward k
 arms inside the cloth and clearance constraints) with a few thousand variables; casadi gives
 IPOPT exact first and second derivatives of every constraint, IPOPT's interior point copes with
 the infeasible initial guesses (the guesses ignore the cloth), and its wheel bundles the solver.
-The project's trust-region SCP (:mod:`planner.scp`) needs hand-written Jacobians and its QPs
+The project's trust-region SCP (:mod:`pdmp._scp`) needs hand-written Jacobians and its QPs
 were built for the point-robot scenarios; a nonholonomic 14-D problem of this size is IPOPT's
 home ground (the thesis used iLQR, an equivalent optimal-control method).
 

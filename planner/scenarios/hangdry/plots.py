@@ -84,7 +84,7 @@ def plot_demonstrations(plot_dir: Path, scenario: Any, demos: Any) -> Path:
 
 def plot_phases(plot_dir: Path, scenario: Any, demos: Any) -> Path:
     """Fig. 6.8: each phase's segments (coloured) over the rest of the demonstrations (grey)."""
-    from planner.segmented import SegmentationCriterion, segment_demonstration
+    from pdmp._segmented import SegmentationCriterion, segment_demonstration
 
     plt = _pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(15, 6.5), dpi=100)

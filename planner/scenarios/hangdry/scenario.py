@@ -1,6 +1,6 @@
 """The hang-dry scenario (thesis 6.2) for the generic workflow and its own commands.
 
-Planner: a seg-PDMP of six phases (:mod:`planner.segmented`), each phase's segments expressed in
+Planner: a seg-PDMP of six phases (:mod:`pdmp._segmented`), each phase's segments expressed in
 the team's translation frame (the centroid of the two base origins at the phase's start), one
 PDMP per phase with GPRs for its style, time and regional goal; column 0 of every phase's
 environment parameters is its homotopy class (the avoidance side), so left and right passes are
@@ -27,8 +27,18 @@ from typing import Any
 
 import numpy as np
 
-from planner.config import configs_dir
-from planner.primitive import PlanResult
+from pdmp._config import configs_dir
+from pdmp._primitive import PlanResult
+from pdmp._segmented import (
+    FrameRule,
+    PhaseDecider,
+    SegmentationCriterion,
+    SegPDMP,
+    SegSettings,
+    load_seg_model,
+    save_seg_model,
+    segment_demonstration,
+)
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
 from planner.scenarios.hangdry.body import STATE_NAMES, end_effectors, read_cloth, read_robot_body
 from planner.scenarios.hangdry.demos import (
@@ -49,16 +59,6 @@ from planner.scenarios.hangdry.geometry import CollisionModel
 from planner.scenarios.hangdry.layout import Layout
 from planner.scenarios.hangdry.online import METHODS, HangDryPlanner, MissionResult
 from planner.scenarios.hangdry.settings import PHASES, HangDryConfig
-from planner.segmented import (
-    FrameRule,
-    PhaseDecider,
-    SegmentationCriterion,
-    SegPDMP,
-    SegSettings,
-    load_seg_model,
-    save_seg_model,
-    segment_demonstration,
-)
 
 __all__ = ["HangDry", "MissionPlanResult", "expected_sequence", "THESIS_TABLE_6_2"]
 
@@ -85,7 +85,7 @@ def expected_sequence(n_obstacles: int) -> list[str]:
 
 @dataclass(frozen=True)
 class MissionPlanResult(PlanResult):
-    """A whole-mission plan (:class:`planner.primitive.PlanResult`) with its phases.
+    """A whole-mission plan (:class:`pdmp._primitive.PlanResult`) with its phases.
 
     ``times`` are not uniform (each phase has its own sample period); ``mission`` holds the
     phases, their methods and clearances; ``method`` is ``optimizer`` when any phase needed the
@@ -456,7 +456,7 @@ class HangDry(Scenario):
         demonstrations a single PDMP would need, ``prod M_p``, computed from the phases (thesis
         Table 6.1: 204,800).
         """
-        from planner.segmented import PhaseModel, collect_phase_data, demonstration_counts
+        from pdmp._segmented import PhaseModel, collect_phase_data, demonstration_counts
 
         demos = self.demonstration_set(cache_dir, progress=False)
         started = time.perf_counter()
@@ -547,7 +547,7 @@ class HangDry(Scenario):
                       ) -> dict[str, Path]:
         """Thesis Fig. 6.7 (demonstrations), 6.8 (the six phases), 6.9 (one and three
         obstacles with the phase bar)."""
-        from planner.demo_cache import default_cache_dir
+        from planner.scenarios.demo_cache import default_cache_dir
         from planner.scenarios.hangdry.plots import (
             plot_demonstrations,
             plot_missions,

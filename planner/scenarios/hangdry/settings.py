@@ -1,6 +1,6 @@
 """Settings of the hang-dry scenario (``configs/hang-dry.toml``), validated when loaded.
 
-Every TOML table maps onto one frozen dataclass; :func:`planner.config.load_toml` checks field
+Every TOML table maps onto one frozen dataclass; :func:`pdmp._config.load_toml` checks field
 names and types, each ``__post_init__`` adds the range checks and raises ``ValueError`` naming the
 field. Lengths are metres, angles radians, times seconds, speeds per second. The world frame has x
 along the mission (from the pile to the hanger), y to the left, z up; the *lane* is the line
@@ -58,7 +58,7 @@ class RobotSettings:
     Limits below are those the demonstrations respect (the URDF's are the hardware's).
     """
 
-    urdf: str = "sim/models/pioneer_arm.urdf"
+    urdf: str = "bus/models/pioneer_arm.urdf"
     arm_mount_offset_m: float = 0.1
     max_speed_m_s: float = 0.35
     max_turn_rate_rad_s: float = 0.9
@@ -83,7 +83,7 @@ class ClothSettings:
     grasp. ``slack_min_m``: the grippers never come closer than this while holding it.
     """
 
-    urdf: str = "sim/models/cloth.urdf"
+    urdf: str = "bus/models/cloth.urdf"
     grasp_inset_m: float = 0.015
     hover_m: float = 0.03
     slack_min_m: float = 0.35

@@ -1,0 +1,228 @@
+"""Stack files (``configs/stack/<name>.toml``): the one declaration of a stack's processes.
+
+One file per runnable mission declares, dora-style, every process once with its command and
+the keys it reads and writes (relative to the namespace), plus the settings tables the
+processes read::
+
+    name = "tracks"                 # the stack
+    mission = "tracks"              # adapter in planner/missions
+    namespace = "pdmp"
+    [mission_settings] ...          # the adapter's settings
+    [sim] ...                       # sim.node.SimSettings
+    [planner] ...                   # planner.missions.executive.ExecutiveSettings fields
+    [agent] ...                     # agents.agent.AgentSettings fields (all agents)
+    [[process]]
+    id = "sim"                      # unique; "sim", "planner" or "agent-<robot>"
+    role = "sim"                    # sim | planner | agent
+    command = ["sim-node"]          # the pdmp sub-command and its own arguments
+    inputs = ["robot/*/command", ...]
+    outputs = ["sim/world/clock", ...]
+
+The launcher, the docker-compose test and every node read this file: a node subscribes to and
+publishes exactly the keys its process declares (:meth:`StackSpec.declared`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+from bus import keys
+
+__all__ = ["ROLES", "ProcessSpec", "StackSpec", "stack_dir", "load_stack"]
+
+ROLES: Final = ("sim", "planner", "agent")
+
+
+def stack_dir() -> Path:
+    """``configs/stack/`` of the repository."""
+    return Path(__file__).resolve().parent.parent / "configs" / "stack"
+
+
+def _check_key(key: str, namespace: str, where: str) -> str:
+    """A key relative to the namespace (``entity/id/stream``; ``*`` allowed as the id)."""
+    if not isinstance(key, str):
+        raise ValueError(f"{where}: expected a key string, got {key!r}")
+    parts = key.split("/")
+    if len(parts) != 3:
+        raise ValueError(f"{where}: key {key!r} must be <entity>/<id>/<stream>")
+    entity, entity_id, stream = parts
+    try:
+        if entity_id == "*":
+            keys.wildcard(entity, stream, namespace)
+        else:
+            keys.build_key(entity, entity_id, stream, namespace)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+    return key
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of a stack.
+
+    Attributes
+    ----------
+    id : str
+        Unique name (also its Rerun part and log file name).
+    role : str
+        ``"sim"``, ``"planner"`` or ``"agent"``.
+    command : tuple of str
+        The ``pdmp`` sub-command and its arguments (``--stack`` is added by the launcher).
+    inputs, outputs : tuple of str
+        Keys read and written, relative to the namespace (``robot/*/state``).
+    robot : str or None
+        For agents: the robot id (from ``--robot`` in the command).
+    """
+
+    id: str
+    role: str
+    command: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    robot: str | None = None
+
+
+@dataclass(frozen=True)
+class StackSpec:
+    """A parsed, checked stack file (see the module docstring).
+
+    Attributes
+    ----------
+    name, mission, namespace : str
+    path : Path
+    processes : tuple of ProcessSpec
+    mission_settings, sim_settings, planner_settings, agent_settings : dict
+        The ``[mission]``, ``[sim]``, ``[planner]`` and ``[agent]`` tables.
+    """
+
+    name: str
+    mission: str
+    namespace: str
+    path: Path
+    processes: tuple[ProcessSpec, ...]
+    mission_settings: dict[str, Any] = field(default_factory=dict)
+    sim_settings: dict[str, Any] = field(default_factory=dict)
+    planner_settings: dict[str, Any] = field(default_factory=dict)
+    agent_settings: dict[str, Any] = field(default_factory=dict)
+
+    def process(self, process_id: str) -> ProcessSpec:
+        """The process named ``process_id``."""
+        for process in self.processes:
+            if process.id == process_id:
+                return process
+        raise ValueError(f"stack {self.name!r} has no process {process_id!r}; it has "
+                         f"{[p.id for p in self.processes]}")
+
+    def by_role(self, role: str) -> list[ProcessSpec]:
+        """Processes of a role, in file order."""
+        return [process for process in self.processes if process.role == role]
+
+    @property
+    def agent_robots(self) -> list[str]:
+        """Robot ids that have an agent."""
+        return [process.robot for process in self.by_role("agent") if process.robot]
+
+    @property
+    def planner_id(self) -> str:
+        """The planner's entity id (``[planner] planner_id``, default ``main``)."""
+        return str(self.planner_settings.get("planner_id", "main"))
+
+    @property
+    def mission_id(self) -> str:
+        """The planner's mission-status id (``[planner] mission_id``, default ``main``)."""
+        return str(self.planner_settings.get("mission_id", "main"))
+
+    def command_line(self, process: ProcessSpec, stack_path: str | None = None) -> list[str]:
+        """``pdmp`` arguments of a process: its command plus ``--stack``."""
+        return [*process.command, "--stack", str(stack_path or self.path)]
+
+
+def _strings(value: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        raise ValueError(f"{where}: expected a list of strings, got {value!r}")
+    return tuple(value)
+
+
+def load_stack(name_or_path: str | Path) -> StackSpec:
+    """Read and check a stack file, by name (``configs/stack/<name>.toml``) or path.
+
+    Raises
+    ------
+    ValueError
+        Missing file, unknown or missing fields, duplicate ids, bad keys, not exactly one sim
+        and one planner, an agent without ``--robot``; the message names the field and file.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = stack_dir() / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in stack_dir().glob("*.toml"))
+        raise ValueError(f"stack {str(name_or_path)!r}: no file {path} (known stacks: {known})")
+    try:
+        with open(path, "rb") as stream:
+            document = tomllib.load(stream)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: not valid TOML ({error})") from None
+    source = str(path)
+    allowed = {"name", "mission", "namespace", "description", "mission_settings", "sim",
+               "planner", "agent", "process"}
+    document = dict(document)
+    if "mission" in document and isinstance(document["mission"], dict):
+        raise ValueError(f"{source}: 'mission' must be the adapter name; put its settings in "
+                         "[mission_settings]")
+    unknown = set(document) - allowed
+    if unknown:
+        raise ValueError(f"{source}: unknown top-level key(s) {sorted(unknown)}")
+    for required in ("name", "mission", "process"):
+        if required not in document:
+            raise ValueError(f"{source}: {required}: missing")
+    namespace = document.get("namespace", keys.DEFAULT_NAMESPACE)
+    keys.validate_part(namespace, f"{source}: namespace")
+    processes = []
+    seen: set[str] = set()
+    for index, entry in enumerate(document["process"]):
+        where = f"{source}: process[{index}]"
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where}: expected a table")
+        extra = set(entry) - {"id", "role", "command", "inputs", "outputs"}
+        if extra:
+            raise ValueError(f"{where}: unknown key(s) {sorted(extra)}")
+        for required in ("id", "role", "command", "inputs", "outputs"):
+            if required not in entry:
+                raise ValueError(f"{where}.{required}: missing")
+        process_id = entry["id"]
+        keys.validate_part(process_id, f"{where}.id")
+        if process_id in seen:
+            raise ValueError(f"{where}.id: duplicate process id {process_id!r}")
+        seen.add(process_id)
+        if entry["role"] not in ROLES:
+            raise ValueError(f"{where}.role: must be one of {list(ROLES)}, got {entry['role']!r}")
+        command = _strings(entry["command"], f"{where}.command")
+        if not command:
+            raise ValueError(f"{where}.command: empty")
+        robot = None
+        if entry["role"] == "agent":
+            if "--robot" not in command or command.index("--robot") + 1 >= len(command):
+                raise ValueError(f"{where}.command: an agent needs --robot ID")
+            robot = command[command.index("--robot") + 1]
+            keys.validate_part(robot, f"{where}.command --robot")
+        inputs = tuple(_check_key(key, namespace, f"{where}.inputs")
+                       for key in _strings(entry["inputs"], f"{where}.inputs"))
+        outputs = tuple(_check_key(key, namespace, f"{where}.outputs")
+                        for key in _strings(entry["outputs"], f"{where}.outputs"))
+        processes.append(ProcessSpec(process_id, entry["role"], command, inputs, outputs, robot))
+    for role in ("sim", "planner"):
+        count = sum(process.role == role for process in processes)
+        if count != 1:
+            raise ValueError(f"{source}: needs exactly one {role} process, has {count}")
+    return StackSpec(
+        name=str(document["name"]), mission=str(document["mission"]), namespace=namespace,
+        path=path, processes=tuple(processes),
+        mission_settings=dict(document.get("mission_settings", {})),
+        sim_settings=dict(document.get("sim", {})),
+        planner_settings=dict(document.get("planner", {})),
+        agent_settings=dict(document.get("agent", {})),
+    )

@@ -1,0 +1,5 @@
+"""``python -m sim``: the simulator process (:mod:`sim.main`)."""
+
+from sim.main import main
+
+raise SystemExit(main())
