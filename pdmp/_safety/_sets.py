@@ -1,0 +1,578 @@
+"""Unsafe sets (thesis 4.1, DESIGN.md §1.5): closed sets in a projection of the state.
+
+Unsafe sets
+-----------
+An unsafe set lives in a *projection* of the state: a named subset of the state variables and of
+their velocities (``"x"``, ``"y"``, ``"x_dot"`` ...; ``<name>_dot`` is the velocity of ``<name>``).
+Five kinds, each a frozen dataclass validated when built (:func:`parse_unsafe_sets` reads them from
+parsed JSON/TOML; errors name the field, ``unsafe_sets[1].radius: must be > 0, got -0.1``):
+
+* :class:`Ball` — ``||z - c|| <= r`` (``unsafe="inside"``), or its outside ``||z - c|| >= r``
+  (``unsafe="outside"``: a workspace to stay in, a speed limit on velocities);
+* :class:`Box` — axis-aligned, ``lower <= z <= upper``;
+* :class:`Cylinder` — a disk over the first two states, optionally times an interval
+  ``axial_range`` of a third one (a vertical cylinder obstacle over ``x, y, z``);
+* :class:`HalfSpace` — ``normal . z >= offset`` (a ceiling, a wall);
+* :class:`Bounds` — the outside of ``[lower, upper]`` per variable (joint or speed limits),
+  a union of half-spaces; a bound may be infinite (none on that side).
+
+Every set is closed: its boundary counts as unsafe.
+
+Each set prepares its exact one-step margin solver (:mod:`pdmp._safety._solvers`) from ``A_t``.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pdmp._safety._solvers import (
+    _Prepared,
+    _PreparedBall,
+    _PreparedBox,
+    _PreparedCylinder,
+    _PreparedHalfSpaces,
+    _sum_of_squares,
+)
+
+__all__ = [
+    "VELOCITY_SUFFIX",
+    "UnsafeSet",
+    "Ball",
+    "Box",
+    "Cylinder",
+    "HalfSpace",
+    "Bounds",
+    "UNSAFE_SET_KINDS",
+    "parse_unsafe_sets",
+    "unsafe_sets_to_json",
+    "resolve_states",
+]
+
+#: ``"<name>_dot"`` names the velocity of state variable ``<name>``.
+VELOCITY_SUFFIX = "_dot"
+
+
+# ----------------------------------------------------------------------------- validation helpers
+def _numbers(values: Any, where: str, length: int | None = None,
+             allow_infinite: bool = False) -> tuple[float, ...]:
+    """A tuple of finite floats (or +-inf / None as inf when ``allow_infinite``)."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
+        raise ValueError(f"{where}: expected a list of numbers, got {values!r}")
+    out = []
+    for i, value in enumerate(values):
+        out.append(_number(value, f"{where}[{i}]", allow_infinite))
+    if length is not None and len(out) != length:
+        raise ValueError(f"{where}: expected {length} values (one per state), got {len(out)}")
+    return tuple(out)
+
+
+def _number(value: Any, where: str, allow_infinite: bool = False) -> float:
+    if value is None and allow_infinite:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{where}: expected a number, got {value!r}")
+    value = float(value)
+    if math.isnan(value):
+        raise ValueError(f"{where}: must be a number, got NaN")
+    if math.isinf(value) and not allow_infinite:
+        raise ValueError(f"{where}: must be finite, got {value!r}")
+    return value
+
+
+def _check_states(states: Any, where: str) -> tuple[str, ...]:
+    if isinstance(states, str) or not isinstance(states, Sequence):
+        raise ValueError(f"{where}: expected a list of state names, got {states!r}")
+    if not states:
+        raise ValueError(f"{where}: needs at least one state name")
+    for i, name in enumerate(states):
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{where}[{i}]: expected a state name, got {name!r}")
+    if len(set(states)) != len(states):
+        raise ValueError(f"{where}: a state is named twice in {list(states)}")
+    return tuple(states)
+
+
+def resolve_states(
+    states: Sequence[str], state_names: Sequence[str], where: str = "states"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Column index and velocity flag of each projected state.
+
+    Parameters
+    ----------
+    states : m names, each a state variable or ``<name>_dot``.
+    state_names : the N state variables of the scenario, in order.
+
+    Returns
+    -------
+    columns : (m,) int, the state variable of each projected coordinate.
+    is_velocity : (m,) bool.
+    """
+    known = list(state_names)
+    columns, velocity = [], []
+    for i, name in enumerate(states):
+        if name in known:
+            columns.append(known.index(name))
+            velocity.append(False)
+        elif name.endswith(VELOCITY_SUFFIX) and name[: -len(VELOCITY_SUFFIX)] in known:
+            columns.append(known.index(name[: -len(VELOCITY_SUFFIX)]))
+            velocity.append(True)
+        else:
+            choices = known + [n + VELOCITY_SUFFIX for n in known]
+            raise ValueError(
+                f"{where}[{i}]: unknown state {name!r}; known: {', '.join(choices)}"
+            )
+    return np.array(columns, dtype=int), np.array(velocity, dtype=bool)
+
+
+# ----------------------------------------------------------------------------- the unsafe sets
+@dataclass(frozen=True)
+class UnsafeSet(abc.ABC):
+    """A closed unsafe set in the projection ``states`` of the state.
+
+    Parameters
+    ----------
+    states : m state names (``"x"``, ``"x_dot"``); the set's coordinates ``z`` (m,).
+    name : label used in reports (defaults to the kind and index when parsed).
+    clearance : how far a demonstration generator keeps from this set, in the set's units (m,
+        m/s, rad); None: the scenario's ``generator_clearance``. Not part of the set itself.
+    """
+
+    states: tuple[str, ...]
+    name: str = ""
+    clearance: float | None = None
+    kind: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "states", _check_states(self.states, "states"))
+        if not isinstance(self.name, str):
+            raise ValueError(f"name: expected a string, got {self.name!r}")
+        if self.clearance is not None:
+            clearance = _number(self.clearance, "clearance")
+            if clearance < 0:
+                raise ValueError(f"clearance: must be >= 0, got {clearance!r}")
+            object.__setattr__(self, "clearance", clearance)
+
+    @property
+    def dims(self) -> int:
+        """m, the number of projected coordinates."""
+        return len(self.states)
+
+    @property
+    def label(self) -> str:
+        return self.name or self.kind
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) of points (..., m) to the set: <= 0 inside (unsafe)."""
+        points = np.asarray(points, dtype=float)
+        return self.signed_distance_of([points[..., i] for i in range(self.dims)])
+
+    @abc.abstractmethod
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """:meth:`signed_distance` from the m coordinates as separate arrays of one shape (fast:
+        no reduction over a short trailing axis)."""
+
+    @abc.abstractmethod
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """Gradient (P, m) of :meth:`signed_distance` at points (P, m) (a sub-gradient on kinks)."""
+
+    @abc.abstractmethod
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        """Style-independent data for the margin at every step, from ``A_t`` (T, m, L)."""
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Bool (...,): points (..., m) inside the closed set."""
+        return self.signed_distance(points) <= 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"type": self.kind, "states": list(self.states)}
+        if self.name:
+            data["name"] = self.name
+        if self.clearance is not None:
+            data["clearance"] = self.clearance
+        return data
+
+
+def _vector_field(instance: Any, name: str, length: int | None,
+                  allow_infinite: bool = False) -> tuple[float, ...]:
+    values = _numbers(getattr(instance, name), name, length, allow_infinite)
+    object.__setattr__(instance, name, values)
+    return values
+
+
+@dataclass(frozen=True)
+class Ball(UnsafeSet):
+    """``||z - center|| <= radius`` is unsafe (``unsafe="inside"``), or ``>= radius``."""
+
+    center: tuple[float, ...] = ()
+    radius: float = 0.0
+    unsafe: str = "inside"
+    kind: ClassVar[str] = "ball"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _vector_field(self, "center", self.dims)
+        radius = _number(self.radius, "radius")
+        if radius <= 0:
+            raise ValueError(f"radius: must be > 0, got {radius!r}")
+        object.__setattr__(self, "radius", radius)
+        if self.unsafe not in ("inside", "outside"):
+            raise ValueError(f"unsafe: expected 'inside' or 'outside', got {self.unsafe!r}")
+
+    @property
+    def inside(self) -> bool:
+        return self.unsafe == "inside"
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        dist = np.sqrt(_sum_of_squares(c - m for c, m in zip(coordinates, self.center,
+                                                              strict=True)))
+        return dist - self.radius if self.inside else self.radius - dist
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        offset = np.asarray(points, dtype=float) - np.asarray(self.center)
+        norm = np.linalg.norm(offset, axis=-1, keepdims=True)
+        unit = offset / np.maximum(norm, 1e-12)
+        return unit if self.inside else -unit
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        return _PreparedBall(jac, np.asarray(self.center), self.radius, self.inside)
+
+    def to_json(self) -> dict[str, Any]:
+        return {**super().to_json(), "center": list(self.center), "radius": self.radius,
+                "unsafe": self.unsafe}
+
+
+def _rectangle_of(offsets: Sequence[np.ndarray]) -> np.ndarray:
+    """Signed distance of a box from the per-axis offsets ``|z - middle| - half``."""
+    outside = np.sqrt(_sum_of_squares(np.maximum(o, 0.0) for o in offsets))
+    largest = offsets[0]
+    for offset in offsets[1:]:
+        largest = np.maximum(largest, offset)
+    return outside + np.minimum(largest, 0.0)
+
+
+def _box_gradient(points: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    middle, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    rel = np.asarray(points, dtype=float) - middle
+    offset = np.abs(rel) - half
+    sign = np.where(rel >= 0, 1.0, -1.0)
+    positive = np.maximum(offset, 0.0)
+    norm = np.linalg.norm(positive, axis=-1, keepdims=True)
+    grad_out = positive / np.maximum(norm, 1e-12)
+    grad_in = np.zeros_like(offset)
+    grad_in[np.arange(len(offset)), np.argmax(offset, axis=-1)] = 1.0
+    inside = np.all(offset <= 0, axis=-1, keepdims=True)
+    return sign * np.where(inside, grad_in, grad_out)
+
+
+@dataclass(frozen=True)
+class Box(UnsafeSet):
+    """Axis-aligned box ``lower <= z <= upper`` (each (m,), finite, ``lower < upper``)."""
+
+    lower: tuple[float, ...] = ()
+    upper: tuple[float, ...] = ()
+    kind: ClassVar[str] = "box"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        lower = _vector_field(self, "lower", self.dims)
+        upper = _vector_field(self, "upper", self.dims)
+        for i, (low, high) in enumerate(zip(lower, upper, strict=True)):
+            if not low < high:
+                raise ValueError(f"upper[{i}]: must exceed lower[{i}] = {low!r}, got {high!r}")
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        return _rectangle_of([np.abs(c - 0.5 * (low + high)) - 0.5 * (high - low)
+                              for c, low, high in zip(coordinates, self.lower, self.upper,
+                                                      strict=True)])
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        return _box_gradient(points, np.asarray(self.lower), np.asarray(self.upper))
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        return _PreparedBox(jac, np.asarray(self.lower), np.asarray(self.upper))
+
+    def to_json(self) -> dict[str, Any]:
+        return {**super().to_json(), "lower": list(self.lower), "upper": list(self.upper)}
+
+
+@dataclass(frozen=True)
+class Cylinder(UnsafeSet):
+    """Disk ``||z[:2] - center|| <= radius``, times ``axial_range[0] <= z[2] <= axial_range[1]``.
+
+    ``states`` has 2 names (an infinite cylinder: a disk in the plane) or 3 (the third is the axis;
+    ``axial_range`` is then required, finite, increasing).
+    """
+
+    center: tuple[float, ...] = ()
+    radius: float = 0.0
+    axial_range: tuple[float, ...] | None = None
+    kind: ClassVar[str] = "cylinder"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.dims not in (2, 3):
+            raise ValueError(f"states: a cylinder needs 2 or 3 states, got {self.dims}")
+        _vector_field(self, "center", 2)
+        radius = _number(self.radius, "radius")
+        if radius <= 0:
+            raise ValueError(f"radius: must be > 0, got {radius!r}")
+        object.__setattr__(self, "radius", radius)
+        if self.dims == 3:
+            if self.axial_range is None:
+                raise ValueError("axial_range: required with a third (axial) state")
+            low, high = _vector_field(self, "axial_range", 2)
+            if not low < high:
+                raise ValueError(f"axial_range[1]: must exceed axial_range[0] = {low!r}")
+        elif self.axial_range is not None:
+            raise ValueError("axial_range: only with a third (axial) state")
+
+    def _offsets(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=float)
+        radial = np.linalg.norm(points[..., :2] - np.asarray(self.center), axis=-1) - self.radius
+        if self.dims == 2:
+            return radial[..., None]
+        low, high = self.axial_range
+        axial = np.abs(points[..., 2] - 0.5 * (low + high)) - 0.5 * (high - low)
+        return np.stack([radial, axial], axis=-1)
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        radial = np.sqrt((coordinates[0] - self.center[0]) ** 2
+                         + (coordinates[1] - self.center[1]) ** 2) - self.radius
+        if self.dims == 2:
+            return radial
+        low, high = self.axial_range
+        return _rectangle_of([radial, np.abs(coordinates[2] - 0.5 * (low + high))
+                              - 0.5 * (high - low)])
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=float)
+        rel = points[:, :2] - np.asarray(self.center)
+        radial_dir = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-12)
+        offset = self._offsets(points)
+        positive = np.maximum(offset, 0.0)
+        norm = np.linalg.norm(positive, axis=1, keepdims=True)
+        weights = positive / np.maximum(norm, 1e-12)
+        inside = np.all(offset <= 0, axis=1)
+        weights[inside] = 0.0
+        weights[inside, np.argmax(offset[inside], axis=1)] = 1.0
+        grad = np.zeros_like(points)
+        grad[:, :2] = weights[:, :1] * radial_dir
+        if self.dims == 3:
+            low, high = self.axial_range
+            grad[:, 2] = weights[:, 1] * np.where(points[:, 2] >= 0.5 * (low + high), 1.0, -1.0)
+        return grad
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        return _PreparedCylinder(jac, np.asarray(self.center), self.radius, self.axial_range)
+
+    def to_json(self) -> dict[str, Any]:
+        data = {**super().to_json(), "center": list(self.center), "radius": self.radius}
+        if self.axial_range is not None:
+            data["axial_range"] = list(self.axial_range)
+        return data
+
+
+@dataclass(frozen=True)
+class HalfSpace(UnsafeSet):
+    """``normal . z >= offset`` is unsafe (``normal`` (m,) nonzero)."""
+
+    normal: tuple[float, ...] = ()
+    offset: float = 0.0
+    kind: ClassVar[str] = "half_space"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        normal = _vector_field(self, "normal", self.dims)
+        if not any(normal):
+            raise ValueError("normal: must not be all zeros")
+        object.__setattr__(self, "offset", _number(self.offset, "offset"))
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        projection = sum(n * c for n, c in zip(self.normal, coordinates, strict=True))
+        return (self.offset - projection) / float(np.linalg.norm(self.normal))
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        normal = np.asarray(self.normal)
+        return np.broadcast_to(-normal / np.linalg.norm(normal), np.shape(points)).copy()
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        return _PreparedHalfSpaces(jac, np.asarray(self.normal)[None, :],
+                                   np.array([self.offset]))
+
+    def to_json(self) -> dict[str, Any]:
+        return {**super().to_json(), "normal": list(self.normal), "offset": self.offset}
+
+
+@dataclass(frozen=True)
+class Bounds(UnsafeSet):
+    """Outside ``lower <= z <= upper`` is unsafe; ``-inf``/``inf`` (or JSON ``null``): no bound.
+
+    A union of half-spaces ``z_i >= upper_i`` and ``z_i <= lower_i``; the boundary is unsafe.
+    """
+
+    lower: tuple[float, ...] = ()
+    upper: tuple[float, ...] = ()
+    kind: ClassVar[str] = "bounds"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        lower = _vector_field(self, "lower", self.dims, allow_infinite=True)
+        upper = _vector_field(self, "upper", self.dims, allow_infinite=True)
+        for i, (low, high) in enumerate(zip(lower, upper, strict=True)):
+            if low == math.inf:
+                raise ValueError(f"lower[{i}]: must not be +inf")
+            if high == -math.inf:
+                raise ValueError(f"upper[{i}]: must not be -inf")
+            if not low < high:
+                raise ValueError(f"upper[{i}]: must exceed lower[{i}] = {low!r}, got {high!r}")
+        if all(math.isinf(v) for v in lower + upper):
+            raise ValueError("lower: every bound is infinite; the set would be empty")
+
+    def _half_spaces(self) -> tuple[np.ndarray, np.ndarray]:
+        normals, offsets = [], []
+        for i, (low, high) in enumerate(zip(self.lower, self.upper, strict=True)):
+            if math.isfinite(high):
+                normals.append(np.eye(self.dims)[i])
+                offsets.append(high)
+            if math.isfinite(low):
+                normals.append(-np.eye(self.dims)[i])
+                offsets.append(-low)
+        return np.array(normals), np.array(offsets)
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        # room to each bound, < 0 where it is broken (inf for a missing bound)
+        rooms = [np.minimum(c - low, high - c)
+                 for c, low, high in zip(coordinates, self.lower, self.upper, strict=True)]
+        smallest = rooms[0]
+        for room in rooms[1:]:
+            smallest = np.minimum(smallest, room)
+        broken = np.sqrt(_sum_of_squares(np.minimum(room, 0.0) for room in rooms))
+        return np.where(smallest > 0, smallest, -broken)
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=float)
+        lower, upper = np.asarray(self.lower), np.asarray(self.upper)
+        to_low, to_high = points - lower, upper - points
+        room = np.minimum(to_low, to_high)
+        direction = np.where(to_low <= to_high, 1.0, -1.0)  # d(room)/dz per coordinate
+        grad = np.zeros_like(points)
+        safe = np.min(room, axis=1) > 0
+        rows = np.arange(len(points))
+        nearest = np.argmin(room, axis=1)
+        grad[rows[safe], nearest[safe]] = direction[rows[safe], nearest[safe]]
+        # sdf = -||min(room, 0)|| where a bound is broken
+        broken = np.minimum(room, 0.0)
+        norm = np.linalg.norm(broken, axis=1, keepdims=True)
+        grad_broken = -direction * broken / np.maximum(norm, 1e-12)
+        grad[~safe] = grad_broken[~safe]
+        return grad
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        normals, offsets = self._half_spaces()
+        return _PreparedHalfSpaces(jac, normals, offsets)
+
+    def to_json(self) -> dict[str, Any]:
+        def plain(values: tuple[float, ...]) -> list[float | None]:
+            return [None if math.isinf(v) else v for v in values]
+
+        return {**super().to_json(), "lower": plain(self.lower), "upper": plain(self.upper)}
+
+
+UNSAFE_SET_KINDS: dict[str, type[UnsafeSet]] = {
+    cls.kind: cls for cls in (Ball, Box, Cylinder, HalfSpace, Bounds)
+}
+
+_FIELDS = {
+    "ball": ("center", "radius", "unsafe"),
+    "box": ("lower", "upper"),
+    "cylinder": ("center", "radius", "axial_range"),
+    "half_space": ("normal", "offset"),
+    "bounds": ("lower", "upper"),
+}
+_REQUIRED = {
+    "ball": ("center", "radius"),
+    "box": ("lower", "upper"),
+    "cylinder": ("center", "radius"),
+    "half_space": ("normal", "offset"),
+    "bounds": ("lower", "upper"),
+}
+
+
+def parse_unsafe_sets(
+    data: Any, state_names: Sequence[str] | None = None, source: str = "unsafe_sets"
+) -> list[UnsafeSet]:
+    """Unsafe sets from parsed JSON/TOML.
+
+    Parameters
+    ----------
+    data : a list of objects, or an object with key ``"unsafe_sets"`` holding that list. Each
+        object has ``type`` (``ball``, ``box``, ``cylinder``, ``half_space``, ``bounds``),
+        ``states`` and the fields of its kind (see the classes); ``name`` is optional.
+    state_names : the scenario's state variables; when given, every state name is checked.
+    source : prefix of error messages (a file name, a config field).
+
+    Raises
+    ------
+    ValueError naming the field, e.g. ``unsafe_sets[0].radius: must be > 0, got -1.0``.
+    """
+    if isinstance(data, Mapping):
+        unknown = set(data) - {"unsafe_sets"}
+        if unknown:
+            raise ValueError(f"{source}: unknown field '{sorted(unknown)[0]}'")
+        if "unsafe_sets" not in data:
+            raise ValueError(f"{source}: missing field 'unsafe_sets'")
+        data, source = data["unsafe_sets"], f"{source}.unsafe_sets"
+    if isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
+        raise ValueError(f"{source}: expected a list of unsafe sets, got {data!r}")
+    sets: list[UnsafeSet] = []
+    for index, item in enumerate(data):
+        where = f"{source}[{index}]"
+        if not isinstance(item, Mapping):
+            raise ValueError(f"{where}: expected an object with 'type' and 'states'")
+        kind = item.get("type")
+        if kind not in UNSAFE_SET_KINDS:
+            raise ValueError(
+                f"{where}.type: expected one of {', '.join(UNSAFE_SET_KINDS)}, got {kind!r}"
+            )
+        allowed = {"type", "states", "name", "clearance", *_FIELDS[kind]}
+        unknown = set(item) - allowed
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown field '{sorted(unknown)[0]}' for a {kind} "
+                f"(known: {', '.join(sorted(allowed))})"
+            )
+        for name in ("states", *_REQUIRED[kind]):
+            if name not in item:
+                raise ValueError(f"{where}.{name}: missing")
+        states = item["states"]
+        if isinstance(states, (list, tuple)):
+            states = tuple(states)
+        kwargs = {k: (tuple(v) if isinstance(v, list) else v)
+                  for k, v in item.items() if k != "type"}
+        kwargs["states"] = states
+        kwargs.setdefault("name", f"{kind}-{index}")
+        try:
+            unsafe_set = UNSAFE_SET_KINDS[kind](**kwargs)
+        except ValueError as error:
+            raise ValueError(f"{where}.{error}") from None
+        except TypeError as error:
+            raise ValueError(f"{where}: {error}") from None
+        if state_names is not None:
+            resolve_states(unsafe_set.states, state_names, f"{where}.states")
+        sets.append(unsafe_set)
+    names = [s.label for s in sets]
+    for index, name in enumerate(names):
+        if names.index(name) != index:
+            raise ValueError(f"{source}[{index}].name: {name!r} is used twice")
+    return sets
+
+
+def unsafe_sets_to_json(unsafe_sets: Sequence[UnsafeSet]) -> dict[str, Any]:
+    """The JSON object (``{"unsafe_sets": [...]}``) that :func:`parse_unsafe_sets` reads back."""
+    return {"unsafe_sets": [s.to_json() for s in unsafe_sets]}
