@@ -44,6 +44,19 @@ STREAMS: Final[dict[str, tuple[str, ...]]] = {
 }
 """The streams each entity kind may publish."""
 
+KEY_TYPES: Final[dict[str, str]] = {
+    "clock": "Clock",
+    "obstacles": "Obstacles",
+    "state": "RobotState",
+    "trajectory": "Trajectory",
+    "command": "Command",
+    "heartbeat": "Heartbeat",
+    "phase": "Phase",
+    "status": "MissionStatus",
+}
+"""The ``bus.schema`` message class carried by each stream (whatever the entity): the one
+statement of which type travels on which key (``docs/wire.md`` is generated from it)."""
+
 _FORBIDDEN_CHARACTERS: Final = frozenset("/*$#?")
 
 
