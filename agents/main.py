@@ -162,7 +162,7 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
         if args.connect is not None and args.zenoh is not None:
             raise ValueError("--driver sim: --connect and --zenoh both name the Zenoh "
                              "endpoint; give one")
-        return _run_sim(args, settings, args.zenoh or args.connect, namespace)
+        return _run_sim(args, settings, args.zenoh or args.connect, namespace, stack)
     url = args.connect or DEFAULT_URLS[args.driver]
     origin = None
     if args.driver == "pioneer":
@@ -181,6 +181,7 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
     viz = Viz.from_environ(f"agent-{args.robot}")
     try:
         with open_bus(session_config(connect=args.zenoh)) as bus:
+            declare_graph(bus, stack, args.robot)
             arm_link = BusArmLink(bus, args.robot, namespace)  # the arm's servos: in the sim
             node = DrivenAgentNode(
                 bus, Agent(settings),
@@ -194,8 +195,15 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
     return report
 
 
+def declare_graph(bus: Any, stack: Any, robot_id: str) -> None:
+    """Hold the bus to the keys the stack file declares for this robot's agent (if any)."""
+    process = stack.agent_process(robot_id) if stack is not None else None
+    if process is not None:
+        bus.declare_graph(*stack.declared(process))
+
+
 def _run_sim(args: argparse.Namespace, settings: Any, zenoh: str | None,
-             namespace: str) -> dict[str, Any]:
+             namespace: str, stack: Any = None) -> dict[str, Any]:
     from agents.agent import Agent
     from agents.node import AgentNode
     from bus.runtime import NodeRuntime, open_bus
@@ -207,6 +215,7 @@ def _run_sim(args: argparse.Namespace, settings: Any, zenoh: str | None,
     viz = Viz.from_environ(f"agent-{args.robot}")
     try:
         with open_bus(session_config(connect=zenoh)) as bus:
+            declare_graph(bus, stack, args.robot)
             driver = make_driver("sim", args.robot, bus=bus, namespace=namespace)
             node = AgentNode(bus, Agent(settings), driver, namespace, viz)
             report = node.run(runtime.stop)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 import zenoh
@@ -79,6 +79,48 @@ class Bus:
         self._dropped = 0
         self._callback_errors = 0
         self._closed = False
+        # The process's declared keys (stack file), once :meth:`declare_graph` is called.
+        self._inputs: list[tuple[str, ...]] | None = None
+        self._outputs: list[tuple[str, ...]] | None = None
+        self._allowed_outputs: set[str] = set()
+
+    def declare_graph(self, inputs: Sequence[str], outputs: Sequence[str]) -> None:
+        """Hold this bus to one process's declared keys (absolute key expressions).
+
+        From then on :meth:`publish` refuses a key that no output includes and
+        :meth:`subscribe` / :meth:`tap` a key expression that no input includes, so a node
+        reads and writes only what its stack file says (the stack file is the graph).
+
+        Raises
+        ------
+        ValueError
+            An invalid key expression.
+        """
+        for expression in (*inputs, *outputs):
+            try:
+                zenoh.KeyExpr(expression)
+            except zenoh.ZError as error:
+                raise ValueError(f"invalid declared key {expression!r}: {error}") from None
+        # Plain tuples, not zenoh.KeyExpr: those must not be used by two threads at once.
+        self._inputs = [tuple(expression.split("/")) for expression in inputs]
+        self._outputs = [tuple(expression.split("/")) for expression in outputs]
+        self._allowed_outputs = set()
+
+    def _check_output(self, key: str) -> None:
+        if self._outputs is None or key in self._allowed_outputs:
+            return
+        chunks = tuple(key.split("/"))
+        if not any(key_includes(output, chunks) for output in self._outputs):
+            raise ValueError(f"key {key!r} is not an output this process declares "
+                             f"({['/'.join(output) for output in self._outputs]})")
+        self._allowed_outputs.add(key)  # a set's add is atomic under the GIL
+
+    def _check_input(self, key_expr: str) -> None:
+        chunks = tuple(key_expr.split("/"))
+        if self._inputs is not None and not any(
+                key_includes(declared, chunks) for declared in self._inputs):
+            raise ValueError(f"key expression {key_expr!r} is not an input this process "
+                             f"declares ({['/'.join(declared) for declared in self._inputs]})")
 
     # ------------------------------------------------------------ lifecycle
 
@@ -102,7 +144,13 @@ class Bus:
             subscription.close()
         for publisher, lock in publishers:
             with lock:  # undeclaring while another thread puts: "Already borrowed"
-                publisher.undeclare()
+                try:
+                    publisher.undeclare()
+                except RuntimeError:
+                    # still borrowed by a matching listener of wait_for_subscribers (a node
+                    # failing during start-up): closing the session below undeclares it, and
+                    # the error that brought us here must not be masked
+                    logger.debug("publisher still in use at close; left to the session")
         self._session.close()
 
     @property
@@ -165,6 +213,7 @@ class Bus:
             raise ValueError(
                 f"key {key!r} carries {expected.__name__}, got {type(message).__name__}"
             )
+        self._check_output(key)
         self._put(key, schema.encode(message), block)
 
     def _put(self, key: str, payload: bytes, block: bool) -> None:
@@ -183,6 +232,7 @@ class Bus:
             raise ValueError(f"payload must be bytes, got {type(payload).__name__}")
         if any(c in key for c in "*$") or not key:
             raise ValueError(f"key {key!r} must be concrete (no wildcard)")
+        self._check_output(key)
         self._put(key, bytes(payload), block)
 
     def wait_for_subscribers(self, key: str, timeout_s: float) -> bool:
@@ -303,9 +353,28 @@ class Bus:
             key = zenoh.KeyExpr(key_expr)
         except zenoh.ZError as error:
             raise ValueError(f"invalid key expression {key_expr!r}: {error}") from None
+        self._check_input(key_expr)
         with self._lock:
             if self._closed:
                 raise RuntimeError("bus is closed")
             subscription = Subscription(self._session.declare_subscriber(key, on_sample), key_expr)
             self._subscriptions.append(subscription)
         return subscription
+
+
+def key_includes(declared: Sequence[str], chunks: Sequence[str]) -> bool:
+    """Whether key expression ``declared`` includes ``chunks`` (both split at ``/``).
+
+    ``*`` stands for any one chunk (so it includes ``*`` too), ``**`` for any number of chunks
+    (zero or more), as in Zenoh's key expressions.
+    """
+    if not declared:
+        return not chunks
+    head, rest = declared[0], declared[1:]
+    if head == "**":
+        return any(key_includes(rest, chunks[index:]) for index in range(len(chunks) + 1))
+    if not chunks or chunks[0] == "**":
+        return False
+    if head == "*" or head == chunks[0]:
+        return key_includes(rest, chunks[1:])
+    return False

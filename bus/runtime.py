@@ -171,6 +171,7 @@ def finish(prog: str, args: argparse.Namespace,
     try:
         report = run(args)
     except (ValueError, RuntimeError, OSError) as error:
+        logger.debug("%s failed", prog, exc_info=True)
         if args.json:
             print(json.dumps({"error": str(error)}))
         print(f"{prog}: error: {error}", file=sys.stderr)

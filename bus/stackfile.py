@@ -135,6 +135,19 @@ class StackSpec:
         """The planner's mission-status id (``[planner] mission_id``, default ``main``)."""
         return str(self.planner_settings.get("mission_id", "main"))
 
+    def declared(self, process: ProcessSpec) -> tuple[list[str], list[str]]:
+        """A process's inputs and outputs as absolute key expressions (``pdmp/robot/*/state``),
+        for :meth:`bus.node.Bus.declare_graph`."""
+        return ([f"{self.namespace}/{key}" for key in process.inputs],
+                [f"{self.namespace}/{key}" for key in process.outputs])
+
+    def agent_process(self, robot_id: str) -> ProcessSpec | None:
+        """The agent process of ``robot_id``, or None."""
+        for process in self.by_role("agent"):
+            if process.robot == robot_id:
+                return process
+        return None
+
     def command_line(self, process: ProcessSpec, stack_path: str | None = None) -> list[str]:
         """``pdmp`` arguments of a process: its command plus ``--stack``."""
         return [*process.command, "--stack", str(stack_path or self.path)]

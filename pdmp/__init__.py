@@ -5,7 +5,7 @@ stack (no Zenoh, PyBullet, Rerun; only numpy, scipy and qpsolvers). Everything p
 re-exported here; the modules are private::
 
     import pdmp
-    primitive = pdmp.learn_primitive(env_params, times, positions)   # M demos -> PDMP + GPR
+    primitive = pdmp.learn_primitive(times, positions, env_params)   # M demos -> PDMP + GPR
     plan = primitive.plan(new_env_params, q0, goal)                   # style params -> motion
 
 Where each idea lives:

@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     viz = Viz.from_environ("planner")
     try:
         with open_bus(session_config(connect=args.connect)) as bus:
+            bus.declare_graph(*stack.declared(stack.by_role("planner")[0]))
             node = PlannerNode(bus, executive, viz)
             summary = node.run(runtime.stop)
     finally:

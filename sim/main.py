@@ -62,6 +62,7 @@ def run(args: argparse.Namespace, setup: Any = None) -> dict[str, Any]:
     world = build_world(setup, settings)
     try:
         with open_bus(session_config(connect=args.connect)) as bus:
+            bus.declare_graph(*stack.declared(stack.by_role("sim")[0]))
             node = SimNode(bus, world, settings, stack.agent_robots, speed,
                            planner_id=stack.planner_id, mission_id=stack.mission_id,
                            namespace=stack.namespace, viz=viz, endpoints=endpoints)

@@ -174,6 +174,7 @@ class Launcher:
         self._collector = None
         self._lock = threading.Lock()
         self._setup_file: Path | None = None
+        self._undeclared_keys: set[str] = set()
         self._mission: dict[str, Any] = {}
         self._mission_state: str | None = None
         self._physics: dict[str, Any] = {}
@@ -421,6 +422,24 @@ class Launcher:
         bus.subscribe(keys.planner_heartbeat(self.stack.planner_id, namespace), on_planner,
                       schema.Heartbeat)
 
+        # Every key seen on the bus, against the outputs the stack file declares: a node that
+        # writes an undeclared key shows up in the report's ``undeclared_keys``.
+        from bus.node import key_includes
+
+        declared = [tuple(expression.split("/")) for process in self.stack.processes
+                    for expression in self.stack.declared(process)[1]]
+        seen: set[str] = set()
+
+        def on_any(key: str, _payload: bytes, _time_ns: int) -> None:
+            if key in seen:
+                return
+            seen.add(key)
+            if not any(key_includes(output, key.split("/")) for output in declared):
+                with self._lock:
+                    self._undeclared_keys.add(key)
+
+        bus.tap(keys.everything(namespace), on_any)
+
     @property
     def agent_events(self) -> list[dict[str, Any]]:
         """Status changes of the agents seen so far (robot, status, stamp, reason)."""
@@ -528,6 +547,7 @@ class Launcher:
             "max_tracking_error_m": tracking,
             "absences": physics.get("absences"),
             "exit_codes": dict(self.exit_codes),
+            "undeclared_keys": sorted(self._undeclared_keys),
             "log_dir": str(self.log_dir),
             "record": None if self.options.record is None else str(self.options.record),
             "drivers": (self.options.drivers.report()["drivers"] if self.options.drivers

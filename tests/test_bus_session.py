@@ -363,3 +363,36 @@ def test_closing_while_another_thread_publishes_is_clean():
         bus.close()
         thread.join(WAIT_S)
         assert outcomes == ["bus is closed"]
+
+
+@pytest.mark.parametrize(("declared", "key", "included"), [
+    ("pdmp/robot/*/state", "pdmp/robot/r1/state", True),
+    ("pdmp/robot/*/state", "pdmp/robot/*/state", True),
+    ("pdmp/robot/r1/state", "pdmp/robot/*/state", False),  # a narrower key does not cover *
+    ("pdmp/robot/*/state", "pdmp/robot/r1/command", False),
+    ("pdmp/**", "pdmp/sim/world/clock", True),
+    ("pdmp/robot/**", "pdmp/robot", True),
+    ("pdmp/robot/*/state", "pdmp/**", False),
+    ("pdmp/sim/world/clock", "other/sim/world/clock", False),
+])
+def test_key_includes_follows_zenoh(declared, key, included):
+    from bus.node import key_includes
+
+    assert key_includes(declared.split("/"), key.split("/")) is included
+    assert zenoh.KeyExpr(declared).includes(zenoh.KeyExpr(key)) is included
+
+
+def test_a_bus_held_to_its_declared_keys_refuses_the_others():
+    port = free_loopback_port()
+    with Bus(session_config(peer_port=port, environ={})) as bus:
+        bus.declare_graph(inputs=["pdmp/robot/*/state"], outputs=["pdmp/robot/r1/heartbeat"])
+        bus.publish(keys.robot_heartbeat("r1"), schema.Heartbeat(0.0, "r1", "ok"))
+        with pytest.raises(ValueError, match="not an output this process declares"):
+            bus.publish(keys.robot_heartbeat("r2"), schema.Heartbeat(0.0, "r2", "ok"))
+        with pytest.raises(ValueError, match="not an output"):
+            bus.publish_raw(keys.clock(), b"\x00")
+        bus.subscribe(keys.robot_state("r7"), lambda message: None, schema.RobotState)
+        with pytest.raises(ValueError, match="not an input this process declares"):
+            bus.subscribe(keys.everything(), lambda message: None)
+        with pytest.raises(ValueError, match="not an input"):
+            bus.tap(keys.robot_command("r1"), lambda key, payload, t: None)

@@ -83,6 +83,7 @@ def test_tracks_mission_through_every_process_recorded_and_logged_to_rerun(tmp_p
     assert report["goal_error_m"] < 0.15
     assert report["sim_time_s"] > 20.0
     assert set(report["exit_codes"].values()) == {0}
+    assert report["undeclared_keys"] == []  # every key seen is an output of the stack file
     # The recording holds every stream of the run.
     counts: dict[str, int] = {}
     for _, key, payload in read_recording(record):
@@ -113,6 +114,7 @@ def test_aerial_transport_with_twin_obstacles_carries_the_bar(tmp_path):
                                 "--log-dir", str(tmp_path / "logs"))
     assert code == 0, (report, stderr[-2000:])
     assert report["success"] is True
+    assert report["undeclared_keys"] == []
     assert report["phases"] == ["avoid-over", "avoid-left"]  # over the wall, left of the box
     assert report["replans"] >= 2  # the box appeared, then the phase switch
     assert report["collision_free"] is True
