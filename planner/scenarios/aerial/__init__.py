@@ -11,9 +11,13 @@ family       the seeded random single-box environment family, with held-out excl
 planning     OMPL set-up, one-shot demonstration plans, the baseline runner, path existence.
 demos        the 24 Table-3.2 demonstration environments, path -> trajectory, avoidance labels,
              parallel generation and the on-disk cache (a committed set lives in ``data/``).
-scenario     the :class:`AerialTransport` scenario of the generic workflow: its config, one
-             GPR-generalized PDMP per homotopy class, the swept-clearance collision model, the
-             time-reversed fallback, CSV columns and validation figures.
+             Also the cache of the managed demonstrations (``aerial-transport-managed-*.npz``).
+config       the sections the scenario adds (``[primitive]``, ``[classes]``, ``[validation]``,
+             ``[twin]``, ``[cylinder]``) and :class:`AerialConfig`.
+collision    the swept-clearance collision model (:func:`swept_clearance`).
+scenario     the :class:`AerialTransport` scenario of the generic workflow: one
+             GPR-generalized PDMP per homotopy class, the time-reversed fallback, per-class
+             demonstration management, CSV columns and validation figures.
 twin         two obstacles in sequence: the style re-computed after the first is passed.
 plots        3-D figures (thesis Fig. 3.5, 3.7, 4.9); imported on demand (matplotlib).
 

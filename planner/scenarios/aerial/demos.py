@@ -62,7 +62,7 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
 from pdmp._config import to_plain
-from pdmp._files import write_atomically
+from pdmp._files import save_npz_atomically, write_atomically
 from planner.scenarios.aerial.environment import (
     features_matrix,
     obstacles_of,
@@ -100,6 +100,9 @@ __all__ = [
     "demo_settings_hash",
     "cache_paths",
     "committed_cache_dir",
+    "load_managed_demo",
+    "managed_demo_path",
+    "save_managed_demo",
     "save_demonstrations",
     "load_demonstrations",
     "generate_demonstrations",
@@ -482,6 +485,44 @@ def cache_paths(cache_dir: str | Path, settings_hash: str) -> tuple[Path, Path]:
 def committed_cache_dir() -> Path:
     """The package's ``data/`` folder holding the committed demonstration set."""
     return Path(__file__).resolve().parent / "data"
+
+
+def managed_demo_path(folder: Path, key: str) -> Path:
+    """The file of one managed demonstration (:class:`.scenario.ClassDemonstrator`)."""
+    return Path(folder) / f"aerial-transport-managed-{key[:16]}.npz"
+
+
+def load_managed_demo(folder: Path, key: str) -> tuple[np.ndarray, np.ndarray] | str | None:
+    """The cached demonstration ``(times, states)``, the cached failure message, or None."""
+    path = managed_demo_path(folder, key)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            header = json.loads(archive["header"].tobytes().decode())
+            if header.get("key") != key:
+                return None
+            if header.get("error"):
+                return str(header["error"])
+            return np.asarray(archive["times"], dtype=float), np.asarray(archive["states"],
+                                                                         dtype=float)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None
+
+
+def save_managed_demo(folder: Path, key: str, world: Mapping[str, Any], label: str,
+                      times: np.ndarray | None, states: np.ndarray | None,
+                      error: str = "") -> Path:
+    """Write one managed demonstration (or, with ``error``, the generator's failure)."""
+    path = managed_demo_path(folder, key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = {"scenario": "aerial-transport", "key": key, "world": world, "label": label,
+              "error": error}
+    arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
+    if times is not None and states is not None:
+        arrays["times"] = np.asarray(times, dtype=float)
+        arrays["states"] = np.asarray(states, dtype=float)
+    return save_npz_atomically(path, arrays, compressed=True)
 
 
 def save_demonstrations(

@@ -32,10 +32,9 @@ cached in the package's ``data/`` folder (``aerial-transport-managed-<key>.npz``
 
 Collision model
 ---------------
-The exact envelope clearance of :mod:`.geometry` at every sample, minus half of the largest
-envelope-point displacement to a neighbouring sample, ``D_k = |p_{k+1} - p_k| + rho |psi_{k+1} -
-psi_k|`` with ``rho = L/2 + r_s``: the signed distance is 1-Lipschitz, so this is a lower bound of
-the clearance of the whole motion interpolated linearly between samples, not only at the samples.
+:func:`.collision.swept_clearance`: the exact envelope clearance at every sample minus half the
+envelope's displacement to a neighbouring sample, a lower bound of the clearance of the whole
+interpolated motion (:mod:`.collision`).
 
 Fixed obstacles
 ---------------
@@ -51,25 +50,21 @@ import copy
 import dataclasses
 import hashlib
 import json
-import math
 import time
-import zipfile
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from pdmp._checks import as_matrix
 from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
 from pdmp._config import config_hash, to_plain
-from pdmp._files import save_npz_atomically
 from pdmp._management import (
     ManagedDemo,
     ManagementResult,
     ManagementSettings,
-    SafetyConfig,
     manage_demonstrations,
 )
 from pdmp._mapping import make_mapping
@@ -79,12 +74,25 @@ from pdmp._safety import Cylinder as SafetyCylinder
 from pdmp._safety import UnsafeSet
 from planner.scenarios.aerial.active import (
     ActiveResult,
-    ActiveSettings,
     active_cache_paths,
     active_settings_hash,
     load_active,
     run_active,
     save_active,
+)
+from planner.scenarios.aerial.collision import (
+    envelope_steps,
+    swept_clearance,
+    swept_clearance_margin,
+)
+from planner.scenarios.aerial.config import (
+    STATE_NAMES,
+    AerialConfig,
+    ClassSettings,
+    CylinderSettings,
+    PrimitiveSettings,
+    TwinSettings,
+    ValidationSettings,
 )
 from planner.scenarios.aerial.demos import DemoSet as AerialDemoSet
 from planner.scenarios.aerial.demos import (
@@ -95,8 +103,11 @@ from planner.scenarios.aerial.demos import (
     demo_settings_hash,
     generate_demonstrations,
     load_demonstrations,
+    load_managed_demo,
+    managed_demo_path,
     plan_demonstration,
     save_demonstrations,
+    save_managed_demo,
     split_label,
 )
 from planner.scenarios.aerial.environment import (
@@ -116,22 +127,12 @@ from planner.scenarios.aerial.geometry import (
     body_positions,
     centre_lengths,
     envelope_clearance,
-    obstacle_signed_distances,
-    point_box_signed_distance,
-    point_cylinder_signed_distance,
 )
 from planner.scenarios.aerial.online import OnlineLearner, OnlineSettings
 from planner.scenarios.aerial.planning import has_path
-from planner.scenarios.aerial.settings import (
-    AerialGeometry,
-    AerialSettings,
-    DemoSettings,
-    EnvironmentFamily,
-    PlanningBounds,
-)
+from planner.scenarios.aerial.settings import EnvironmentFamily
 from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
-from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 
 __all__ = [
     "STATE_NAMES",
@@ -154,214 +155,6 @@ __all__ = [
     "ClassDemonstrator",
 ]
 
-STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-@dataclasses.dataclass(frozen=True)
-class PrimitiveSettings(BasePrimitiveSettings):
-    """``[primitive]``: the PDMP of each class and its GPR (see :func:`learn_primitive`).
-
-    A plan runs to ``(1 + settle_fraction) tau`` so that the motion settles on the goal.
-    ``energy_threshold`` is higher than the thesis's 0.9: the OMPL demonstrations keep only
-    ``trajectory_margin_m`` (1 cm) of clearance, and at 0.9 the reproduced training motions lose
-    up to 0.2 m of their shape and touch their own obstacles.
-    ``targets = "spline"`` and ``rollout = "exact"`` (:class:`pdmp._parametric.PDMP`) make a
-    reproduction independent of the step count (continuous target derivatives, exact
-    first-order-hold integration): within 1 mm of the demonstration at 201, 1001 and 4001 steps
-    with ``energy_threshold = 0.999`` and 100 kernels.
-    ``drop_constant_features``: an environment parameter that no demonstration of a class varies
-    (Table 3.2's ``bottom_edge_m``) gets no weight in that class's GPRs, instead of a length scale
-    in its raw units (a query 1 m off in it would lose the regression).
-    """
-
-    n_phase_points: int = 401
-    energy_threshold: float = 0.99
-    n_kernels: int = 50
-    basis_fit: str = "least_squares"
-    mapping: str = "gpr"
-    n_steps: int = 1001
-    settle_fraction: float = 0.25
-    max_gp_variance: float = 0.9
-    targets: Literal["discrete", "spline"] = "discrete"
-    rollout: Literal["euler", "exact"] = "euler"
-    drop_constant_features: bool = False
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        _check(self.targets in ("discrete", "spline"),
-               f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
-        _check(self.rollout in ("euler", "exact"),
-               f"rollout: expected 'euler' or 'exact', got {self.rollout!r}")
-        _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
-               f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class ClassSettings:
-    """``[classes]``: homotopy classes and how one is chosen online (module docstring).
-
-    Parameters
-    ----------
-    by : ``"direction"`` (over / left / right) or ``"case"`` (the six cases of Table 3.2).
-    decision : ``"shortest"`` (shortest accepted motion of any class) or ``"classifier"``
-        (nearest centroid first, the next class only if none of its motions is accepted).
-    scaled_states : state names whose style slices carry the avoidance and are scaled.
-    scales : the ``alpha`` values tried for each class (must contain 1).
-    timing_states : state names whose style slices set when the motion advances (``beta``).
-    timing_scales : the ``beta`` values of the second stage, tried when no ``beta = 1`` motion is
-        accepted (an obstacle nearer the start than any demonstrated one).
-    reversed_fallback : when no forward motion is accepted, plan the mirrored environment and
-        reverse the motion in time (:meth:`AerialTransport.plan_reversed`): an obstacle nearer the
-        goal than any demonstrated one becomes one near the start.
-    accept_margin_m : a motion is accepted when its swept clearance is at least this.
-    learned : try the learned plan first (:meth:`AerialTransport.plan_learned`: the classes'
-        regression styles unscaled, one check each); the search runs only when it fails.
-    learned_order : ``"classifier"`` (k-nearest-neighbour vote) or ``"cost"`` (the classes'
-        regression motions by length) (:meth:`ClassifiedPrimitive.plan_learned`).
-    neighbours : ``k`` of the vote.
-    learned_max_rank : classes the learned plan may try (0: all).
-    """
-
-    by: Literal["direction", "case"] = "direction"
-    decision: Literal["shortest", "classifier"] = "shortest"
-    scaled_states: tuple[str, ...] = ("y_o", "z_o", "psi_o")
-    scales: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5,
-                                 4.0, 5.0, 6.0, 8.0)
-    timing_states: tuple[str, ...] = ("x_o",)
-    timing_scales: tuple[float, ...] = (0.5, 0.75, 1.25, 1.5, 2.0)
-    reversed_fallback: bool = True
-    accept_margin_m: float = 0.02
-    learned: bool = False
-    learned_order: Literal["classifier", "cost"] = "classifier"
-    neighbours: int = 5
-    learned_max_rank: int = 0
-
-    def __post_init__(self) -> None:
-        _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
-        _check(self.learned_order in ("classifier", "cost"),
-               "learned_order: expected 'classifier' or 'cost'")
-        _check(self.neighbours >= 1, f"neighbours: must be >= 1, got {self.neighbours!r}")
-        _check(self.learned_max_rank >= 0,
-               f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
-        _check(self.decision in ("shortest", "classifier"),
-               "decision: expected 'shortest' or 'classifier'")
-        for i, name in enumerate(self.scaled_states):
-            _check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
-                                        f"{', '.join(STATE_NAMES)})")
-        _check(len(set(self.scaled_states)) == len(self.scaled_states),
-               "scaled_states: names must be distinct")
-        for i, name in enumerate(self.timing_states):
-            _check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
-            _check(name not in self.scaled_states,
-                   f"timing_states[{i}]: {name!r} is also in scaled_states")
-        for i, value in enumerate(self.timing_scales):
-            _check(math.isfinite(value), f"timing_scales[{i}]: must be finite, got {value!r}")
-        _check(len(self.scales) >= 1, "scales: need at least one value")
-        for i, value in enumerate(self.scales):
-            _check(math.isfinite(value) and value >= 0.0, f"scales[{i}]: must be >= 0, got "
-                                                          f"{value!r}")
-        _check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
-               "scales: must contain 1.0 (the regression's own style)")
-        _check(math.isfinite(self.accept_margin_m) and self.accept_margin_m >= 0.0,
-               f"accept_margin_m: must be >= 0, got {self.accept_margin_m!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class ValidationSettings:
-    """``[validation]``: success means swept clearance >= ``min_clearance_m`` and the final pose
-    within ``goal_tolerance_m`` of the goal (planning metric ``[x, y, z, (L/2) psi]``)."""
-
-    min_clearance_m: float = 0.0
-    goal_tolerance_m: float = 0.05
-
-    def __post_init__(self) -> None:
-        _check(math.isfinite(self.min_clearance_m) and self.min_clearance_m >= 0.0,
-               f"min_clearance_m: must be >= 0, got {self.min_clearance_m!r}")
-        _check(math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0,
-               f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class TwinSettings:
-    """``[twin]``: two boxes in sequence, the second observed after passing the first.
-
-    The first box counts as passed at the first sample where every envelope point is beyond its
-    far edge by ``pass_margin_m`` along the travel direction (object-centre ``s`` exceeds the far
-    edge plus ``L/2 + r_s`` plus this margin); the style is re-computed there.
-    """
-
-    pass_margin_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check(math.isfinite(self.pass_margin_m) and self.pass_margin_m >= 0.0,
-               f"pass_margin_m: must be >= 0, got {self.pass_margin_m!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class CylinderSettings:
-    """``[cylinder]``: the new vertical cylinder near the start (thesis 4.3.2, Fig. 4.7).
-
-    In the cylinder world every environment also holds this cylinder. Its environments start and
-    end where the demonstrations do (``endpoint_y_m``, ``endpoint_z_m``; the yaws still vary): the
-    features describe the box relative to the start, so only with a fixed start do they also fix
-    where the cylinder lies relative to the motion, which a mapping from features to styles needs
-    to keep away from it.
-    """
-
-    center: tuple[float, float] = (-1.5, -1.1)
-    radius_m: float = 0.2
-    z_min_m: float = 0.0
-    z_max_m: float = 2.0
-    endpoint_y_m: tuple[float, float] = (0.0, 0.0)
-    endpoint_z_m: tuple[float, float] = (1.0, 1.0)
-
-    def __post_init__(self) -> None:
-        Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)  # validates
-        for name in ("endpoint_y_m", "endpoint_z_m"):
-            low, high = getattr(self, name)
-            _check(math.isfinite(low) and math.isfinite(high) and low <= high,
-                   f"{name}: expected [low, high] with low <= high, got {[low, high]!r}")
-
-    def obstacle(self) -> Cylinder:
-        return Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)
-
-
-@dataclasses.dataclass(frozen=True)
-class AerialConfig:
-    """``configs/aerial-transport.toml``: the four sections of :mod:`.settings` plus the ones the
-    scenario adds (``scenario``, ``primitive``, ``classes``, ``validation``, ``twin``,
-    ``cylinder``, ``safety``)."""
-
-    scenario: str
-    geometry: AerialGeometry = dataclasses.field(default_factory=AerialGeometry)
-    bounds: PlanningBounds = dataclasses.field(default_factory=PlanningBounds)
-    environment_family: EnvironmentFamily = dataclasses.field(default_factory=EnvironmentFamily)
-    demonstrations: DemoSettings = dataclasses.field(default_factory=DemoSettings)
-    primitive: PrimitiveSettings = dataclasses.field(default_factory=PrimitiveSettings)
-    classes: ClassSettings = dataclasses.field(default_factory=ClassSettings)
-    validation: ValidationSettings = dataclasses.field(default_factory=ValidationSettings)
-    twin: TwinSettings = dataclasses.field(default_factory=TwinSettings)
-    cylinder: CylinderSettings = dataclasses.field(default_factory=CylinderSettings)
-    safety: SafetyConfig | None = None
-    active: ActiveSettings | None = None
-    online: OnlineSettings | None = None
-
-    def __post_init__(self) -> None:
-        _check(self.scenario == "aerial-transport",
-               f"scenario: expected 'aerial-transport', got {self.scenario!r}")
-        self.settings()  # the cross-section checks of AerialSettings
-        if self.safety is not None:
-            self.safety.sets(STATE_NAMES)  # every unsafe set names states of q
-
-    def settings(self) -> AerialSettings:
-        """The sections :mod:`.demos`, :mod:`.family` and :mod:`.planning` read."""
-        return AerialSettings(self.geometry, self.bounds, self.environment_family,
-                              self.demonstrations)
 
 
 def _ignore_constant_inputs(mapping: Any, env_params: np.ndarray) -> None:
@@ -374,128 +167,6 @@ def _ignore_constant_inputs(mapping: Any, env_params: np.ndarray) -> None:
     spread = np.ptp(np.asarray(env_params, dtype=float), axis=0)
     constant = spread <= 1e-12 * (1.0 + np.abs(mapping.input_norm_.mean))
     mapping.input_norm_.scale = np.where(constant, 1e300, mapping.input_norm_.scale)
-
-
-# ------------------------------------------------------------------------------- collision model
-def envelope_steps(positions: np.ndarray, geometry: AerialGeometry) -> np.ndarray:
-    """Half the largest envelope-point displacement next to each sample.
-
-    Parameters
-    ----------
-    positions : (K + 1, >= 4) trajectory.
-
-    Returns
-    -------
-    (K + 1,) ``h_k = max(D_{k-1}, D_k) / 2`` with ``D_k = |p_{k+1} - p_k| + (L/2 + r_s)
-    |psi_{k+1} - psi_k|`` (module docstring), metres.
-    """
-    positions = np.asarray(positions, dtype=float)
-    if positions.shape[0] < 2:
-        return np.zeros(positions.shape[0])
-    steps = (np.linalg.norm(np.diff(positions[:, :3], axis=0), axis=1)
-             + geometry.reach_m * np.abs(np.diff(positions[:, 3])))
-    padded = np.concatenate([[0.0], steps, [0.0]])
-    return 0.5 * np.maximum(padded[:-1], padded[1:])
-
-
-def swept_clearance(
-    positions: np.ndarray, obstacles: Sequence[Obstacle], geometry: AerialGeometry
-) -> float:
-    """Lower bound of the envelope clearance of the whole interpolated motion, metres.
-
-    ``min_k (c_k - h_k)`` with ``c_k`` the exact clearance at sample k and ``h_k`` from
-    :func:`envelope_steps`; +inf without obstacles. ``positions`` (K + 1, >= 4).
-    """
-    positions = as_matrix(positions, "positions")
-    if not obstacles:
-        return math.inf
-    gaps = envelope_clearance(positions[:, :3], positions[:, 3], obstacles, geometry)
-    return float(np.min(gaps - envelope_steps(positions, geometry)))
-
-
-_COARSE_STRIDE = 10
-
-
-def _point_distance(points: np.ndarray, obstacle: Obstacle) -> np.ndarray:
-    if isinstance(obstacle, Box):
-        return point_box_signed_distance(points, obstacle)
-    return point_cylinder_signed_distance(points, obstacle)
-
-
-def _upper_bounds(centre: np.ndarray, yaw: np.ndarray, obstacle: Obstacle,
-                  geometry: AerialGeometry, at_centre: np.ndarray) -> np.ndarray:
-    """(T,) clearances of envelope parts (both spheres, the centre on the capsule): each is an
-    upper bound of the envelope clearance."""
-    offset = geometry.half_length_m * np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)],
-                                               axis=-1)
-    spheres = np.minimum(_point_distance(centre - offset, obstacle),
-                         _point_distance(centre + offset, obstacle)) - geometry.sphere_radius_m
-    return np.minimum(spheres, at_centre - geometry.capsule_radius_m)
-
-
-def _upper_bound_margin(poses: np.ndarray, obstacles: Sequence[Obstacle],
-                        geometry: AerialGeometry, required_m: float) -> float:
-    """Least upper bound minus ``required_m`` over some poses (P, 4): < 0 proves a rejection."""
-    value = math.inf
-    for obstacle in obstacles:
-        at_centre = _point_distance(poses[:, :3], obstacle)
-        upper = _upper_bounds(poses[:, :3], poses[:, 3], obstacle, geometry, at_centre)
-        value = min(value, float(np.min(upper)) - required_m)
-    return value
-
-
-def swept_clearance_margin(
-    positions: np.ndarray,
-    obstacles: Sequence[Obstacle],
-    geometry: AerialGeometry,
-    required_m: float,
-) -> float:
-    """Fast acceptance value: ``>= 0`` exactly when ``swept_clearance >= required_m``.
-
-    Cheap bounds decide most samples: all of the envelope lies within ``rho = L/2 + r_s`` of the
-    object centre (``sd(centre) - rho`` is a lower bound of the clearance), and the two spheres
-    and the centre itself are parts of the envelope (their clearances are upper bounds). A sample
-    whose upper bound fails rejects the motion at once (the value returned is then an upper bound
-    of the true one, below 0); only samples left undecided get the exact capsule distance.
-
-    Parameters
-    ----------
-    positions : (K + 1, >= 4) trajectory.
-    obstacles : the obstacles to clear.
-    required_m : required swept clearance.
-
-    Returns
-    -------
-    float with the sign of ``min_k(c_k - h_k) - required_m``: when >= 0 a lower bound of it,
-    when < 0 an upper bound (the check stops at the first failing bound).
-    """
-    positions = np.asarray(positions, dtype=float)
-    if not obstacles:
-        return math.inf
-    # most rejected motions fail the upper bounds clearly: try every tenth sample first
-    coarse = positions[::_COARSE_STRIDE, :4]
-    coarse_value = _upper_bound_margin(coarse, obstacles, geometry, required_m)
-    if coarse_value < 0.0:
-        return coarse_value
-    half_steps = envelope_steps(positions, geometry)
-    centre, yaw = positions[:, :3], positions[:, 3]
-    need = required_m + half_steps
-    value = math.inf
-    for obstacle in obstacles:
-        at_centre = _point_distance(centre, obstacle)
-        upper = _upper_bounds(centre, yaw, obstacle, geometry, at_centre)
-        if np.any(upper < need):
-            return float(np.min(upper - need))
-        lower = at_centre - geometry.reach_m
-        undecided = lower < need
-        decided_value = np.min(lower[~undecided] - need[~undecided]) if np.any(~undecided) \
-            else math.inf
-        value = min(value, float(decided_value))
-        if np.any(undecided):
-            exact = obstacle_signed_distances(centre[undecided], yaw[undecided], obstacle,
-                                              geometry).min(axis=1)
-            value = min(value, float(np.min(exact - need[undecided])))
-    return value
 
 
 def obstacle_to_json(obstacle: Obstacle) -> dict[str, Any]:
@@ -1407,9 +1078,9 @@ class ClassDemonstrator:
         """
         world = self._world(env, unsafe_sets, initial_guess)
         key = self._key(world)
-        self.used_files.add(_managed_demo_path(Path("."), key).name)
+        self.used_files.add(managed_demo_path(Path("."), key).name)
         for folder in self.cache_dirs:
-            cached = _load_managed_demo(folder, key)
+            cached = load_managed_demo(folder, key)
             if isinstance(cached, str):
                 raise RuntimeError(f"{cached} (cached)")
             if cached is not None:
@@ -1428,45 +1099,8 @@ class ClassDemonstrator:
         except (RuntimeError, ValueError) as error:
             # a failure is a result too: cached, so a re-run does not plan it again
             if self.write_dir is not None:
-                _save_managed_demo(self.write_dir, key, world, "", None, None, str(error))
+                save_managed_demo(self.write_dir, key, world, "", None, None, str(error))
             raise RuntimeError(str(error)) from None
         if self.write_dir is not None:
-            _save_managed_demo(self.write_dir, key, world, label, plan["times"], plan["states"])
+            save_managed_demo(self.write_dir, key, world, label, plan["times"], plan["states"])
         return plan["times"], plan["states"]
-
-
-def _managed_demo_path(folder: Path, key: str) -> Path:
-    return Path(folder) / f"aerial-transport-managed-{key[:16]}.npz"
-
-
-def _load_managed_demo(folder: Path, key: str) -> tuple[np.ndarray, np.ndarray] | str | None:
-    """The cached demonstration ``(times, states)``, the cached failure message, or None."""
-    path = _managed_demo_path(folder, key)
-    if not path.exists():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            header = json.loads(archive["header"].tobytes().decode())
-            if header.get("key") != key:
-                return None
-            if header.get("error"):
-                return str(header["error"])
-            return np.asarray(archive["times"], dtype=float), np.asarray(archive["states"],
-                                                                         dtype=float)
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
-        return None
-
-
-def _save_managed_demo(folder: Path, key: str, world: Mapping[str, Any], label: str,
-                       times: np.ndarray | None, states: np.ndarray | None,
-                       error: str = "") -> Path:
-    """Write one managed demonstration (or, with ``error``, the generator's failure)."""
-    path = _managed_demo_path(folder, key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    header = {"scenario": "aerial-transport", "key": key, "world": world, "label": label,
-              "error": error}
-    arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
-    if times is not None and states is not None:
-        arrays["times"] = np.asarray(times, dtype=float)
-        arrays["states"] = np.asarray(states, dtype=float)
-    return save_npz_atomically(path, arrays, compressed=True)

@@ -1,0 +1,234 @@
+"""The sections the aerial scenario adds to :mod:`.settings` and the whole config.
+
+``[primitive]``, ``[classes]``, ``[validation]``, ``[twin]``, ``[cylinder]`` (with ``[safety]``,
+``[active]`` and ``[online]`` from :mod:`pdmp._management`, :mod:`.active` and :mod:`.online`)
+as validated dataclasses, and :class:`AerialConfig` (``configs/aerial-transport.toml``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+from pdmp._management import SafetyConfig
+from planner.scenarios.aerial.active import ActiveSettings
+from planner.scenarios.aerial.geometry import Cylinder
+from planner.scenarios.aerial.online import OnlineSettings
+from planner.scenarios.aerial.settings import (
+    AerialGeometry,
+    AerialSettings,
+    DemoSettings,
+    EnvironmentFamily,
+    PlanningBounds,
+)
+from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
+
+STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
+
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+@dataclasses.dataclass(frozen=True)
+class PrimitiveSettings(BasePrimitiveSettings):
+    """``[primitive]``: the PDMP of each class and its GPR (see :func:`learn_primitive`).
+
+    A plan runs to ``(1 + settle_fraction) tau`` so that the motion settles on the goal.
+    ``energy_threshold`` is higher than the thesis's 0.9: the OMPL demonstrations keep only
+    ``trajectory_margin_m`` (1 cm) of clearance, and at 0.9 the reproduced training motions lose
+    up to 0.2 m of their shape and touch their own obstacles.
+    ``targets = "spline"`` and ``rollout = "exact"`` (:class:`pdmp._parametric.PDMP`) make a
+    reproduction independent of the step count (continuous target derivatives, exact
+    first-order-hold integration): within 1 mm of the demonstration at 201, 1001 and 4001 steps
+    with ``energy_threshold = 0.999`` and 100 kernels.
+    ``drop_constant_features``: an environment parameter that no demonstration of a class varies
+    (Table 3.2's ``bottom_edge_m``) gets no weight in that class's GPRs, instead of a length scale
+    in its raw units (a query 1 m off in it would lose the regression).
+    """
+
+    n_phase_points: int = 401
+    energy_threshold: float = 0.99
+    n_kernels: int = 50
+    basis_fit: str = "least_squares"
+    mapping: str = "gpr"
+    n_steps: int = 1001
+    settle_fraction: float = 0.25
+    max_gp_variance: float = 0.9
+    targets: Literal["discrete", "spline"] = "discrete"
+    rollout: Literal["euler", "exact"] = "euler"
+    drop_constant_features: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check(self.targets in ("discrete", "spline"),
+               f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
+        _check(self.rollout in ("euler", "exact"),
+               f"rollout: expected 'euler' or 'exact', got {self.rollout!r}")
+        _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
+               f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassSettings:
+    """``[classes]``: homotopy classes and how one is chosen online (module docstring).
+
+    Parameters
+    ----------
+    by : ``"direction"`` (over / left / right) or ``"case"`` (the six cases of Table 3.2).
+    decision : ``"shortest"`` (shortest accepted motion of any class) or ``"classifier"``
+        (nearest centroid first, the next class only if none of its motions is accepted).
+    scaled_states : state names whose style slices carry the avoidance and are scaled.
+    scales : the ``alpha`` values tried for each class (must contain 1).
+    timing_states : state names whose style slices set when the motion advances (``beta``).
+    timing_scales : the ``beta`` values of the second stage, tried when no ``beta = 1`` motion is
+        accepted (an obstacle nearer the start than any demonstrated one).
+    reversed_fallback : when no forward motion is accepted, plan the mirrored environment and
+        reverse the motion in time (:meth:`AerialTransport.plan_reversed`): an obstacle nearer the
+        goal than any demonstrated one becomes one near the start.
+    accept_margin_m : a motion is accepted when its swept clearance is at least this.
+    learned : try the learned plan first (:meth:`AerialTransport.plan_learned`: the classes'
+        regression styles unscaled, one check each); the search runs only when it fails.
+    learned_order : ``"classifier"`` (k-nearest-neighbour vote) or ``"cost"`` (the classes'
+        regression motions by length) (:meth:`ClassifiedPrimitive.plan_learned`).
+    neighbours : ``k`` of the vote.
+    learned_max_rank : classes the learned plan may try (0: all).
+    """
+
+    by: Literal["direction", "case"] = "direction"
+    decision: Literal["shortest", "classifier"] = "shortest"
+    scaled_states: tuple[str, ...] = ("y_o", "z_o", "psi_o")
+    scales: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5,
+                                 4.0, 5.0, 6.0, 8.0)
+    timing_states: tuple[str, ...] = ("x_o",)
+    timing_scales: tuple[float, ...] = (0.5, 0.75, 1.25, 1.5, 2.0)
+    reversed_fallback: bool = True
+    accept_margin_m: float = 0.02
+    learned: bool = False
+    learned_order: Literal["classifier", "cost"] = "classifier"
+    neighbours: int = 5
+    learned_max_rank: int = 0
+
+    def __post_init__(self) -> None:
+        _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
+        _check(self.learned_order in ("classifier", "cost"),
+               "learned_order: expected 'classifier' or 'cost'")
+        _check(self.neighbours >= 1, f"neighbours: must be >= 1, got {self.neighbours!r}")
+        _check(self.learned_max_rank >= 0,
+               f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
+        _check(self.decision in ("shortest", "classifier"),
+               "decision: expected 'shortest' or 'classifier'")
+        for i, name in enumerate(self.scaled_states):
+            _check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
+                                        f"{', '.join(STATE_NAMES)})")
+        _check(len(set(self.scaled_states)) == len(self.scaled_states),
+               "scaled_states: names must be distinct")
+        for i, name in enumerate(self.timing_states):
+            _check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
+            _check(name not in self.scaled_states,
+                   f"timing_states[{i}]: {name!r} is also in scaled_states")
+        for i, value in enumerate(self.timing_scales):
+            _check(math.isfinite(value), f"timing_scales[{i}]: must be finite, got {value!r}")
+        _check(len(self.scales) >= 1, "scales: need at least one value")
+        for i, value in enumerate(self.scales):
+            _check(math.isfinite(value) and value >= 0.0, f"scales[{i}]: must be >= 0, got "
+                                                          f"{value!r}")
+        _check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
+               "scales: must contain 1.0 (the regression's own style)")
+        _check(math.isfinite(self.accept_margin_m) and self.accept_margin_m >= 0.0,
+               f"accept_margin_m: must be >= 0, got {self.accept_margin_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidationSettings:
+    """``[validation]``: success means swept clearance >= ``min_clearance_m`` and the final pose
+    within ``goal_tolerance_m`` of the goal (planning metric ``[x, y, z, (L/2) psi]``)."""
+
+    min_clearance_m: float = 0.0
+    goal_tolerance_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.min_clearance_m) and self.min_clearance_m >= 0.0,
+               f"min_clearance_m: must be >= 0, got {self.min_clearance_m!r}")
+        _check(math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0,
+               f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TwinSettings:
+    """``[twin]``: two boxes in sequence, the second observed after passing the first.
+
+    The first box counts as passed at the first sample where every envelope point is beyond its
+    far edge by ``pass_margin_m`` along the travel direction (object-centre ``s`` exceeds the far
+    edge plus ``L/2 + r_s`` plus this margin); the style is re-computed there.
+    """
+
+    pass_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.pass_margin_m) and self.pass_margin_m >= 0.0,
+               f"pass_margin_m: must be >= 0, got {self.pass_margin_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class CylinderSettings:
+    """``[cylinder]``: the new vertical cylinder near the start (thesis 4.3.2, Fig. 4.7).
+
+    In the cylinder world every environment also holds this cylinder. Its environments start and
+    end where the demonstrations do (``endpoint_y_m``, ``endpoint_z_m``; the yaws still vary): the
+    features describe the box relative to the start, so only with a fixed start do they also fix
+    where the cylinder lies relative to the motion, which a mapping from features to styles needs
+    to keep away from it.
+    """
+
+    center: tuple[float, float] = (-1.5, -1.1)
+    radius_m: float = 0.2
+    z_min_m: float = 0.0
+    z_max_m: float = 2.0
+    endpoint_y_m: tuple[float, float] = (0.0, 0.0)
+    endpoint_z_m: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)  # validates
+        for name in ("endpoint_y_m", "endpoint_z_m"):
+            low, high = getattr(self, name)
+            _check(math.isfinite(low) and math.isfinite(high) and low <= high,
+                   f"{name}: expected [low, high] with low <= high, got {[low, high]!r}")
+
+    def obstacle(self) -> Cylinder:
+        return Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)
+
+
+@dataclasses.dataclass(frozen=True)
+class AerialConfig:
+    """``configs/aerial-transport.toml``: the four sections of :mod:`.settings` plus the ones the
+    scenario adds (``scenario``, ``primitive``, ``classes``, ``validation``, ``twin``,
+    ``cylinder``, ``safety``)."""
+
+    scenario: str
+    geometry: AerialGeometry = dataclasses.field(default_factory=AerialGeometry)
+    bounds: PlanningBounds = dataclasses.field(default_factory=PlanningBounds)
+    environment_family: EnvironmentFamily = dataclasses.field(default_factory=EnvironmentFamily)
+    demonstrations: DemoSettings = dataclasses.field(default_factory=DemoSettings)
+    primitive: PrimitiveSettings = dataclasses.field(default_factory=PrimitiveSettings)
+    classes: ClassSettings = dataclasses.field(default_factory=ClassSettings)
+    validation: ValidationSettings = dataclasses.field(default_factory=ValidationSettings)
+    twin: TwinSettings = dataclasses.field(default_factory=TwinSettings)
+    cylinder: CylinderSettings = dataclasses.field(default_factory=CylinderSettings)
+    safety: SafetyConfig | None = None
+    active: ActiveSettings | None = None
+    online: OnlineSettings | None = None
+
+    def __post_init__(self) -> None:
+        _check(self.scenario == "aerial-transport",
+               f"scenario: expected 'aerial-transport', got {self.scenario!r}")
+        self.settings()  # the cross-section checks of AerialSettings
+        if self.safety is not None:
+            self.safety.sets(STATE_NAMES)  # every unsafe set names states of q
+
+    def settings(self) -> AerialSettings:
+        """The sections :mod:`.demos`, :mod:`.family` and :mod:`.planning` read."""
+        return AerialSettings(self.geometry, self.bounds, self.environment_family,
+                              self.demonstrations)
