@@ -53,13 +53,13 @@ Failsafes and events
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -68,6 +68,7 @@ from agents.agent import Agent
 from agents.node import offer_trajectory
 from bus import keys, schema
 from bus.node import Bus
+from bus.reports import AgentDetail, DriverDetail, DriverEvent
 from drivers.base import Driver, DriverError, arm_command, hold_command
 from viz import Viz
 
@@ -291,7 +292,7 @@ class DrivenAgentNode:
         self._status = "starting"
         self._reason = f"starting the {self.driver.name} driver"
         self._event_counts: dict[str, int] = {}
-        self._last_event: dict[str, Any] | None = None
+        self._last_event: DriverEvent | None = None
         self._viz_status = ""
         self._next_idle_heartbeat = 0.0
         self.commands_sent = 0
@@ -372,35 +373,39 @@ class DrivenAgentNode:
         with self._lock:
             return time.monotonic() - self._clock_wall > self.state_timeout_wall_s
 
-    def driver_detail(self) -> dict[str, Any]:
-        """What the heartbeats say about the driver (JSON-able)."""
+    def driver_detail(self) -> DriverDetail:
+        """What the heartbeats say about the driver (:class:`bus.reports.DriverDetail`)."""
         driver = self.driver
-        detail: dict[str, Any] = {
-            "name": driver.name, "url": getattr(driver, "url", None),
-            "link_ok": bool(getattr(driver, "link_ok", False)),
-            "events": dict(self._event_counts), "last_event": self._last_event,
-            "failsafe_landing": self._failsafe_landing, "finished": self.finished or None,
-        }
-        if hasattr(driver, "flight_mode"):
-            detail.update(mode=driver.flight_mode, armed=bool(driver.armed))
-        return detail
+        flies = hasattr(driver, "flight_mode")
+        return DriverDetail(
+            name=driver.name, url=getattr(driver, "url", None),
+            link_ok=bool(getattr(driver, "link_ok", False)),
+            events=dict(self._event_counts),
+            last_event=self._last_event,
+            failsafe_landing=self._failsafe_landing, finished=self.finished or None,
+            mode=driver.flight_mode if flies else None,
+            armed=bool(driver.armed) if flies else None)
 
     def _heartbeat(self, now: float, status: str | None = None, reason: str | None = None,
-                   **extra: Any) -> None:
+                   driver_event: DriverEvent | None = None) -> None:
         with self._lock:
             base = self.agent.heartbeat(now, self.bus.dropped)
-        detail = json.loads(base.detail)
+        try:
+            detail = AgentDetail.from_json(base.detail)
+        except schema.MessageError as error:  # a bug of the agent's; the heartbeat still goes
+            logger.warning("%s: heartbeat detail: %s", self.robot_id, error)
+            detail = AgentDetail(reason=self.agent.reason)
         status = status or (base.status if self.agent.status != "starting" else self._status)
-        if reason is not None:
-            detail["reason"] = reason
-        detail["driver"] = self.driver_detail()
-        detail.update(extra)
+        detail = replace(
+            detail, reason=detail.reason if reason is None else reason,
+            driver=self.driver_detail(),
+            driver_event=driver_event)
         self.bus.publish(self.heartbeat_key, schema.Heartbeat(
-            max(now, 0.0), self.robot_id, status, json.dumps(detail, separators=(",", ":"))))
+            max(now, 0.0), self.robot_id, status, detail.to_json()))
         if status != self._viz_status:
             self._viz_status = status
             self.viz.set_time(max(now, 0.0))
-            self.viz.text(f"{self.robot_id}: {status} ({detail['reason']})",
+            self.viz.text(f"{self.robot_id}: {status} ({detail.reason})",
                           entity=f"agents/{self.robot_id}/log",
                           level="INFO" if status == "ok" else "WARN")
 
@@ -409,8 +414,8 @@ class DrivenAgentNode:
         for event in (pop() if pop is not None else []):
             kind = str(event.get("kind", "unknown"))
             self._event_counts[kind] = self._event_counts.get(kind, 0) + 1
-            self._last_event = {"kind": kind, "reason": str(event.get("reason", "")),
-                                "stamp": round(now, 6)}
+            self._last_event = DriverEvent(kind=kind, reason=str(event.get("reason", "")),
+                                           stamp=round(now, 6))
             logger.warning("%s: driver event %s: %s", self.robot_id, kind,
                            event.get("reason", ""))
             status = "stale" if kind == "link_lost" else None

@@ -22,7 +22,6 @@ neither stops the node. If no state arrives for ``state_timeout_wall_s`` of wall
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import threading
@@ -31,6 +30,7 @@ import time
 from agents.agent import Agent
 from bus import keys, schema
 from bus.node import Bus
+from bus.reports import AgentDetail
 from drivers.base import Driver, DriverError, hold_command
 from viz import Viz
 
@@ -182,7 +182,7 @@ class AgentNode:
             self._stale_reported = True
             stamp = self._last_stamp
             hold = self.agent.hold
-        detail = json.dumps({"reason": f"no state for {silent_s:.1f} s of wall time"})
+        detail = AgentDetail(reason=f"no state for {silent_s:.1f} s of wall time").to_json()
         self._publish_heartbeat(schema.Heartbeat(stamp, self.robot_id, "stale", detail))
         if hold is not None:
             self._send(hold_command(stamp, self.robot_id, hold))

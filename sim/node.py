@@ -73,6 +73,7 @@ import numpy as np
 from bus import keys, schema
 from bus.commands import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_command
 from bus.node import Bus
+from bus.reports import ClothReport, PayloadReport, PhysicsReport
 from bus.setup import SimSetup
 from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
@@ -565,53 +566,58 @@ class SimNode:
                       for end, holder in zip(payload.holder_names, payload.holders, strict=True))
             self.max_grasp_gap_m[name] = max(self.max_grasp_gap_m.get(name, 0.0), gap)
 
-    def _cloth_report(self, cloth: Cloth) -> dict[str, Any]:
+    def _cloth_report(self, cloth: Cloth) -> ClothReport:
         """Who holds the cloth, its largest length excess while held by both [m], and whether it
         touches a hanger now (hung)."""
         hangers = [o for o in self.world.obstacles.values() if o.shape.kind == "hanger"]
         stretch = cloth.max_held_stretch_m
-        return {"held_by": sorted(cloth.holder_names.values()),
-                "held_length_m": cloth.held_length_m,
-                "max_held_stretch_m": None if not math.isfinite(stretch) else stretch,
-                "on_hanger": any(cloth.touching(o.body_id) for o in hangers)}
+        return ClothReport(held_by=sorted(cloth.holder_names.values()),
+                           held_length_m=cloth.held_length_m,
+                           max_held_stretch_m=None if not math.isfinite(stretch) else stretch,
+                           on_hanger=any(cloth.touching(o.body_id) for o in hangers))
 
-    def report(self, state: str, wall_s: float) -> dict[str, Any]:
-        """The physics report (JSON-able)."""
+    def physics_report(self, state: str, wall_s: float) -> PhysicsReport:
+        """The physics report, typed (:class:`bus.reports.PhysicsReport`)."""
         t = self.world.sim_time_s
         cloth = [payload for payload in self.world.payloads.values()
                  if isinstance(payload, Cloth)]
-        return {
-            "state": state,
-            "collision_free": not self._contact_pairs,
-            "contacts": self.contact_count,
-            "contact_pairs": dict(self._contact_pairs),
-            "min_clearance_m": None if self.min_clearance is None else self.min_clearance[0],
-            "min_clearance_pair": None if self.min_clearance is None
+        return PhysicsReport(
+            state=state,
+            collision_free=not self._contact_pairs,
+            contacts=self.contact_count,
+            contact_pairs=dict(self._contact_pairs),
+            min_clearance_m=None if self.min_clearance is None else self.min_clearance[0],
+            min_clearance_pair=None if self.min_clearance is None
             else [self.min_clearance[1], self.min_clearance[2]],
-            "max_cloth_stretch": max((c.max_stretch for c in cloth), default=None),
-            "cloth": {name: self._cloth_report(payload) for name, payload
-                      in self.world.payloads.items() if isinstance(payload, Cloth)},
-            "payloads": {
-                name: {"position_m": payload.state(t).position_m.tolist(),
-                       "held_by": sorted(getattr(payload, "holder_names", {}).values()),
-                       "max_grasp_gap_m": self.max_grasp_gap_m.get(name)}
+            max_cloth_stretch=max((c.max_stretch for c in cloth), default=None),
+            cloth={name: self._cloth_report(payload) for name, payload
+                   in self.world.payloads.items() if isinstance(payload, Cloth)},
+            payloads={
+                name: PayloadReport(
+                    position_m=payload.state(t).position_m.tolist(),
+                    held_by=sorted(getattr(payload, "holder_names", {}).values()),
+                    max_grasp_gap_m=self.max_grasp_gap_m.get(name))
                 for name, payload in self.world.payloads.items() if isinstance(payload, Bar)
             },
-            "sim_time_s": t,
-            "steps": self.world.physics_step_count // self.world.physics_steps_per_control,
-            "wall_time_s": wall_s,
-            "real_time_factor": t / wall_s if wall_s > 0 else None,
-            "lockstep": self.speed is None,
-            "speed": self.speed,
-            "paused_wall_s": self.paused_wall_s,
-            "absences": dict(self.absences),
-            "watchdog_holds": dict(self.watchdog_holds),
-            "command_errors": self.command_errors,
-            "endpoints": {robot_id: endpoint.status()
-                          for robot_id, endpoint in self.endpoints.items()},
-            "dropped": self.bus.dropped,
-            "mission_state": self._mission_state,
-        }
+            sim_time_s=t,
+            steps=self.world.physics_step_count // self.world.physics_steps_per_control,
+            wall_time_s=wall_s,
+            real_time_factor=t / wall_s if wall_s > 0 else None,
+            lockstep=self.speed is None,
+            speed=self.speed,
+            paused_wall_s=self.paused_wall_s,
+            absences=dict(self.absences),
+            watchdog_holds=dict(self.watchdog_holds),
+            command_errors=self.command_errors,
+            endpoints={robot_id: endpoint.status()
+                       for robot_id, endpoint in self.endpoints.items()},
+            dropped=self.bus.dropped,
+            mission_state=self._mission_state,
+        )
+
+    def report(self, state: str, wall_s: float) -> dict[str, Any]:
+        """The physics report (JSON-able): :meth:`physics_report` as the wire's dict."""
+        return self.physics_report(state, wall_s).to_dict()
 
     def _publish_report(self, state: str, wall_s: float) -> dict[str, Any]:
         report = self.report(state, wall_s)

@@ -24,7 +24,6 @@ started with an ``--endpoint`` per robot driven through a robot protocol and tho
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import signal
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from bus import keys
+from bus.reports import AgentDetail, MissionReport, PhysicsReport
 from bus.runtime import ENV_PARENT_PID, NodeRuntime, open_bus, parse_speed
 from bus.stackfile import ROLES, ProcessSpec, StackSpec, load_stack, stack_dir
 
@@ -175,13 +175,16 @@ class Launcher:
         self._lock = threading.Lock()
         self._setup_file: Path | None = None
         self._undeclared_keys: set[str] = set()
-        self._mission: dict[str, Any] = {}
+        self._mission: MissionReport | None = None
         self._mission_state: str | None = None
-        self._physics: dict[str, Any] = {}
+        self._physics: PhysicsReport | None = None
         self._physics_final = threading.Event()
         self._mission_done = threading.Event()
         self._phases: list[dict[str, Any]] = []
-        self._agent_details: dict[str, dict[str, Any]] = {}
+        self._agent_details: dict[str, AgentDetail] = {}
+        self._agent_status: dict[str, str] = {}
+        self.malformed_reports = 0
+        """Mission, physics and heartbeat reports refused by :mod:`bus.reports` (logged)."""
         self._agent_events: list[dict[str, Any]] = []
         self._planner_stamps: list[float] = []
         self._stopped = False
@@ -372,16 +375,33 @@ class Launcher:
 
         namespace = self.stack.namespace
 
-        def on_mission(message: schema.MissionStatus) -> None:
+        def refused(error: schema.MessageError) -> None:
+            logger.warning("malformed report: %s", error)
             with self._lock:
-                self._mission = dict(message.summary)
+                self.malformed_reports += 1
+
+        def on_mission(message: schema.MissionStatus) -> None:
+            try:
+                report = MissionReport.from_dict(message.summary, "mission status summary")
+            except schema.MessageError as error:
+                refused(error)  # the state still counts; the last good report is kept
+                report = None
+            with self._lock:
+                if report is not None:
+                    self._mission = report
                 self._mission_state = message.state
             if message.state in ("succeeded", "failed", "aborted", "unsafe"):
                 self._mission_done.set()
 
         def on_physics(message: schema.MissionStatus) -> None:
-            with self._lock:
-                self._physics = dict(message.summary)
+            try:
+                report = PhysicsReport.from_dict(message.summary, "physics report")
+            except schema.MessageError as error:
+                refused(error)
+                report = None
+            if report is not None:
+                with self._lock:
+                    self._physics = report
             if message.state != "running":
                 self._physics_final.set()
 
@@ -392,19 +412,19 @@ class Launcher:
 
         def on_agent(message: schema.Heartbeat) -> None:
             try:
-                detail = json.loads(message.detail) if message.detail else {}
-            except json.JSONDecodeError:
-                detail = {"text": message.detail}
-            if not isinstance(detail, dict):
-                detail = {"text": message.detail}
+                detail = AgentDetail.from_json(message.detail,
+                                               f"heartbeat detail of {message.node}")
+            except schema.MessageError as error:
+                refused(error)
+                detail = AgentDetail(extra={"text": message.detail})
             with self._lock:
-                previous = self._agent_details.get(message.node, {}).get("status")
-                self._agent_details[message.node] = {**detail, "status": message.status,
-                                                     "stamp": message.stamp}
+                previous = self._agent_status.get(message.node)
+                self._agent_details[message.node] = detail
+                self._agent_status[message.node] = message.status
                 if message.status != previous:
                     self._agent_events.append({"robot": message.node, "status": message.status,
                                                "stamp": message.stamp,
-                                               "reason": detail.get("reason")})
+                                               "reason": detail.reason or None})
 
         def on_planner(message: schema.Heartbeat) -> None:
             with self._lock:
@@ -484,42 +504,46 @@ class Launcher:
     def summary(self, outcome: str) -> dict[str, Any]:
         """The run's report (JSON-able)."""
         with self._lock:
-            mission = dict(self._mission)
-            physics = dict(self._physics)
+            mission, physics = self._mission, self._physics
             phases = list(self._phases)
-            agents = {robot: dict(detail) for robot, detail in self._agent_details.items()}
+            agents = dict(self._agent_details)
             state = self._mission_state
-        reached, sequence = [], mission.get("sequence") or []
+            malformed = self.malformed_reports
+        reached, sequence = [], list(mission.sequence) if mission is not None else []
         for item in phases:
             entry = {"phase": item["phase"], "index": item["index"], "stamp": item["stamp"]}
             if not reached or (reached[-1]["index"], reached[-1]["phase"]) != (item["index"],
                                                                                item["phase"]):
                 reached.append(entry)
-        tracking = {robot: detail.get("max_tracking_error_m") for robot, detail in agents.items()
+        tracking = {robot: detail.max_tracking_error_m for robot, detail in agents.items()
                     if robot in self.stack.agent_robots}
-        driver_events = {robot: (detail.get("driver") or {}).get("events", {})
-                         for robot, detail in agents.items()
-                         if robot in self.stack.agent_robots and detail.get("driver")}
+        drivers = {robot: detail.driver for robot, detail in agents.items()
+                   if detail.driver is not None}
+        driver_events = {robot: dict(driver.events) for robot, driver in drivers.items()
+                         if robot in self.stack.agent_robots}
         clean = all(code == 0 for code in self.exit_codes.values())
-        evaluation = mission.get("evaluation") or {}
+        evaluation = mission.evaluation if mission is not None else {}
         # success needs the flown motion to pass the scenario's evaluation, not only the phases
         # to finish (a tracks run left its lane by 1.55 m and was called a success)
-        evaluated = evaluation.get("success", True) is not False
+        evaluated = mission is None or mission.evaluation_passed
+        collision_free = physics is not None and physics.collision_free
         success = (outcome == "finished" and state == "succeeded"
-                   and bool(physics.get("collision_free")) and clean and evaluated)
+                   and collision_free and clean and evaluated)
         failure = None
         if not success:
             if outcome != "finished":
                 failure = outcome
             elif state != "succeeded":
-                failure = f"mission {state}: {mission.get('reason')}"
-            elif not physics.get("collision_free"):
-                failure = f"collision: {sorted(physics.get('contact_pairs', {}))}"
+                failure = f"mission {state}: {mission.reason if mission is not None else None}"
+            elif not collision_free:
+                pairs = sorted(physics.contact_pairs) if physics is not None else []
+                failure = f"collision: {pairs}"
             elif not evaluated:
                 failure = f"evaluation failed: {evaluation}"
             else:
                 failure = f"unclean exits: {self.exit_codes}"
         wall = time.monotonic() - self._wall_start
+        m, p = mission, physics
         return {
             "stack": self.stack.name,
             "success": success,
@@ -528,24 +552,27 @@ class Launcher:
             "phases": [item["phase"] for item in reached],
             "phase_sequence": sequence,
             "phase_changes": reached,
-            "replans": mission.get("replans"),
-            "resumed": mission.get("resumed"),
-            "recoveries": mission.get("recoveries"),
-            "goal_error_m": mission.get("goal_error_m"),
-            "evaluation": mission.get("evaluation"),
-            "payloads": physics.get("payloads"),
-            "cloth": physics.get("cloth"),
-            "min_clearance_m": physics.get("min_clearance_m"),
-            "min_clearance_pair": physics.get("min_clearance_pair"),
-            "collision_free": physics.get("collision_free"),
-            "contacts": physics.get("contacts"),
-            "sim_time_s": physics.get("sim_time_s"),
+            "replans": m.replans if m is not None else None,
+            "resumed": m.resumed if m is not None else None,
+            "recoveries": m.recoveries if m is not None else None,
+            "goal_error_m": m.goal_error_m if m is not None else None,
+            "evaluation": dict(m.evaluation) if m is not None and m.evaluation else None,
+            "payloads": ({name: payload.to_dict() for name, payload in p.payloads.items()}
+                         if p is not None else None),
+            "cloth": ({name: cloth.to_dict() for name, cloth in p.cloth.items()}
+                      if p is not None else None),
+            "min_clearance_m": p.min_clearance_m if p is not None else None,
+            "min_clearance_pair": p.min_clearance_pair if p is not None else None,
+            "collision_free": p.collision_free if p is not None else None,
+            "contacts": p.contacts if p is not None else None,
+            "sim_time_s": p.sim_time_s if p is not None else None,
             "wall_time_s": wall,
-            "sim_wall_time_s": physics.get("wall_time_s"),
-            "real_time_factor": physics.get("real_time_factor"),
-            "lockstep": physics.get("lockstep"),
+            "sim_wall_time_s": p.wall_time_s if p is not None else None,
+            "real_time_factor": p.real_time_factor if p is not None else None,
+            "lockstep": p.lockstep if p is not None else None,
             "max_tracking_error_m": tracking,
-            "absences": physics.get("absences"),
+            "absences": dict(p.absences) if p is not None else None,
+            "malformed_reports": malformed,
             "exit_codes": dict(self.exit_codes),
             "undeclared_keys": sorted(self._undeclared_keys),
             "log_dir": str(self.log_dir),
@@ -554,11 +581,10 @@ class Launcher:
                         else {robot: "sim" for robot in self.stack.agent_robots}),
             "endpoints": (self.options.drivers.report()["endpoints"] if self.options.drivers
                           else {}),
-            "endpoint_status": physics.get("endpoints") or {},
+            "endpoint_status": dict(p.endpoints) if p is not None else {},
             "external_agents": self.external_agents(),
             "driver_events": driver_events,
-            "driver_finished": {robot: (detail.get("driver") or {}).get("finished")
-                                for robot, detail in agents.items() if detail.get("driver")},
+            "driver_finished": {robot: driver.finished for robot, driver in drivers.items()},
         }
 
     def finish(self, outcome: str) -> None:

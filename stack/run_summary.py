@@ -134,15 +134,19 @@ def collect_recording(path: str | Path, stack: str = "") -> RunData:
     """:class:`RunData` of an MCAP recording (``pdmp up --record``)."""
     from bus import schema
     from bus.recording import read_recording
+    from bus.reports import MissionReport
 
     collector = RunCollector(stack)
-    for _, _key, payload in read_recording(path):
+    for _, key, payload in read_recording(path):
         try:
             message = schema.decode(payload)
         except schema.MessageError:
             continue  # garbage recorded on a key draws nothing
         if isinstance(message, schema.MissionStatus) and not stack:
-            stack = str(message.summary.get("stack") or "")
+            try:  # the planner's mission report names it (the sim's physics report: "")
+                stack = MissionReport.from_dict(message.summary, f"summary on {key}").stack
+            except schema.MessageError:
+                pass  # a malformed summary names no stack
         collector.on_message(message)
     data = collector.data()
     data.stack = stack

@@ -48,6 +48,7 @@ import numpy as np
 
 from bus import keys, schema
 from bus.frames import yaw_from_quaternion_xyzw
+from bus.reports import MissionReport
 from pdmp._ties import stable_argmin
 from planner.missions.base import MissionAdapter, NominalPlan, ObstacleObservation
 
@@ -439,32 +440,33 @@ class MissionExecutive:
                     np.asarray(state.joint_positions_rad, dtype=float)]))
 
     # ------------------------------------------------------------ reports
-    def summary(self) -> dict[str, Any]:
-        """The mission status summary (JSON-able)."""
+    def report(self) -> MissionReport:
+        """The mission status summary, typed (:class:`bus.reports.MissionReport`)."""
         plan = self.plan
-        summary: dict[str, Any] = {
-            "stack": self.settings.stack,
-            "mission": self.adapter.name,
-            "state": self.state,
-            "reason": self.reason,
-            "plan_id": self.plan_id,
-            "replans": self.replans,
-            "resumed": self.resumed,
-            "recoveries": self.recoveries,
-            "phase": self.phase_sequence[self.phase_index] if self.phase_index >= 0 else None,
-            "index": self.phase_index,
-            "sequence": list(self.phase_sequence),
-            "mission_time_s": self._mission_time(self.now_s),
-            "plan_duration_s": None if plan is None else plan.duration_s,
-            "plan_safe": None if plan is None else plan.safe,
-            "obstacles_known": len(self._known),
-            "goal_error_m": self._goal_error_m,
-        }
-        if plan is not None:
-            summary["plan_info"] = plan.info
-        if self.evaluation:
-            summary["evaluation"] = self.evaluation
-        return summary
+        return MissionReport(
+            stack=self.settings.stack,
+            mission=self.adapter.name,
+            state=self.state,
+            reason=self.reason,
+            plan_id=self.plan_id,
+            replans=self.replans,
+            resumed=self.resumed,
+            recoveries=self.recoveries,
+            phase=self.phase_sequence[self.phase_index] if self.phase_index >= 0 else None,
+            index=self.phase_index,
+            sequence=list(self.phase_sequence),
+            mission_time_s=self._mission_time(self.now_s),
+            plan_duration_s=None if plan is None else plan.duration_s,
+            plan_safe=None if plan is None else plan.safe,
+            obstacles_known=len(self._known),
+            goal_error_m=self._goal_error_m,
+            plan_info=None if plan is None else plan.info,
+            evaluation=dict(self.evaluation),
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The mission status summary (JSON-able): :meth:`report` as the wire's dict."""
+        return self.report().to_dict()
 
     def _status(self, outputs: list[tuple[str, schema.Message]]) -> None:
         outputs.append((self._key("status", self.settings.mission_id), schema.MissionStatus(
