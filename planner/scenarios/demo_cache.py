@@ -3,6 +3,10 @@
 A cache file is an ``.npz`` holding the demonstrations and a JSON header with the scenario name, the
 hash of the generator settings and the settings themselves; a file made with other settings is not
 reused. Writes are atomic (temporary file, then rename).
+
+Everything written at run time goes under the cache directory (:func:`default_cache_dir`), never
+into the source package: its ``data/`` folders hold shipped, read-only sets, and every cache
+writer passes its target through :func:`writable_cache_path`, which refuses the package.
 """
 
 from __future__ import annotations
@@ -17,7 +21,11 @@ import numpy as np
 
 from pdmp._files import save_npz_atomically
 
-__all__ = ["default_cache_dir", "save_demos", "load_demos"]
+__all__ = ["PACKAGE_DIR", "default_cache_dir", "writable_cache_path", "save_demos",
+           "load_demos"]
+
+#: The source package (``planner/``): shipped data only, no run-time cache.
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 def default_cache_dir() -> Path:
@@ -26,6 +34,20 @@ def default_cache_dir() -> Path:
         return Path(os.environ["PDMP_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "pdmp-stack"
+
+
+def writable_cache_path(path: str | Path) -> Path:
+    """``path`` as a place to write a cache entry; ``ValueError`` when it lies in the package.
+
+    To ship a set (read-only, like ``planner/scenarios/aerial/data``), write it to the cache
+    directory and copy it into the package's ``data/`` by hand.
+    """
+    path = Path(path)
+    if path.resolve().is_relative_to(PACKAGE_DIR):
+        raise ValueError(f"{path}: run-time caches go under the cache directory "
+                         f"(default_cache_dir(): $PDMP_CACHE_DIR, else ~/.cache/pdmp-stack), "
+                         f"never into the package ({PACKAGE_DIR}: shipped, read-only data)")
+    return path
 
 
 def save_demos(
@@ -40,7 +62,7 @@ def save_demos(
 ) -> Path:
     """Write a demonstration set; ``envs`` are the environments' JSON objects."""
     arrays = demo_arrays(scenario, settings_hash, settings, envs, times, positions, labels)
-    return save_npz_atomically(path, arrays, compressed=True)
+    return save_npz_atomically(writable_cache_path(path), arrays, compressed=True)
 
 
 def demo_arrays(

@@ -84,6 +84,7 @@ from planner.scenarios.aerial.planning import (
     to_planning,
 )
 from planner.scenarios.aerial.settings import AerialGeometry, AerialSettings, DemoSettings
+from planner.scenarios.demo_cache import writable_cache_path
 
 __all__ = [
     "FORMAT_VERSION",
@@ -483,7 +484,10 @@ def cache_paths(cache_dir: str | Path, settings_hash: str) -> tuple[Path, Path]:
 
 
 def committed_cache_dir() -> Path:
-    """The package's ``data/`` folder holding the committed demonstration set."""
+    """The package's ``data/`` folder: the committed (shipped, read-only) demonstration sets.
+
+    Searched before the cache directory; nothing writes there at run time
+    (:func:`planner.scenarios.demo_cache.writable_cache_path`)."""
     return Path(__file__).resolve().parent / "data"
 
 
@@ -513,8 +517,9 @@ def load_managed_demo(folder: Path, key: str) -> tuple[np.ndarray, np.ndarray] |
 def save_managed_demo(folder: Path, key: str, world: Mapping[str, Any], label: str,
                       times: np.ndarray | None, states: np.ndarray | None,
                       error: str = "") -> Path:
-    """Write one managed demonstration (or, with ``error``, the generator's failure)."""
-    path = managed_demo_path(folder, key)
+    """Write one managed demonstration (or, with ``error``, the generator's failure) into
+    ``folder``, a cache directory (never the package's ``data/``: :func:`writable_cache_path`)."""
+    path = managed_demo_path(writable_cache_path(folder), key)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = {"scenario": "aerial-transport", "key": key, "world": world, "label": label,
               "error": error}
@@ -532,7 +537,7 @@ def save_demonstrations(
     key = demo_settings_hash(settings)
     if demos.settings_hash != key:
         raise ValueError("demos: made with other settings than the ones given")
-    npz_path, json_path = cache_paths(cache_dir, key)
+    npz_path, json_path = cache_paths(writable_cache_path(cache_dir), key)
     arrays: dict[str, np.ndarray] = {"settings_hash": np.array(key)}
     for m in range(len(demos)):
         arrays[f"times_{m}"] = np.asarray(demos.times[m], dtype=float)

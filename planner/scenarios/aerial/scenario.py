@@ -27,8 +27,10 @@ Demonstration management (thesis 4.3.2)
 :meth:`AerialTransport.manage_demonstrations` runs :func:`pdmp._management.manage_demonstrations`
 once per class against the ``[safety]`` unsafe sets, with :class:`ClassDemonstrator` as the
 generator (OMPL with the unsafe sets as obstacles, walled into the class and onto the side of the
-set the loop continues from), so classes never mix there either. The demonstrations it plans are
-cached in the package's ``data/`` folder (``aerial-transport-managed-<key>.npz``, failures too).
+set the loop continues from), so classes never mix there either. The demonstrations it plans
+(failures too) are cached as ``aerial-transport-managed-<key>.npz`` in ``write_dir`` (``pdmp
+safety``: the cache directory); the ones the thesis 4.3.2 run needs ship read-only in the
+package's ``data/``, which is searched first and never written.
 
 Collision model
 ---------------
@@ -766,7 +768,8 @@ class AerialTransport(Scenario):
         constrained : whether ``demos`` were made with the unsafe sets.
         cache_dirs : folders searched for already planned managed demonstrations (the package's
             ``data/`` is always searched first).
-        write_dir : where newly planned ones are written (None: not kept).
+        write_dir : where newly planned ones are written (None: not kept); a cache directory,
+            never the package (:func:`planner.scenarios.demo_cache.writable_cache_path`).
         plan_missing : plan with OMPL what no cache holds; False makes a missing entry a
             generator failure instead (tests: never re-plan).
         """
