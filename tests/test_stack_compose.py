@@ -26,7 +26,7 @@ import yaml
 import zenoh
 
 from bus.session import describe, session_config
-from stack.launch import Launcher, LaunchOptions, load_stack, stack_dir
+from stack.launch import NODE_MODULES, Launcher, LaunchOptions, load_stack, stack_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,10 +87,14 @@ def test_every_stack_process_is_a_service_with_the_launchers_command(tmp_path):
             expected.add(name)
             assert name in services, f"docker-compose.yml lacks service {name}"
             service = services[name]
-            plain = launcher.command(process)  # [python, -m, stack.cli, <pdmp arguments>]
-            assert plain[1:3] == ["-m", "stack.cli"]
+            plain = launcher.command(process)  # [python, -m, sim|planner|agents, <arguments>]
+            sub_command = {module: name for name, module in NODE_MODULES.items()}[plain[2]]
+            assert plain[1] == "-m" and process.command[0] == sub_command
             arguments = [relative if item == str(stack.path) else item for item in plain[3:]]
-            assert service["command"] == ["pdmp", *arguments], name
+            if "--setup" in arguments:  # `pdmp sim-node` makes the set-up from the mission
+                index = arguments.index("--setup")
+                del arguments[index:index + 2]
+            assert service["command"] == ["pdmp", sub_command, *arguments], name
             assert service["profiles"] == [stack.name]
             assert "zenoh" in service["depends_on"]
             environment = service["environment"]

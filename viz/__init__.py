@@ -7,6 +7,7 @@ numpy, Rerun and :mod:`bus`; the sim's PyBullet-side logging is :mod:`sim.world_
 
 from viz._log import (  # noqa: F401
     APPLICATION_ID,
+    PLAN_COLORS,
     TIMELINE,
     VIZ_MODES,
     WALL_TIMELINE,
@@ -20,5 +21,6 @@ from viz._log import (  # noqa: F401
     rerun_command,
 )
 
-__all__ = ["APPLICATION_ID", "TIMELINE", "VIZ_MODES", "WALL_TIMELINE", "Lane", "LinkShapes",
-           "Viz", "VizConfig", "blueprint", "lanes_of", "merge_parts", "rerun_command"]
+__all__ = ["APPLICATION_ID", "PLAN_COLORS", "TIMELINE", "VIZ_MODES", "WALL_TIMELINE", "Lane",
+           "LinkShapes", "Viz", "VizConfig", "blueprint", "lanes_of", "merge_parts",
+           "rerun_command"]
