@@ -24,6 +24,7 @@ started with an ``--endpoint`` per robot driven through a robot protocol and tho
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 import signal
@@ -40,6 +41,7 @@ from typing import Any, Final
 from bus import keys
 from bus.reports import AgentDetail, MissionReport, PhysicsReport
 from bus.runtime import ENV_PARENT_PID, NodeRuntime, open_bus, parse_speed
+from bus.security import LAUNCHER_USER
 from bus.stackfile import ROLES, ProcessSpec, StackSpec, load_stack, stack_dir
 
 __all__ = [
@@ -132,6 +134,11 @@ class LaunchOptions:
     drivers : stack.launch_drivers.DriverPlan or None
         Which robots are driven through a robot protocol (``pdmp up --drivers``), and whose
         agent is left to the user; None: the drivers of the stack file.
+    secure : bool
+        Without ``zenoh_config``: one authenticating, access-controlled loopback router in the
+        launcher that every process reaches as a client with credentials made for this run
+        (:mod:`bus.security`; ``pdmp up --insecure`` turns it off). False: router-less
+        loopback peers on ``peer_port``, which any local process can join.
     """
 
     speed: float | None = 1.0
@@ -146,6 +153,7 @@ class LaunchOptions:
     peer_port: int | None = None
     zenoh_config: Path | None = None
     drivers: Any = None
+    secure: bool = True
 
 
 class Launcher:
@@ -175,6 +183,9 @@ class Launcher:
         self._lock = threading.Lock()
         self._setup_file: Path | None = None
         self._undeclared_keys: set[str] = set()
+        self.credentials: Any = None  # bus.security.RunCredentials of a secured run
+        self._router: Any = None
+        self._stand_in_for: tuple[str, ...] = ()
         self._mission: MissionReport | None = None
         self._mission_state: str | None = None
         self._physics: PhysicsReport | None = None
@@ -191,14 +202,33 @@ class Launcher:
         self._wall_start = time.monotonic()
 
     # ------------------------------------------------------------ environment
-    def child_environment(self) -> dict[str, str]:
+    @property
+    def secured(self) -> bool:
+        """Whether this run goes through its own authenticating router (see ``secure``)."""
+        return self.options.secure and self.options.zenoh_config is None
+
+    def _make_credentials(self) -> Any:
+        """The run's credentials (made once; the router starts in :meth:`start`)."""
+        if self.credentials is None:
+            from bus.security import RunCredentials
+
+            self.credentials = RunCredentials.make(
+                [process.id for process in self.stack.processes], self.log_dir / "zenoh",
+                f"tcp/127.0.0.1:{self.peer_port}")
+        return self.credentials
+
+    def child_environment(self, process_id: str | None = None) -> dict[str, str]:
         """The environment every child gets."""
         from bus.session import ENV_CONFIG, ENV_CONNECT, ENV_LISTEN, ENV_MODE, ENV_PEER_PORT
 
         env = dict(os.environ)
         for variable in (ENV_CONFIG, ENV_CONNECT, ENV_LISTEN, ENV_MODE):
             env.pop(variable, None)  # this launch's own loopback peers only
-        env[ENV_PEER_PORT] = str(self.peer_port)
+        if self.secured and process_id is not None:
+            env.pop(ENV_PEER_PORT, None)
+            env[ENV_CONFIG] = str(self._make_credentials().client_file(process_id))
+        else:
+            env[ENV_PEER_PORT] = str(self.peer_port)
         if self.options.zenoh_config is not None:
             env[ENV_CONFIG] = str(Path(self.options.zenoh_config).resolve())
         env[ENV_PARENT_PID] = str(os.getpid())
@@ -257,6 +287,9 @@ class Launcher:
                 if self.options.zenoh_config is not None:
                     command = (f"PDMP_ZENOH_CONFIG={Path(self.options.zenoh_config).resolve()} "
                                f"{command}")
+                elif self.secured:  # its own credentials: the router knows no one else
+                    command = (f"PDMP_ZENOH_CONFIG="
+                               f"{self._make_credentials().client_file(process.id)} {command}")
                 commands[process.robot] = command
         return commands
 
@@ -266,7 +299,7 @@ class Launcher:
         process = self.stack.process(process_id)
         log = open(self.log_dir / f"{process_id}.log", "ab")  # closed with the child
         child = subprocess.Popen(
-            self.command(process), env=self.child_environment(), stdout=log,
+            self.command(process), env=self.child_environment(process_id), stdout=log,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
         )
         log.close()
@@ -297,6 +330,26 @@ class Launcher:
         """The launcher's own bus (monitor and recorder), once started."""
         return self._bus
 
+    def _start_router(self, only: Sequence[str] | None) -> None:
+        """Open the run's router: authentication and access control from the stack file; the
+        launcher may publish the outputs of the processes it does not start (``only``)."""
+        import zenoh
+
+        from bus.security import access_control, router_config_dict
+
+        credentials = self._make_credentials()
+        self._stand_in_for = tuple(process.id for process in self.stack.processes
+                                   if only is not None and process.id not in only)
+        acl = access_control(self.stack, self._stand_in_for)
+        config = zenoh.Config.from_json5(json.dumps(router_config_dict(credentials, acl)))
+        try:
+            self._router = zenoh.open(config)
+        except zenoh.ZError as error:
+            raise RuntimeError(f"cannot open the run's Zenoh router on {credentials.endpoint}: "
+                               f"{error}") from None
+        logger.info("router on %s: %d users, access control from %s", credentials.endpoint,
+                    len(credentials.passwords), self.stack.path)
+
     def start(self, only: Sequence[str] | None = None) -> None:
         """Check the stack's settings, open the monitor (and recorder) bus, then start every
         process (or ``only`` these)."""
@@ -308,6 +361,10 @@ class Launcher:
         self._wall_start = time.monotonic()
         if self.options.zenoh_config is not None:
             self._bus = open_bus(session_config(self.options.zenoh_config, environ={}))
+        elif self.secured:
+            self._start_router(only)
+            self._bus = open_bus(session_config(
+                self.credentials.client_file(LAUNCHER_USER), environ={}))
         else:
             self._bus = open_bus(session_config(peer_port=self.peer_port, environ={}))
         if self.options.record is not None:
@@ -367,6 +424,9 @@ class Launcher:
             self._recorder.close()
         if self._bus is not None:
             self._bus.close()
+        if self._router is not None:
+            self._router.close()
+            self._router = None
 
     # ------------------------------------------------------------ monitoring
     def _subscribe(self, bus: Any) -> None:
@@ -575,6 +635,7 @@ class Launcher:
             "malformed_reports": malformed,
             "exit_codes": dict(self.exit_codes),
             "undeclared_keys": sorted(self._undeclared_keys),
+            "secured": self.secured,
             "log_dir": str(self.log_dir),
             "record": None if self.options.record is None else str(self.options.record),
             "drivers": (self.options.drivers.report()["drivers"] if self.options.drivers

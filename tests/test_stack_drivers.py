@@ -135,7 +135,13 @@ def test_an_agent_started_by_hand_drives_its_robot_against_a_separately_started_
                 if "the agent of pioneer is yours to run" in line:
                     command = shlex.split(lines[index + 1])
             time.sleep(0.1)
-        # The printed command, as a user would type it in a second terminal.
+        # The printed command, as a user would type it in a second terminal: its own
+        # credentials for the run's router first (PDMP_ZENOH_CONFIG=FILE), then pdmp agent.
+        assignments = {}
+        while command and "=" in command[0] and not command[0].startswith("-"):
+            name, _, value = command.pop(0).partition("=")
+            assignments[name] = value
+        assert list(assignments) == ["PDMP_ZENOH_CONFIG"]
         assert command[:7] == ["pdmp", "agent", "--robot", "pioneer", "--driver", "pioneer",
                                "--stack"]
         assert "--connect" in command and "--zenoh" in command
@@ -148,7 +154,7 @@ def test_an_agent_started_by_hand_drives_its_robot_against_a_separately_started_
                 open(tmp_path / "agent.stderr", "wb") as agent_err:
             agent = subprocess.Popen([sys.executable, "-m", "stack.cli", *command[1:],
                                       "--json"], stdout=agent_out, stderr=agent_err,
-                                     env=clean_environment())
+                                     env={**clean_environment(), **assignments})
         assert up.wait(150) == 0, (stdout_path.read_text()[-3000:],
                                    (tmp_path / "agent.stderr").read_text()[-3000:])
         assert agent.poll() is None  # the agent outlives the run; it is stopped like any

@@ -84,6 +84,9 @@ def test_tracks_mission_through_every_process_recorded_and_logged_to_rerun(tmp_p
     assert report["sim_time_s"] > 20.0
     assert set(report["exit_codes"].values()) == {0}
     assert report["undeclared_keys"] == []  # every key seen is an output of the stack file
+    assert report["secured"] is True  # its own router, per-run credentials, access control
+    users = Path(report["log_dir"]) / "zenoh" / "users.txt"
+    assert (users.stat().st_mode & 0o777) == 0o600
     # The recording holds every stream of the run.
     counts: dict[str, int] = {}
     for _, key, payload in read_recording(record):

@@ -69,8 +69,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for the processes' logs (default: a temporary folder)")
     parser.add_argument("--zenoh-config", type=Path, default=None,
                         help="Zenoh config file for every process, e.g. client mode against a "
-                             "zenohd router (default: router-less loopback peers on a port of "
-                             "this run)")
+                             "zenohd router (default: this run's own loopback router, with "
+                             "per-run credentials and access control from the stack file)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="no router, credentials or access control: router-less loopback "
+                             "peers that any local process can join (as before)")
     parser.add_argument("--drivers", default=None, metavar="DRIVERS",
                         help="robot drivers: 'px4' (every aerial robot over MAVLink against a "
                              "PX4 endpoint of the sim), 'pioneer' (every ground robot over "
@@ -180,7 +183,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     options = LaunchOptions(speed=speed, record=args.record, viz=viz,
                             rerun_output=rerun_output, summary_png=summary_png,
                             timeout_s=args.timeout, log_dir=args.log_dir,
-                            zenoh_config=args.zenoh_config, drivers=plan)
+                            zenoh_config=args.zenoh_config, drivers=plan,
+                            secure=not args.insecure)
     try:
         launcher = Launcher(stack, options)
         for robot, command in launcher.external_agents().items():

@@ -1,0 +1,153 @@
+"""Who may say what: the run's router authenticates every session and enforces the stack file.
+
+Real Zenoh routers and sessions (eclipse-zenoh's own usrpwd authentication and access control),
+no mocks: the rules come from ``configs/stack/tracks.toml`` through :mod:`bus.security`.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from bus import keys, schema
+from bus.node import Bus
+from bus.security import (
+    LAUNCHER_USER,
+    RunCredentials,
+    access_control,
+    client_config_dict,
+    router_config_dict,
+)
+from bus.session import free_loopback_port, session_config
+from bus.stackfile import load_stack
+
+WAIT_S = 3.0
+
+
+@pytest.fixture
+def run(tmp_path):
+    """A router for the tracks stack, and a function opening a Bus as one of its users."""
+    stack = load_stack("tracks")
+    credentials = RunCredentials.make([p.id for p in stack.processes], tmp_path / "zenoh",
+                                      f"tcp/127.0.0.1:{free_loopback_port()}")
+    router = zenoh.open(zenoh.Config.from_json5(json.dumps(
+        router_config_dict(credentials, access_control(stack)))))
+    opened: list[Bus] = []
+
+    def as_user(user: str) -> Bus:
+        bus = Bus(session_config(credentials.client_file(user), environ={}))
+        opened.append(bus)
+        return bus
+
+    yield credentials, as_user
+    for bus in opened:
+        bus.close()
+    router.close()
+
+
+class Inbox:
+    def __init__(self, bus: Bus, key: str, msg_type: type) -> None:
+        self.messages: list = []
+        self.arrived = threading.Event()
+        bus.subscribe(key, self._on, msg_type)
+
+    def _on(self, message) -> None:
+        self.messages.append(message)
+        self.arrived.set()
+
+
+def trajectory(stamp: float, plan_id: int = 1) -> schema.Trajectory:
+    samples = np.zeros((5, 3))
+    return schema.Trajectory(stamp, "pioneer", plan_id, "U", 0.0, 0.1, ["x", "y", "heading"],
+                             samples, samples)
+
+
+def test_files_are_private_and_passwords_fresh(tmp_path):
+    first = RunCredentials.make(["sim", "planner"], tmp_path / "a", "tcp/127.0.0.1:1")
+    second = RunCredentials.make(["sim", "planner"], tmp_path / "b", "tcp/127.0.0.1:1")
+    assert set(first.passwords) == {LAUNCHER_USER, "sim", "planner"}
+    assert first.passwords["sim"] != second.passwords["sim"]
+    assert (first.directory.stat().st_mode & 0o777) == 0o700
+    for path in (first.dictionary_file, first.client_file("sim")):
+        assert (path.stat().st_mode & 0o777) == 0o600
+    assert json.loads(first.client_file("sim").read_text())["transport"]["auth"]["usrpwd"] == {
+        "user": "sim", "password": first.passwords["sim"]}
+    with pytest.raises(KeyError, match="no credentials"):
+        first.client_file("intruder")
+
+
+def test_a_session_without_the_runs_credentials_cannot_open(run):
+    credentials, _ = run
+    for config in (
+        {"mode": "client", "connect": {"endpoints": [credentials.endpoint]},
+         "scouting": {"multicast": {"enabled": False}}},
+        {"mode": "peer", "connect": {"endpoints": [credentials.endpoint]},
+         "listen": {"endpoints": []}, "scouting": {"multicast": {"enabled": False}}},
+        client_config_dict(credentials.endpoint, "planner", "not-the-password"),
+        client_config_dict(credentials.endpoint, "intruder", "anything"),
+    ):
+        try:
+            session = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+        except zenoh.ZError:
+            continue
+        # a peer may open alone, but reaches nobody: the router refuses its link
+        with Bus(session_config(credentials.client_file(LAUNCHER_USER), environ={})) as bus:
+            inbox = Inbox(bus, keys.mission_status("main"), schema.MissionStatus)
+            time.sleep(0.3)
+            session.put(keys.mission_status("main"), schema.encode(
+                schema.MissionStatus(1.0, "succeeded", {"forged": True})))
+            assert not inbox.arrived.wait(1.0)
+        session.close()
+
+
+def test_only_the_declared_writer_of_a_key_is_heard(run):
+    _, as_user = run
+    agent, planner, sim, launcher = (as_user(user) for user in (
+        "agent-pioneer", "planner", "sim", LAUNCHER_USER))
+    plans = Inbox(agent, keys.robot_trajectory("pioneer"), schema.Trajectory)
+    status = Inbox(launcher, keys.mission_status("main"), schema.MissionStatus)
+    physics = Inbox(launcher, keys.mission_status("physics"), schema.MissionStatus)
+    commands = Inbox(sim, keys.wildcard("robot", "command"), schema.Command)
+    assert planner.wait_for_subscribers(keys.robot_trajectory("pioneer"), WAIT_S)
+
+    # Forgeries by sessions that hold credentials, but not for these keys: all dropped.
+    forger = as_user("agent-pioneer")
+    forger.publish(keys.robot_trajectory("pioneer"), trajectory(1e9, plan_id=666))
+    forger.publish(keys.mission_status("main"),
+                   schema.MissionStatus(1.0, "succeeded", {"goal_error_m": 0.0}))
+    as_user("planner").publish(keys.mission_status("physics"),
+                               schema.MissionStatus(1.0, "succeeded", {"collision_free": True}))
+    as_user("planner").publish(keys.robot_command("pioneer"),
+                               schema.Command(1.0, "pioneer", "velocity", [9.0, 0.0]))
+    assert not plans.arrived.wait(1.0) and not status.arrived.is_set()
+    assert not physics.arrived.is_set() and not commands.arrived.is_set()
+
+    # The declared writers are heard.
+    planner.publish(keys.robot_trajectory("pioneer"), trajectory(1.0))
+    planner.publish(keys.mission_status("main"), schema.MissionStatus(1.0, "running", {}))
+    sim.publish(keys.mission_status("physics"), schema.MissionStatus(1.0, "running", {}))
+    assert agent.wait_for_subscribers(keys.robot_command("pioneer"), WAIT_S)
+    agent.publish(keys.robot_command("pioneer"),
+                  schema.Command(1.0, "pioneer", "velocity", [0.1, 0.0]))
+    for inbox in (plans, status, physics, commands):
+        assert inbox.arrived.wait(WAIT_S)
+    assert [m.plan_id for m in plans.messages] == [1]
+    assert [m.state for m in status.messages] == ["running"]
+    assert [m.values[0] for m in commands.messages] == [0.1]
+
+
+def test_a_process_cannot_even_subscribe_beyond_its_inputs(run):
+    _, as_user = run
+    sim, planner, agent = as_user("sim"), as_user("planner"), as_user("agent-pioneer")
+    # the agent's bus is not held to its graph here: the router refuses the subscription
+    spy = Inbox(agent, keys.obstacles(), schema.Obstacles)
+    reader = Inbox(planner, keys.obstacles(), schema.Obstacles)
+    assert sim.wait_for_subscribers(keys.obstacles(), WAIT_S)
+    sim.publish(keys.obstacles(), schema.Obstacles(1.0, []))
+    assert reader.arrived.wait(WAIT_S)
+    assert not spy.arrived.wait(0.5)
