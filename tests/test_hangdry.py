@@ -259,3 +259,15 @@ def test_a_model_file_round_trips(scenario: HangDry, seg, tmp_path):
     b = scenario.online(loaded).plan(env)
     assert a.sequence == b.sequence
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-9)
+
+
+def test_the_committed_demonstration_set_matches_the_current_settings():
+    """A stale key would silently re-optimize all 20 demonstrations (minutes of IPOPT)."""
+    from planner.scenarios import load_scenario
+    from planner.scenarios.hangdry.demos import committed_dir, load_set, settings_hash
+
+    scenario = load_scenario("hang-dry")
+    key, _ = settings_hash(scenario.layout, scenario.urdf_paths)
+    assert load_set(committed_dir(), key) is not None, (
+        f"no committed set for key {key[:16]} in {committed_dir()}: regenerate with "
+        "`pdmp demos hang-dry` and copy it into the package's data/ folder")

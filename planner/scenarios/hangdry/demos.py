@@ -68,9 +68,13 @@ def _file_digest(path: Path) -> str:
 def settings_hash(layout: Layout, urdf_paths: tuple[Path, Path]) -> tuple[str, dict[str, Any]]:
     """The cache key and the settings it hashes (see the module docstring)."""
     config = layout.config
+    # The URDFs are keyed by their content (urdf_sha256) and file name, not by where the
+    # repository keeps them: moving the models folder must not orphan the committed set.
+    robot, cloth = to_plain(config.robot), to_plain(config.cloth)
+    robot["urdf"], cloth["urdf"] = Path(robot["urdf"]).name, Path(cloth["urdf"]).name
     settings = {
         "optimizer_name": OPTIMIZER,
-        "robot": to_plain(config.robot), "cloth": to_plain(config.cloth),
+        "robot": robot, "cloth": cloth,
         "formation": to_plain(config.formation), "world": to_plain(config.world),
         "optimizer": to_plain(config.optimizer), "validation": to_plain(config.validation),
         "demonstrations": to_plain(config.demonstrations),
