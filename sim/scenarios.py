@@ -29,16 +29,17 @@ from bus.models import (
     mounted_arm_model,
 )
 from bus.properties import BarProperties, ClothProperties, HexacopterProperties, arm_tip_offset_m
+from bus.robots import AERIAL_TRANSPORT_ROBOTS, HANG_DRY_ROBOTS
 from sim.hexacopter import Hexacopter
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
 from sim.validation import finite_number, finite_vector
 from sim.world import Obstacle, World
 
-AERIAL_NAMES = ("hexacopter_1", "hexacopter_2")
+AERIAL_NAMES = AERIAL_TRANSPORT_ROBOTS
 BAR_NAME = "bar"
 TRACKS_NAME = "pioneer"
-HANG_DRY_NAMES = ("pioneer_left", "pioneer_right")
+HANG_DRY_NAMES = HANG_DRY_ROBOTS
 CLOTH_NAME = "cloth"
 HANGER_NAME = "hanger"
 

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from bus import schema
-from bus.robots import AERIAL_STATE_NAMES
+from bus.robots import AERIAL_STATE_NAMES, AERIAL_TRANSPORT_ROBOTS
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -66,7 +66,7 @@ from planner.missions.base import (
 
 __all__ = ["AerialMission", "VehicleKinematics", "inflate_obstacle"]
 
-ROBOT_IDS = ("hexacopter_1", "hexacopter_2")
+ROBOT_IDS = AERIAL_TRANSPORT_ROBOTS
 """The simulator's names of the two vehicles (``sim.scenarios.AERIAL_NAMES``)."""
 
 _MISSION_KEYS = {"start", "goal", "scenario_config", "obstacle_margin_m", "goal_tolerance_m",

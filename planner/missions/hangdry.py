@@ -42,7 +42,7 @@ import numpy as np
 
 from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
-from bus.robots import GROUND_ARM_STATE_NAMES
+from bus.robots import GROUND_ARM_STATE_NAMES, HANG_DRY_ROBOTS
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -55,7 +55,7 @@ from planner.missions.base import (
 
 __all__ = ["HangDryMission", "ROBOT_IDS"]
 
-ROBOT_IDS = ("pioneer_left", "pioneer_right")
+ROBOT_IDS = HANG_DRY_ROBOTS
 """The simulator's names of the two robots (``sim.scenarios.HANG_DRY_NAMES``)."""
 
 _KEYS = {"environment", "scenario_config", "goal_tolerance_m", "settle_speed_m_s",

@@ -46,6 +46,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from pdmp import path_length_cost
 from planner.scenarios.aerial.settings import AerialGeometry
 
 __all__ = [
@@ -499,5 +500,4 @@ def in_collision(
 
 def centre_lengths(positions: np.ndarray) -> np.ndarray:
     """Object-centre path lengths of a batch (B, K + 1, >= 3) -> (B,) metres."""
-    steps = np.diff(np.asarray(positions, dtype=float)[..., :3], axis=-2)
-    return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
+    return path_length_cost(np.asarray(positions, dtype=float)[..., :3])

@@ -29,6 +29,7 @@ from planner.scenarios.aerial.environment import obstacles_of, pose_of
 from planner.scenarios.aerial.geometry import (
     Box,
     Obstacle,
+    centre_lengths,
     envelope_clearance,
     point_box_signed_distance,
     point_cylinder_signed_distance,
@@ -71,7 +72,7 @@ def centre_path_length(poses: np.ndarray) -> float:
     poses = np.asarray(poses, dtype=float)
     if poses.shape[0] < 2:
         return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1)))
+    return float(centre_lengths(poses[None])[0])
 
 
 class EnvelopeChecker:
