@@ -38,6 +38,7 @@ from typing import Final
 import numpy as np
 
 from bus import schema
+from bus.validation import finite_vector
 
 __all__ = [
     "AERIAL_POSITION_LENGTH",
@@ -61,15 +62,6 @@ GROUND_VELOCITY_LENGTH: Final = 2
 HOLD_LENGTH: Final = 4
 ARM_LENGTHS: Final = (2, 4)
 """Joint counts of an ``"arm"`` command: the aerial 2-joint arm, the Pioneer's 4-joint arm."""
-
-
-def _finite_vector(values: Sequence[float] | np.ndarray, length: int, field: str) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
-    if array.shape != (length,):
-        raise ValueError(f"{field} must have shape ({length},), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{field} must be finite")
-    return array
 
 
 @dataclass(frozen=True)
@@ -98,14 +90,14 @@ class AerialSetpoint:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m",
-                           _finite_vector(self.position_m, 3, "AerialSetpoint.position_m"))
+                           finite_vector(self.position_m, 3, "AerialSetpoint.position_m"))
         object.__setattr__(self, "velocity_m_s",
-                           _finite_vector(self.velocity_m_s, 3, "AerialSetpoint.velocity_m_s"))
+                           finite_vector(self.velocity_m_s, 3, "AerialSetpoint.velocity_m_s"))
         object.__setattr__(self, "acceleration_m_s2",
-                           _finite_vector(self.acceleration_m_s2, 3,
+                           finite_vector(self.acceleration_m_s2, 3,
                                           "AerialSetpoint.acceleration_m_s2"))
         object.__setattr__(self, "arm_joints_rad",
-                           _finite_vector(self.arm_joints_rad, 2, "AerialSetpoint.arm_joints_rad"))
+                           finite_vector(self.arm_joints_rad, 2, "AerialSetpoint.arm_joints_rad"))
         if not math.isfinite(float(self.yaw_rad)):
             raise ValueError("AerialSetpoint.yaw_rad must be finite")
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
@@ -151,7 +143,7 @@ class HoldSetpoint:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m",
-                           _finite_vector(self.position_m, 3, "HoldSetpoint.position_m"))
+                           finite_vector(self.position_m, 3, "HoldSetpoint.position_m"))
         if not math.isfinite(float(self.yaw_rad)):
             raise ValueError("HoldSetpoint.yaw_rad must be finite")
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
@@ -176,7 +168,7 @@ class ArmSetpoint:
             raise ValueError(f"ArmSetpoint.joints_rad must have shape (2,) or (4,), "
                              f"got {joints.shape}")
         object.__setattr__(self, "joints_rad",
-                           _finite_vector(joints, joints.shape[0], "ArmSetpoint.joints_rad"))
+                           finite_vector(joints, joints.shape[0], "ArmSetpoint.joints_rad"))
 
 
 Setpoint = AerialSetpoint | GroundSetpoint | HoldSetpoint | ArmSetpoint

@@ -64,6 +64,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry, Telemet
 from scipy.spatial.transform import Rotation
 
 from bus import schema
+from bus.validation import positive_number
 from drivers.base import AerialSetpoint, Driver, DriverError, HoldSetpoint, parse_command
 
 __all__ = [
@@ -199,9 +200,7 @@ def world_angular_velocity(quaternion_xyzw: np.ndarray, rates_frd_rad_s: np.ndar
 
 
 def _positive(value: object, name: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (
-            math.isfinite(value) and value > 0.0):
-        raise ValueError(f"Px4DriverSettings.{name} must be a number > 0, got {value!r}")
+    positive_number(value, f"Px4DriverSettings.{name}")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from bus.frames import (
     quaternion_conjugate_xyzw,
     yaw_from_quaternion_xyzw,
 )
-from sim.validation import finite_vector
+from bus.validation import finite_vector
 
 # Load every model with its URDF inertias (PyBullet otherwise recomputes them from the collision
 # shapes) and with true cylinders (otherwise meshed, which makes wheels roll on polygons).

@@ -27,6 +27,7 @@ from bus.frames import (
 )
 from bus.models import HEXACOPTER_ARM_URDF, model_path
 from bus.properties import STANDARD_GRAVITY_MPS2, HexacopterProperties
+from bus.validation import finite_number, finite_vector
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     ArmedRobotMixin,
@@ -34,7 +35,6 @@ from sim.bodies import (
     joint_indices_by_name,
     link_indices_by_name,
 )
-from sim.validation import finite_number, finite_vector
 
 # Servo gains of PyBullet's position motors for the arm joints (constraint-based, unitless).
 ARM_POSITION_GAIN = 0.3

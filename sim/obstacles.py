@@ -23,7 +23,7 @@ import numpy as np
 import pybullet as p
 
 from bus.frames import quaternion_xyzw_from_yaw
-from sim.validation import finite_number, finite_vector, positive_number
+from bus.validation import finite_number, finite_vector, positive_number
 
 OBSTACLE_RGBA = (0.55, 0.55, 0.6, 1.0)
 HANGER_RGBA = (0.6, 0.4, 0.2, 1.0)

@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
 from bus.models import BAR_URDF, CLOTH_URDF, model_path
 from bus.properties import BarProperties, ClothProperties
+from bus.validation import finite_number, finite_vector, positive_number
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     BodyState,
@@ -34,7 +35,6 @@ from sim.bodies import (
     link_indices_by_name,
     set_collisions_between,
 )
-from sim.validation import finite_number, finite_vector, positive_number
 
 # Largest force a grasp constraint applies [N]; PyBullet's own default, well above any load here.
 GRASP_MAX_FORCE_N = 500.0

@@ -15,13 +15,13 @@ import pybullet as p
 from bus.frames import quaternion_xyzw_from_yaw
 from bus.models import PIONEER_ARM_URDF, model_path
 from bus.properties import PioneerProperties
+from bus.validation import finite_number, finite_vector
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     ArmedRobotMixin,
     joint_indices_by_name,
     link_indices_by_name,
 )
-from sim.validation import finite_number, finite_vector
 
 # Servo gains of PyBullet's position motors for the arm joints (constraint-based, unitless).
 ARM_POSITION_GAIN = 0.3

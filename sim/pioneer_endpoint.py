@@ -47,9 +47,9 @@ import numpy as np
 
 from bus import aria
 from bus.frames import yaw_from_quaternion_xyzw
+from bus.validation import finite_number, finite_vector, positive_number
 from sim.bodies import base_frame_state
 from sim.pioneer import PioneerArm, wheel_speeds_from_twist
-from sim.validation import finite_number, finite_vector, positive_number
 
 __all__ = [
     "MOBILESIM_PORT",

@@ -73,7 +73,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
-from sim.validation import finite_number, finite_vector, positive_number
+from bus.validation import finite_number, finite_vector, positive_number
 
 if TYPE_CHECKING:
     from sim.hexacopter import Hexacopter

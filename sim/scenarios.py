@@ -30,10 +30,10 @@ from bus.models import (
 )
 from bus.properties import BarProperties, ClothProperties, HexacopterProperties, arm_tip_offset_m
 from bus.robots import AERIAL_TRANSPORT_ROBOTS, HANG_DRY_ROBOTS
+from bus.validation import finite_number, finite_vector
 from sim.hexacopter import Hexacopter
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
-from sim.validation import finite_number, finite_vector
 from sim.world import Obstacle, World
 
 AERIAL_NAMES = AERIAL_TRANSPORT_ROBOTS

@@ -26,12 +26,12 @@ import pybullet as p
 import pybullet_data
 
 from bus.properties import STANDARD_GRAVITY_MPS2
+from bus.validation import finite_number, positive_number
 from sim.bodies import BodyState, SimRobot
 from sim.hexacopter import Hexacopter, HexacopterGains
 from sim.obstacles import ObstacleSpec, create_obstacle_body, parse_obstacle_spec
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
-from sim.validation import finite_number, positive_number
 
 # Half a physics step of slack when comparing the clock with scheduled times [fraction of dt].
 _TIME_SLACK_STEPS = 0.5
