@@ -18,7 +18,6 @@ Heartbeats say which, and why, as compact JSON in their ``detail``.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 
@@ -32,6 +31,7 @@ from agents.controllers import (
 )
 from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
+from bus.reports import AgentDetail
 from bus.robots import GROUND_STATE_NAMES, robot_kind_of
 from drivers.base import (
     HoldSetpoint,
@@ -279,17 +279,17 @@ class Agent:
     def heartbeat(self, now_s: float, dropped: int = 0) -> schema.Heartbeat:
         """The agent's heartbeat now: status and a JSON detail (reason, plan, errors)."""
         trajectory = self.buffer.trajectory
-        detail = {
-            "reason": self.reason,
-            "plan_id": None if trajectory is None else trajectory.plan_id,
-            "plan_stamp": None if trajectory is None else trajectory.stamp,
-            "phase": None if trajectory is None else trajectory.phase,
-            "tracking_error_m": round(self.tracking_error_m, 6),
-            "max_tracking_error_m": round(self.max_tracking_error_m, 6),
-            "hold_since_s": None if self.hold is None else self.hold_since_s,
-            "rejected": self.rejected,
-            "future_stamps": self.future_stamps,
-            "dropped": dropped,
-        }
+        detail = AgentDetail(
+            reason=self.reason,
+            plan_id=None if trajectory is None else trajectory.plan_id,
+            plan_stamp=None if trajectory is None else trajectory.stamp,
+            phase=None if trajectory is None else trajectory.phase,
+            tracking_error_m=round(self.tracking_error_m, 6),
+            max_tracking_error_m=round(self.max_tracking_error_m, 6),
+            hold_since_s=None if self.hold is None else self.hold_since_s,
+            rejected=self.rejected,
+            future_stamps=self.future_stamps,
+            dropped=dropped,
+        )
         return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,
-                                json.dumps(detail, separators=(",", ":")))
+                                detail.to_json())

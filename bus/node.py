@@ -331,6 +331,19 @@ class Bus:
             ``(key: str, payload: bytes, receive_time_ns: int) -> None``; exceptions are logged
             and counted in :attr:`callback_errors`.
         """
+        return self._tap(key_expr, callback, None, check=True)
+
+    def tap_inputs(self, key_expr: str, callback: TapCallback) -> Subscription:
+        """:meth:`tap` of one wide key expression (e.g. ``keys.everything()``) that passes on
+        only the keys the declared inputs include (everything before :meth:`declare_graph`).
+
+        One subscription keeps the arrival order across all of a node's inputs, which separate
+        subscriptions do not; the filter keeps the node to its declared graph.
+        """
+        return self._tap(key_expr, callback, self._inputs, check=False)
+
+    def _tap(self, key_expr: str, callback: TapCallback, inputs: list[tuple[str, ...]] | None,
+             check: bool) -> Subscription:
         if not callable(callback):
             raise ValueError("callback must be callable")
 
@@ -339,6 +352,9 @@ class Bus:
             if sample.kind != zenoh.SampleKind.PUT:
                 return
             key = str(sample.key_expr)
+            if inputs is not None and not any(
+                    key_includes(declared, key.split("/")) for declared in inputs):
+                return  # not an input of this process (a secured router never sends it)
             try:
                 callback(key, sample.payload.to_bytes(), receive_time_ns)
             except Exception:  # never raise into Zenoh's thread
@@ -346,14 +362,16 @@ class Bus:
                     self._callback_errors += 1
                 logger.exception("tap callback for %s raised", key)
 
-        return self._declare(key_expr, on_sample)
+        return self._declare(key_expr, on_sample, check=check)
 
-    def _declare(self, key_expr: str, on_sample: Callable[[zenoh.Sample], None]) -> Subscription:
+    def _declare(self, key_expr: str, on_sample: Callable[[zenoh.Sample], None],
+                 check: bool = True) -> Subscription:
         try:
             key = zenoh.KeyExpr(key_expr)
         except zenoh.ZError as error:
             raise ValueError(f"invalid key expression {key_expr!r}: {error}") from None
-        self._check_input(key_expr)
+        if check:
+            self._check_input(key_expr)
         with self._lock:
             if self._closed:
                 raise RuntimeError("bus is closed")

@@ -8,8 +8,9 @@ can join the run beside the router. The router
   process of the stack file (its ``id``) plus ``launcher``, with passwords made for this run
   only (:class:`RunCredentials`), kept in files only their owner may read;
 - enforces Zenoh's access control with ``default_permission = "deny"``: a process may put only
-  on the keys its stack-file entry declares as outputs, and subscribe to and receive only its
-  declared inputs (:func:`access_control`). The launcher may read everything, and publish only
+  on the keys its stack-file entry declares as outputs, and receive only its
+  declared inputs (:func:`access_control`): the router sends a process only the data of its
+  inputs, whatever it subscribes to. The launcher may read everything, and publish only
   the outputs of processes it stands in for (``pdmp replay``, tests that start a subset).
 
 So the mission status the launcher believes can only come from the planner, the physics report
@@ -130,20 +131,23 @@ def access_control(stack: StackSpec, stand_in_for: Sequence[str] = ()) -> dict[s
     # metadata; the data itself is held to the put rules below.
     rules.append({"id": "learn-subscribers", "permission": "allow", "flows": ["egress"],
                   "messages": ["declare_subscriber"], "key_exprs": [f"{stack.namespace}/**"]})
+    rules.append({"id": "subscribe", "permission": "allow", "flows": ["ingress"],
+                  "messages": ["declare_subscriber"], "key_exprs": [f"{stack.namespace}/**"]})
 
     def grant(user: str, inputs: list[str], outputs: list[str]) -> None:
-        ids = ["learn-subscribers"]
+        ids = ["learn-subscribers", "subscribe"]
         if outputs:
             # ingress put: what the user sends (the router drops any other key)
             rules.append({"id": f"{user}-writes", "permission": "allow", "flows": ["ingress"],
                           "messages": ["put"], "key_exprs": outputs})
             ids.append(f"{user}-writes")
         if inputs:
-            rules.append({"id": f"{user}-reads", "permission": "allow", "flows": ["ingress"],
-                          "messages": ["declare_subscriber"], "key_exprs": inputs})
+            # the data a user receives is held to its inputs (egress put); what it may declare
+            # to subscribe is not: a node reads all its inputs through one subscription, for
+            # their arrival order (bus.node.Bus.tap_inputs), and receives only its inputs
             rules.append({"id": f"{user}-receives", "permission": "allow", "flows": ["egress"],
                           "messages": ["put"], "key_exprs": inputs})
-            ids += [f"{user}-reads", f"{user}-receives"]
+            ids.append(f"{user}-receives")
         subjects.append({"id": user, "usernames": [user]})
         policies.append({"rules": ids, "subjects": [user]})
 

@@ -75,10 +75,10 @@ class PlannerNode:
         threading.Thread(target=self._wait_for_agents, args=(trajectory_keys,
                                                              subscriber_timeout_s),
                          name="wait-for-agents", daemon=True).start()
-        # Exactly the inputs of the planner's process in the stack files, into one queue.
-        for key_expr in (self._clock_key, self._obstacles_key,
-                         keys.wildcard("robot", "state", namespace)):
-            bus.tap(key_expr, self._enqueue)
+        # One subscription, so that the inbox keeps the arrival order across keys (a replay
+        # reproduces the recorded decisions only then; three subscriptions let a clock tick
+        # overtake the state of its step); held to the declared inputs (Bus.tap_inputs).
+        bus.tap_inputs(keys.everything(namespace), self._enqueue)
 
     def _wait_for_agents(self, trajectory_keys: list[str], timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

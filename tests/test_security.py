@@ -141,10 +141,10 @@ def test_only_the_declared_writer_of_a_key_is_heard(run):
     assert [m.values[0] for m in commands.messages] == [0.1]
 
 
-def test_a_process_cannot_even_subscribe_beyond_its_inputs(run):
+def test_a_process_receives_nothing_beyond_its_inputs(run):
     _, as_user = run
     sim, planner, agent = as_user("sim"), as_user("planner"), as_user("agent-pioneer")
-    # the agent's bus is not held to its graph here: the router refuses the subscription
+    # the agent's bus is not held to its graph here: the router still sends it nothing
     spy = Inbox(agent, keys.obstacles(), schema.Obstacles)
     reader = Inbox(planner, keys.obstacles(), schema.Obstacles)
     assert sim.wait_for_subscribers(keys.obstacles(), WAIT_S)

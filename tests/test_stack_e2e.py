@@ -321,7 +321,9 @@ def test_the_simulator_fed_garbage_keeps_running_and_applies_commands(tmp_path):
     report = final.summary
     assert report["state"] == "succeeded" and report["mission_state"] == "succeeded"
     assert report["dropped"] == sent
-    assert report["command_errors"] >= 2
+    # the aerial set-point for a ground robot; the ghost's command never reaches the sim: no
+    # process of the stack may write robot/ghost/command, so the run's router drops it
+    assert report["command_errors"] == 1
     assert report["watchdog_holds"] == {"pioneer": 1}
 
 

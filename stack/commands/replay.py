@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from bus.reports import MissionReport
+
 NAME = "replay"
 HELP = "feed a recording to a fresh planner and compare its decisions with the recorded ones"
 
@@ -80,9 +82,14 @@ def recorded_stack(path: Path) -> str | None:
             message = schema.decode(payload)
         except schema.MessageError:
             continue
-        stack = message.summary.get("stack") if isinstance(message, schema.MissionStatus) else None
+        if not isinstance(message, schema.MissionStatus):
+            continue
+        try:
+            stack = MissionReport.from_dict(message.summary, "mission status summary").stack
+        except schema.MessageError:
+            continue
         if stack:
-            return str(stack)
+            return stack
     return None
 
 
@@ -102,10 +109,11 @@ def planner_outputs(messages: list[tuple[str, Any]]) -> dict[str, list]:
 
 
 def _status_view(message: Any) -> tuple:
-    summary = message.summary
-    return (message.stamp, message.state, summary.get("reason"), summary.get("plan_id"),
-            summary.get("replans"), summary.get("phase"), summary.get("index"),
-            tuple(summary.get("sequence") or ()))
+    """What a replay compares of a mission status (typed: :class:`bus.reports.MissionReport`;
+    a malformed summary raises ``MessageError``, naming the field)."""
+    report = MissionReport.from_dict(message.summary, f"mission status at {message.stamp} s")
+    return (message.stamp, message.state, report.reason, report.plan_id, report.replans,
+            report.phase, report.index, tuple(report.sequence))
 
 
 @dataclass(frozen=True)
@@ -264,7 +272,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     recorded = planner_outputs(recorded_messages)
 
     planner = stack.by_role("planner")[0]
-    launcher = Launcher(stack, LaunchOptions(timeout_s=args.timeout))
+    # Router-less peers: nothing else joins a replay, and the player feeds the planner as
+    # fast as it can without the router's extra hop.
+    launcher = Launcher(stack, LaunchOptions(timeout_s=args.timeout, secure=False))
     replayed_messages: list[tuple[str, Any]] = []
     lock = threading.Lock()
     caught_up = threading.Event()
@@ -296,7 +306,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 raise RuntimeError(f"replay: the planner exited early; see {launcher.log_dir}")
             if time.monotonic() > deadline:
                 raise RuntimeError("replay: the planner did not come up")
-        for key in (keys.clock(namespace), keys.obstacles(namespace)):
+        # every input the planner subscribes to (three subscriptions, declared one after the
+        # other): a message played before the router knows a subscription is lost
+        for key in (keys.clock(namespace), keys.obstacles(namespace),
+                    *(keys.robot_state(robot, namespace) for robot in stack.agent_robots)):
             if not bus.wait_for_subscribers(key, 30.0):
                 raise RuntimeError(f"replay: the planner did not subscribe to {key}")
         inputs = [template.format(ns=namespace) for template in INPUT_PATTERNS]
