@@ -80,6 +80,7 @@ from planner.scenarios.aerial.geometry import (
 from planner.scenarios.aerial.planning import (
     centre_path_length,
     from_planning,
+    has_path,
     plan_path,
     to_planning,
 )
@@ -419,6 +420,17 @@ def plan_demonstration(env: Mapping[str, Any], settings: AerialSettings) -> dict
                          demo.simplify_budget_s if demo.simplify else None, demo.straighten)
         if not plan["solved"] or not plan["valid"]:
             failures.append("no exact solution" if not plan["solved"] else "invalid path")
+            if not plan["solved"] and attempt < demo.max_attempts and not has_path(
+                    env, geometry, settings.bounds,
+                    settings.environment_family.feasibility_budget_s, demo.motion_resolution_m):
+                # the optimal planner found nothing in its whole budget and the family's own
+                # feasibility search (witness paths, then RRTConnect) finds no path either: the
+                # world is taken as having none, as the family rejects such draws, instead of
+                # spending the remaining attempts' budgets on it
+                failures.append("no path found by the feasibility search "
+                                f"({settings.environment_family.feasibility_budget_s:g} s "
+                                "RRTConnect) either: given up")
+                break
             continue
         trajectory = time_parameterize(plan["poses"], demo, geometry, obstacles)
         if trajectory.min_clearance_m < demo.trajectory_margin_m:
@@ -443,7 +455,7 @@ def plan_demonstration(env: Mapping[str, Any], settings: AerialSettings) -> dict
                 "label": avoidance_label(trajectory.states, env, demo.yaw_threshold_rad),
                 "info": info}
     raise RuntimeError(f"{env.get('name', 'environment')}: no valid demonstration after "
-                       f"{demo.max_attempts} attempts ({'; '.join(failures)})")
+                       f"{attempt} of {demo.max_attempts} attempts ({'; '.join(failures)})")
 
 
 def _worker(env: dict, settings: AerialSettings, seed: int) -> dict[str, Any]:

@@ -767,7 +767,7 @@ class AerialTransport(Scenario):
         settings : the loop's settings (default the config's ``[safety.management]``).
         constrained : whether ``demos`` were made with the unsafe sets.
         cache_dirs : folders searched for already planned managed demonstrations (the package's
-            ``data/`` is always searched first).
+            ``data/`` is always searched first, ``write_dir`` last).
         write_dir : where newly planned ones are written (None: not kept); a cache directory,
             never the package (:func:`planner.scenarios.demo_cache.writable_cache_path`).
         plan_missing : plan with OMPL what no cache holds; False makes a missing entry a
@@ -783,8 +783,12 @@ class AerialTransport(Scenario):
         planned: dict[str, int] = {}
         used: set[str] = set()
         for label, members in by_class.items():
-            demonstrator = ClassDemonstrator(self, label, [committed_cache_dir(), *cache_dirs],
-                                             write_dir, plan_missing)
+            # write_dir is searched too: the loop's strategies come back to a world it planned
+            # (or failed on) earlier in the same run, and must not plan it again
+            searched = [committed_cache_dir(), *cache_dirs]
+            if write_dir is not None and write_dir not in searched:
+                searched.append(write_dir)
+            demonstrator = ClassDemonstrator(self, label, searched, write_dir, plan_missing)
             subset = DemoSet([demos.envs[i] for i in members], [demos.times[i] for i in members],
                              [demos.positions[i] for i in members],
                              [demos.labels[i] for i in members])
@@ -945,7 +949,7 @@ class ClassDemonstrator:
         self.plan_missing = bool(plan_missing)
         self.name = scenario.name
         self.state_names = scenario.state_names
-        self.planned = 0  # demonstrations planned by OMPL (not from a cache)
+        self.planned = 0  # worlds planned by OMPL in this run, failures included (not cached)
         self.used_files: set[str] = set()  # cache file names read or written
 
     # the scenario's side of the protocol
@@ -1093,8 +1097,8 @@ class ClassDemonstrator:
         try:
             parse_environment(world, "managed demonstration", self.scenario.geometry,
                               self.scenario.config.bounds)
-            plan = plan_demonstration(world, self.scenario.settings)
             self.planned += 1
+            plan = plan_demonstration(world, self.scenario.settings)
             label = avoidance_label(plan["states"], env,
                                     self.scenario.config.demonstrations.yaw_threshold_rad)
             if self.scenario.class_of(label) != self.label:
