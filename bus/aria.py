@@ -603,6 +603,9 @@ def decode_sip(packet: Packet) -> Sip:
 # ----------------------------------------------------------------------- robot parameters
 def _wrap_angle(angle_rad: float) -> float:
     """``angle_rad`` mapped into (-pi, pi]."""
+    # The ARIA protocol's own convention (+pi stays +pi on the wire), deliberately not the
+    # method's pdmp.wrap_angle, [-pi, pi): bus imports nothing of pdmp, and the codec must
+    # round-trip the robot's angles as the protocol defines them.
     wrapped = math.remainder(angle_rad, math.tau)
     return math.pi if wrapped == -math.pi else wrapped
 

@@ -10,7 +10,8 @@ re-exported here; the modules are private::
 
 Where each idea lives:
 
-- ``_checks``: input checks shared by the method
+- ``_checks``: input checks shared by the method (and the scenarios' settings)
+- ``_angles``: the angle-wrap convention, [-pi, pi)
 - ``_basis``: Gaussian kernel basis, eq. (2.3)
 - ``_dmp``: the DMP, eqs. (2.1)-(2.4)
 - ``_parametric``: the PDMP: style parameters from an SVD of the forcing terms, eqs. (3.1)-(3.6)
@@ -29,6 +30,9 @@ Where each idea lives:
 - ``_config``: typed TOML/JSON configuration with field-naming errors
 """
 
+from pdmp._angles import (  # noqa: F401
+    wrap_angle,
+)
 from pdmp._basis import (  # noqa: F401
     KernelBasis,
 )
@@ -36,9 +40,14 @@ from pdmp._checks import (  # noqa: F401
     as_matrix,
     as_vector,
     check_finite,
+    check_inside,
     check_positive,
+    finite_number,
+    interval,
     json_number,
     json_vector,
+    non_negative_number,
+    positive_number,
 )
 from pdmp._classified import (  # noqa: F401
     DECISIONS,
@@ -198,8 +207,14 @@ __all__ = [
     "as_matrix",
     "check_positive",
     "check_finite",
+    "finite_number",
+    "positive_number",
+    "non_negative_number",
+    "interval",
+    "check_inside",
     "json_number",
     "json_vector",
+    "wrap_angle",
     "KernelBasis",
     "DMPGains",
     "phase",

@@ -1,12 +1,34 @@
-"""Input checks shared by the method modules: clear messages that name the offending argument."""
+"""Input checks shared by the method modules: clear messages that name the offending argument.
+
+One message style, also used by the scenarios' settings and environment readers
+(``planner.scenarios``): the field name first, then what was expected, then what was got
+(``"radius_m: must be > 0, got -1.0"``). A bool or a string is never a number. The stack's
+processes have the same rules in ``bus.validation`` (the method imports nothing of the stack).
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "check_positive", "check_finite", "json_number", "json_vector"]
+__all__ = [
+    "as_vector",
+    "as_matrix",
+    "check_positive",
+    "check_finite",
+    "finite_number",
+    "positive_number",
+    "non_negative_number",
+    "interval",
+    "check_inside",
+    "json_number",
+    "json_vector",
+]
+
+#: what counts as a number (``bool`` is an ``int`` subclass and is refused separately)
+_REAL = (int, float, np.integer, np.floating)
 
 
 def check_finite(values: np.ndarray, name: str) -> None:
@@ -18,12 +40,59 @@ def check_finite(values: np.ndarray, name: str) -> None:
         raise ValueError(f"{name}: entry {where} is {values[index]!r}; NaN and inf are not allowed")
 
 
-def check_positive(value: float, name: str) -> None:
-    """Raise ``ValueError`` unless ``value`` is a finite number > 0."""
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+def finite_number(value: object, name: str) -> float:
+    """``value`` as a finite float, or ``ValueError`` naming ``name``.
+
+    Python and numpy integers and floats are numbers; a bool, a string, NaN and inf are not.
+    """
+    if isinstance(value, bool) or not isinstance(value, _REAL) or not math.isfinite(value):
         raise ValueError(f"{name}: must be a finite number, got {value!r}")
-    if value <= 0:
+    return float(value)
+
+
+def positive_number(value: object, name: str) -> float:
+    """``value`` as a finite float > 0, or ``ValueError`` naming ``name``."""
+    number = finite_number(value, name)
+    if number <= 0.0:
         raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return number
+
+
+def non_negative_number(value: object, name: str) -> float:
+    """``value`` as a finite float >= 0, or ``ValueError`` naming ``name``."""
+    number = finite_number(value, name)
+    if number < 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return number
+
+
+def check_positive(value: float, name: str) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite number > 0 (:func:`positive_number`)."""
+    positive_number(value, name)
+
+
+def interval(values: Sequence[float], name: str, strict: bool = True) -> tuple[float, float]:
+    """``values`` as ``(low, high)`` of finite numbers with ``low < high`` (``low <= high`` when
+    not ``strict``), or ``ValueError`` naming ``name`` (``name[0]``, ``name[1]`` for an entry)."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray) \
+            or len(values) != 2:
+        raise ValueError(f"{name}: must be [low, high], got {values!r}")
+    low = finite_number(values[0], f"{name}[0]")
+    high = finite_number(values[1], f"{name}[1]")
+    if high < low or (strict and high == low):
+        relation = "<" if strict else "<="
+        raise ValueError(f"{name}: must be [low, high] with low {relation} high, "
+                         f"got {[low, high]!r}")
+    return low, high
+
+
+def check_inside(inner: Sequence[float], outer: Sequence[float], name: str, outer_name: str,
+                 tolerance: float = 1e-12) -> None:
+    """Raise ``ValueError`` naming ``name`` unless the interval ``inner`` lies inside ``outer``
+    (``outer_name``), up to ``tolerance``."""
+    if inner[0] < outer[0] - tolerance or inner[1] > outer[1] + tolerance:
+        raise ValueError(f"{name}: must lie inside {outer_name} {list(outer)!r}, "
+                         f"got {list(inner)!r}")
 
 
 def as_vector(values: object, name: str, length: int | None = None) -> np.ndarray:
@@ -57,16 +126,16 @@ def as_matrix(values: object, name: str, n_cols: int | None = None) -> np.ndarra
 
 
 def json_number(value: object, where: str) -> float:
-    """A finite number read from parsed JSON (booleans refused); errors name ``where``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{where}: must be finite, got {value!r}")
+    """A finite number read from parsed JSON (a Python int or float; booleans refused);
+    errors name ``where``, in the style of :func:`finite_number`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}: must be a finite number, got {value!r}")
     return float(value)
 
 
 def json_vector(value: object, length: int, where: str) -> tuple[float, ...]:
-    """A list of ``length`` finite numbers read from parsed JSON; errors name the entry."""
-    if not isinstance(value, list) or len(value) != length:
-        raise ValueError(f"{where}: expected a list of {length} numbers, got {value!r}")
+    """A list (or tuple) of ``length`` finite numbers read from parsed JSON; a bad entry is
+    named ``where[i]``."""
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise ValueError(f"{where}: must be a list of {length} finite numbers, got {value!r}")
     return tuple(json_number(v, f"{where}[{i}]") for i, v in enumerate(value))

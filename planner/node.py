@@ -31,6 +31,7 @@ from typing import Any
 
 from bus import keys, schema
 from bus.node import Bus
+from bus.reports import MissionReport
 from planner.missions.executive import MissionExecutive
 from viz import Viz
 
@@ -158,9 +159,19 @@ class PlannerNode:
                 viz.phase(message.index, message.phase, message.sequence)
             elif isinstance(message, schema.MissionStatus) and message.state != self._last_state:
                 self._last_state = message.state
-                viz.text(f"mission {message.state}: {message.summary.get('reason', '')}",
+                viz.text(f"mission {message.state}: {self._reason(message)}",
                          entity="planner/mission",
                          level="INFO" if message.state != "failed" else "ERROR")
+
+    @staticmethod
+    def _reason(message: schema.MissionStatus) -> str:
+        """The ``reason`` of a mission status, read through its typed report (as the launcher
+        reads it); a summary that does not parse is logged and gives ``""``."""
+        try:
+            return MissionReport.from_dict(message.summary, "mission status summary").reason
+        except schema.MessageError as error:
+            logger.warning("planner: malformed mission report: %s", error)
+            return ""
 
     # ------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> dict[str, Any]:

@@ -37,8 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "repeatable. Needs --speed X, not max")
 
 
-def run(args: argparse.Namespace, setup: Any = None) -> dict[str, Any]:
-    """Run the sim until the mission ends or a stop signal; its report."""
+def run(args: argparse.Namespace, setup: Any = None, stack: Any = None) -> dict[str, Any]:
+    """Run the sim until the mission ends or a stop signal; its report.
+
+    ``setup`` (a :class:`bus.setup.SimSetup`) replaces ``--setup``; ``stack``, the
+    :class:`bus.stackfile.StackSpec` of ``--stack`` when the caller has loaded it already, saves
+    loading it again.
+    """
     from bus.runtime import NodeRuntime, open_bus, parse_speed
     from bus.session import session_config
     from bus.setup import SimSetup
@@ -48,7 +53,8 @@ def run(args: argparse.Namespace, setup: Any = None) -> dict[str, Any]:
     from viz import Viz
 
     runtime = NodeRuntime("sim")
-    stack = load_stack(args.stack)
+    if stack is None:
+        stack = load_stack(args.stack)
     speed = parse_speed(args.speed)
     endpoints = [EndpointSpec.parse(text) for text in args.endpoint]
     check_speed(speed, endpoints)

@@ -56,17 +56,19 @@ def committed(settings):
 
 def test_config_sections_load_and_errors_name_the_field(settings):
     assert settings == AerialSettings()  # the config spells out the defaults
-    with pytest.raises(ValueError, match="demonstrations.budget_s: must be positive"):
+    with pytest.raises(ValueError, match=r"demonstrations.budget_s: must be > 0, got -1.0"):
         load_settings({"demonstrations": {"budget_s": -1.0}})
     with pytest.raises(ValueError, match="unknown field 'geometry.sphere_radius'"):
         load_settings({"geometry": {"sphere_radius": 0.3}})
     with pytest.raises(ValueError, match="demonstrations.planner'?: expected one of"):
         load_settings({"demonstrations": {"planner": "RRT"}})
-    with pytest.raises(ValueError, match="bounds.z_m: low must be below high"):
+    with pytest.raises(ValueError, match=r"bounds.z_m: must be \[low, high\] with low < high, "
+                                         r"got \[3.0, 0.3\]"):
         load_settings({"bounds": {"z_m": [3.0, 0.3]}})
     with pytest.raises(ValueError, match="geometry.arm_nominal_joints_rad: must sum to pi/2"):
         load_settings({"geometry": {"arm_nominal_joints_rad": [0.6, 0.6]}})
-    with pytest.raises(ValueError, match="environment_family.endpoint_y_m: .* must lie inside"):
+    with pytest.raises(ValueError, match=r"environment_family.endpoint_y_m: must lie inside "
+                                         r"bounds.y_m .*, got \[-4.0, 1.0\]"):
         load_settings({"environment_family": {"endpoint_y_m": [-4.0, 1.0]}})
     # other tables of the scenario config are not this loader's business
     assert load_settings({"primitive": {"n_kernels": 3}}) == AerialSettings()

@@ -64,28 +64,29 @@ def test_a_valid_environment_parses_to_its_canonical_form():
         (("goal",), KeyError, "env.goal: missing"),
         (("obstacles",), KeyError, "env.obstacles: missing"),
         (("colour",), "red", "env.colour: unknown key"),
-        (("start",), [0.0, 0.0, 1.0], "env.start: expected 4 numbers"),
-        (("start",), "here", "env.start: expected a list"),
-        (("start", 1), float("nan"), r"env.start\[1\]: must be finite"),
-        (("goal", 2), float("inf"), r"env.goal\[2\]: must be finite"),
-        (("goal", 3), True, r"env.goal\[3\]: expected a number"),
+        (("start",), [0.0, 0.0, 1.0],
+         r"env.start: must be a list of 4 finite numbers, got \[0.0, 0.0, 1.0\]"),
+        (("start",), "here", "env.start: must be a list of 4 finite numbers, got 'here'"),
+        (("start", 1), float("nan"), r"env.start\[1\]: must be a finite number, got nan"),
+        (("goal", 2), float("inf"), r"env.goal\[2\]: must be a finite number, got inf"),
+        (("goal", 3), True, r"env.goal\[3\]: must be a finite number, got True"),
         (("obstacles",), {"box": {}}, "env.obstacles: expected a list"),
         (("obstacles", 0, "box", "half_size"), [0.2, -0.1, 0.3],
-         r"env.obstacles\[0\].box.half_size: must be positive"),
+         r"env.obstacles\[0\].box.half_size: must be > 0, got \["),
         (("obstacles", 0, "box", "half_size"), [0.2, 0.0, 0.3],
-         r"env.obstacles\[0\].box.half_size: must be positive"),
+         r"env.obstacles\[0\].box.half_size: must be > 0, got \["),
         (("obstacles", 0, "box", "center"), [0.0, "x", 0.0],
-         r"env.obstacles\[0\].box.center\[1\]: expected a number"),
+         r"env.obstacles\[0\].box.center\[1\]: must be a finite number, got \'x\'"),
         (("obstacles", 0, "box", "center"), [0.0, 0.0],
-         r"env.obstacles\[0\].box.center: expected 3 numbers"),
+         r"env.obstacles\[0\].box.center: must be a list of 3 finite numbers"),
         (("obstacles", 0, "box", "half_size"), KeyError,
          r"env.obstacles\[0\].box.half_size: missing"),
         (("obstacles", 1, "cylinder", "radius"), -0.2,
-         r"env.obstacles\[1\].cylinder.radius: must be positive"),
+         r"env.obstacles\[1\].cylinder.radius: must be > 0, got -0.2"),
         (("obstacles", 1, "cylinder", "z_max"), -1.0,
          r"env.obstacles\[1\].cylinder.z_max: must exceed z_min"),
         (("obstacles", 1, "cylinder", "z_min"), float("nan"),
-         r"env.obstacles\[1\].cylinder.z_min: must be finite"),
+         r"env.obstacles\[1\].cylinder.z_min: must be a finite number, got nan"),
         (("obstacles", 1), {"sphere": {"center": [0, 0, 0]}},
          r"env.obstacles\[1\].sphere: unknown obstacle type"),
         (("obstacles", 1), {"box": {"center": [0, 0, 0], "half_size": [1, 1, 1]}, "cylinder": {}},
@@ -106,7 +107,7 @@ def test_malformed_environments_are_rejected_naming_the_field(path, value, messa
 
 def test_errors_in_a_list_name_the_element():
     broken = mutated(("obstacles", 0, "box", "half_size"), [0.2, -0.1, 0.3])
-    message = r"^env\[2\]\.obstacles\[0\]\.box\.half_size: must be positive"
+    message = r"^env\[2\]\.obstacles\[0\]\.box\.half_size: must be > 0, got "
     with pytest.raises(ValueError, match=message):
         parse_environments([VALID, VALID, broken])
     with pytest.raises(ValueError, match="env: the list of environments is empty"):
@@ -121,7 +122,8 @@ def test_environment_files_round_trip_and_report_the_file(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"start": [-3, NaN, 1, 0], "goal": [3, 0, 1, 0], "obstacles": []}')
     # strict JSON refuses the NaN before the field check (pdmp._config's reader)
-    with pytest.raises(ValueError, match=r"bad.json: .*(must be finite|NaN is not allowed)"):
+    with pytest.raises(ValueError,
+                       match=r"bad.json: .*(must be a finite number|NaN is not allowed)"):
         load_environments(bad)
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(ValueError, match="not valid JSON"):

@@ -180,7 +180,7 @@ def test_penetration_and_collision_flags():
 def test_shape_errors_name_the_argument():
     with pytest.raises(ValueError, match="q: expected shape"):
         body_positions(np.zeros((3, 4)))
-    with pytest.raises(ValueError, match="half_size: must be positive"):
+    with pytest.raises(ValueError, match=r"half_size\[1\]: must be > 0, got -1.0"):
         Box((0.0, 0.0, 0.0), (1.0, -1.0, 1.0))
-    with pytest.raises(ValueError, match="radius: must be positive"):
+    with pytest.raises(ValueError, match="radius: must be > 0, got 0.0"):
         Cylinder((0.0, 0.0), 0.0, 0.0, 1.0)

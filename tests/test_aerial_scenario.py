@@ -63,7 +63,7 @@ def test_config_loads_and_errors_name_the_field(scenario, tmp_path):
                                  "classes": {"scaled_states": ["yaw"]}})
     with pytest.raises(ConfigError, match="scenario: expected 'aerial-transport'"):
         from_dict(AerialConfig, {"scenario": "hurdle-2d"})
-    with pytest.raises(ConfigError, match="cylinder.radius_m|radius: must be positive"):
+    with pytest.raises(ConfigError, match="cylinder.radius_m|radius: must be > 0"):
         from_dict(AerialConfig, {"scenario": "aerial-transport", "cylinder": {"radius_m": -1.0}})
     broken = tmp_path / "broken.toml"
     broken.write_text((configs_dir() / "aerial-transport.toml").read_text()

@@ -138,7 +138,8 @@ def _env_json(scenario: HangDry) -> dict:
 
 
 @pytest.mark.parametrize("edit, field", [
-    (lambda e: e["pile"].update(height=float("nan")), r"pile\.height: must be finite"),
+    (lambda e: e["pile"].update(height=float("nan")),
+     r"pile\.height: must be a finite number, got nan"),
     (lambda e: e["pile"].update(height=0.7), r"pile\.height: 0\.7 m is out of the arms' reach"),
     (lambda e: e["hanger"].update(height=0.45), r"hanger\.height: 0\.45 m is too high"),
     (lambda e: e["hanger"].update(center=[e["obstacles"][0]["center"][0] + 2.0, 0.0]),

@@ -89,9 +89,9 @@ def test_far_outside_the_range_is_flagged(scenario, primitive):
 @pytest.mark.parametrize(
     ("payload", "message"),
     [
-        ({"height": float("nan")}, "height: must be finite"),
+        ({"height": float("nan")}, "height: must be a finite number, got nan"),
         ({"height": -0.2}, "height: must be >= 0"),
-        ({"height": "tall"}, "height: expected a number"),
+        ({"height": "tall"}, "height: must be a finite number, got 'tall'"),
         ({}, "height: missing"),
         ({"height": 0.5, "width": 1}, "unknown field 'width'"),
         ([], "empty list"),

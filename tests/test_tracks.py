@@ -84,7 +84,8 @@ def test_the_config_loads_and_bad_fields_are_named(scenario: Tracks):
     ({"courses": [{"course": "P", "curvature": 1.0, "direction": "left"}],
       "via_points": [{"after": 0, "position": [0, 0]}]}, r"via_points\[0\].after: must be 0..-1"),
     ({"courses": [{"course": "P", "curvature": 1.0, "direction": "left"}] * 2,
-      "start_offset": [0.1, 0.2]}, r"env.start_offset: expected a list of 3 numbers"),
+      "start_offset": [0.1, 0.2]},
+     r"env.start_offset: must be a list of 3 finite numbers, got \[0.1, 0.2\]"),
 ])
 def test_bad_missions_are_refused_naming_the_field(scenario: Tracks, mission, message):
     with pytest.raises(ValueError, match=message):

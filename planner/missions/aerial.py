@@ -54,6 +54,8 @@ import numpy as np
 
 from bus import schema
 from bus.robots import AERIAL_STATE_NAMES, AERIAL_TRANSPORT_ROBOTS
+from pdmp._angles import wrap_angle
+from pdmp._checks import non_negative_number
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -61,7 +63,6 @@ from planner.missions.base import (
     PhaseSpan,
     RobotSpec,
     SimSetup,
-    wrap_angle,
 )
 
 __all__ = ["AerialMission", "VehicleKinematics", "inflate_obstacle"]
@@ -227,10 +228,8 @@ class AerialMission(MissionAdapter):
                                              configs_dir() / "aerial-transport.toml"))
         self.scenario = load_scenario("aerial-transport", config_path)
         self.geometry = self.scenario.geometry
-        margin = float(self.settings.get("obstacle_margin_m", 0.1))
-        if not (math.isfinite(margin) and margin >= 0.0):
-            raise ValueError(f"mission.obstacle_margin_m: must be >= 0, got {margin}")
-        self.obstacle_margin_m = margin
+        self.obstacle_margin_m = non_negative_number(self.settings.get("obstacle_margin_m", 0.1),
+                                                     "mission.obstacle_margin_m")
         nominal = np.asarray(self.geometry.arm_nominal_joints_rad, dtype=float)
         self.nominal_joints = np.array([nominal[0], nominal[1], nominal[0]])
         self.kinematics = VehicleKinematics.from_sim_model(

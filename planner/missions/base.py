@@ -20,7 +20,6 @@ a pure function of its arguments to reproduce a run exactly from a recording.
 from __future__ import annotations
 
 import abc
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +28,8 @@ import numpy as np
 
 from bus import schema
 from bus.setup import SimSetup
+from pdmp._angles import wrap_angle  # the missions' one wrap convention, [-pi, pi)
+from pdmp._checks import positive_number
 
 __all__ = [
     "RobotSpec",
@@ -39,11 +40,6 @@ __all__ = [
     "MissionAdapter",
     "wrap_angle",
 ]
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to ``[-pi, pi)`` [rad]."""
-    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -126,8 +122,7 @@ class NominalPlan:
     safe: bool = True
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt_s) and self.dt_s > 0.0):
-            raise ValueError(f"NominalPlan.dt_s must be > 0, got {self.dt_s}")
+        positive_number(self.dt_s, "NominalPlan.dt_s")
         samples = self.progress.shape[0]
         if samples < 2:
             raise ValueError("NominalPlan.progress must have at least 2 samples")

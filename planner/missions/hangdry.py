@@ -43,6 +43,8 @@ import numpy as np
 from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.robots import GROUND_ARM_STATE_NAMES, HANG_DRY_ROBOTS
+from pdmp._angles import wrap_angle
+from pdmp._checks import positive_number
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -50,7 +52,6 @@ from planner.missions.base import (
     PhaseSpan,
     RobotSpec,
     SimSetup,
-    wrap_angle,
 )
 
 __all__ = ["HangDryMission", "ROBOT_IDS"]
@@ -85,9 +86,7 @@ class HangDryMission(MissionAdapter):
         self.environment = self.scenario.parse_environments(environment,
                                                             source="mission.environment")[0]
         for key, default in (("tracking_bound_m", 0.15), ("grasp_tolerance_m", 0.04)):
-            value = float(self.settings.get(key, default))
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"mission.{key}: must be > 0, got {value}")
+            positive_number(self.settings.get(key, default), f"mission.{key}")
         self.tracking_bound_m = float(self.settings.get("tracking_bound_m", 0.15))
         self.layout = self.scenario.layout
         self._online: Any = None

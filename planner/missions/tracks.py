@@ -33,6 +33,7 @@ import numpy as np
 from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.robots import GROUND_STATE_NAMES
+from pdmp._angles import wrap_angle
 from planner.missions.base import (
     MissionAdapter,
     NominalPlan,
@@ -40,7 +41,6 @@ from planner.missions.base import (
     PhaseSpan,
     RobotSpec,
     SimSetup,
-    wrap_angle,
 )
 
 __all__ = ["TracksMission"]

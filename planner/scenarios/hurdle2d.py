@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._checks import finite_number, interval, json_number, non_negative_number, positive_number
 from pdmp._config import to_plain
 from pdmp._management import SafetyConfig
 from pdmp._safety import Ball, Box, Cylinder, UnsafeSet, resolve_states, unsafe_sets_to_json
@@ -47,11 +48,6 @@ STATE_NAMES = ("x", "y")
 GROUND_DEPTH = 10.0
 
 
-def _check_pair(values: tuple[float, float], name: str) -> None:
-    if len(values) != 2:
-        raise ValueError(f"{name}: expected 2 values")
-
-
 @dataclass(frozen=True)
 class RobotSettings:
     start: tuple[float, float]
@@ -65,11 +61,10 @@ class HurdleSettings:
     height_range: tuple[float, float]
 
     def __post_init__(self) -> None:
-        if self.half_width <= 0:
-            raise ValueError("half_width: must be > 0")
-        low, high = self.height_range
-        if not 0 <= low < high:
-            raise ValueError("height_range: need 0 <= low < high")
+        finite_number(self.x, "x")
+        positive_number(self.half_width, "half_width")
+        low, _ = interval(self.height_range, "height_range")
+        non_negative_number(low, "height_range[0]")
 
 
 @dataclass(frozen=True)
@@ -83,12 +78,10 @@ class DemoSettings:
     def __post_init__(self) -> None:
         if len(self.heights) < 2:
             raise ValueError("heights: need at least 2 demonstrations")
-        if any(h < 0 for h in self.heights):
-            raise ValueError("heights: must be >= 0")
-        if self.clearance <= 0:
-            raise ValueError("clearance: must be > 0")
-        if self.duration <= 0:
-            raise ValueError("duration: must be > 0")
+        for i, height in enumerate(self.heights):
+            non_negative_number(height, f"heights[{i}]")
+        positive_number(self.clearance, "clearance")
+        positive_number(self.duration, "duration")
         if self.n_knots < 10:
             raise ValueError("n_knots: need at least 10")
 
@@ -420,14 +413,8 @@ class Hurdle2D(Scenario):
                 raise ValueError(f"{where}: unknown field '{sorted(unknown)[0]}'")
             if "height" not in item:
                 raise ValueError(f"{where}.height: missing")
-            height = item["height"]
-            if isinstance(height, bool) or not isinstance(height, (int, float)):
-                raise ValueError(f"{where}.height: expected a number, got {height!r}")
-            if not np.isfinite(height):
-                raise ValueError(f"{where}.height: must be finite, got {height!r}")
-            if height < 0:
-                raise ValueError(f"{where}.height: must be >= 0, got {height!r}")
-            envs.append({"height": float(height)})
+            height = json_number(item["height"], f"{where}.height")
+            envs.append({"height": non_negative_number(height, f"{where}.height")})
         return envs
 
     def env_to_json(self, env: dict[str, float]) -> dict[str, Any]:

@@ -16,8 +16,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from planner.missions import load_mission
     from sim.main import run as run_sim
 
+    stack = load_stack(args.stack)  # once: the sim gets the loaded stack, not the name again
     setup = None
     if args.setup is None:
-        stack = load_stack(args.stack)
         setup = load_mission(stack.mission, stack.mission_settings).sim_setup()
-    return run_sim(args, setup)
+    return run_sim(args, setup, stack)

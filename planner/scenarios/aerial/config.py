@@ -11,6 +11,7 @@ import dataclasses
 import math
 from typing import Literal
 
+from pdmp._checks import finite_number, interval, non_negative_number, positive_number
 from pdmp._management import SafetyConfig
 from planner.scenarios.aerial.active import ActiveSettings
 from planner.scenarios.aerial.geometry import Cylinder
@@ -130,15 +131,13 @@ class ClassSettings:
             _check(name not in self.scaled_states,
                    f"timing_states[{i}]: {name!r} is also in scaled_states")
         for i, value in enumerate(self.timing_scales):
-            _check(math.isfinite(value), f"timing_scales[{i}]: must be finite, got {value!r}")
+            finite_number(value, f"timing_scales[{i}]")
         _check(len(self.scales) >= 1, "scales: need at least one value")
         for i, value in enumerate(self.scales):
-            _check(math.isfinite(value) and value >= 0.0, f"scales[{i}]: must be >= 0, got "
-                                                          f"{value!r}")
+            non_negative_number(value, f"scales[{i}]")
         _check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
                "scales: must contain 1.0 (the regression's own style)")
-        _check(math.isfinite(self.accept_margin_m) and self.accept_margin_m >= 0.0,
-               f"accept_margin_m: must be >= 0, got {self.accept_margin_m!r}")
+        non_negative_number(self.accept_margin_m, "accept_margin_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,10 +149,8 @@ class ValidationSettings:
     goal_tolerance_m: float = 0.05
 
     def __post_init__(self) -> None:
-        _check(math.isfinite(self.min_clearance_m) and self.min_clearance_m >= 0.0,
-               f"min_clearance_m: must be >= 0, got {self.min_clearance_m!r}")
-        _check(math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0,
-               f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m!r}")
+        non_negative_number(self.min_clearance_m, "min_clearance_m")
+        positive_number(self.goal_tolerance_m, "goal_tolerance_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,8 +165,7 @@ class TwinSettings:
     pass_margin_m: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(math.isfinite(self.pass_margin_m) and self.pass_margin_m >= 0.0,
-               f"pass_margin_m: must be >= 0, got {self.pass_margin_m!r}")
+        non_negative_number(self.pass_margin_m, "pass_margin_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,9 +189,7 @@ class CylinderSettings:
     def __post_init__(self) -> None:
         Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)  # validates
         for name in ("endpoint_y_m", "endpoint_z_m"):
-            low, high = getattr(self, name)
-            _check(math.isfinite(low) and math.isfinite(high) and low <= high,
-                   f"{name}: expected [low, high] with low <= high, got {[low, high]!r}")
+            interval(getattr(self, name), name, strict=False)
 
     def obstacle(self) -> Cylinder:
         return Cylinder(tuple(self.center), self.radius_m, self.z_min_m, self.z_max_m)

@@ -46,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._angles import wrap_angle
+from pdmp._checks import json_number, json_vector
 from planner.scenarios.aerial.geometry import Box, Cylinder, Obstacle, clearance
 from planner.scenarios.aerial.settings import AerialGeometry, PlanningBounds
 
@@ -79,22 +81,6 @@ _TOP_KEYS = ("start", "goal", "obstacles")
 _OPTIONAL_KEYS = ("name",)
 
 
-def _numbers(value: Any, where: str, count: int) -> list[float]:
-    if not isinstance(value, (list, tuple)):
-        raise ValueError(f"{where}: expected a list of {count} numbers, got {value!r}")
-    if len(value) != count:
-        raise ValueError(f"{where}: expected {count} numbers, got {len(value)}")
-    return [_number(item, f"{where}[{i}]") for i, item in enumerate(value)]
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{where}: must be finite, got {value!r}")
-    return float(value)
-
-
 def _table(value: Any, where: str, required: Sequence[str], optional: Sequence[str] = ()) -> dict:
     if not isinstance(value, Mapping):
         raise ValueError(f"{where}: expected an object, got {value!r}")
@@ -113,19 +99,19 @@ def _parse_obstacle(value: Any, where: str) -> dict:
     (kind, body), = value.items()
     if kind == "box":
         table = _table(body, f"{where}.box", ("center", "half_size"))
-        center = _numbers(table["center"], f"{where}.box.center", 3)
-        half_size = _numbers(table["half_size"], f"{where}.box.half_size", 3)
+        center = list(json_vector(table["center"], 3, f"{where}.box.center"))
+        half_size = list(json_vector(table["half_size"], 3, f"{where}.box.half_size"))
         if any(h <= 0.0 for h in half_size):
-            raise ValueError(f"{where}.box.half_size: must be positive, got {half_size}")
+            raise ValueError(f"{where}.box.half_size: must be > 0, got {half_size}")
         return {"box": {"center": center, "half_size": half_size}}
     if kind == "cylinder":
         table = _table(body, f"{where}.cylinder", ("center", "radius", "z_min", "z_max"))
-        center = _numbers(table["center"], f"{where}.cylinder.center", 2)
-        radius = _number(table["radius"], f"{where}.cylinder.radius")
+        center = list(json_vector(table["center"], 2, f"{where}.cylinder.center"))
+        radius = json_number(table["radius"], f"{where}.cylinder.radius")
         if radius <= 0.0:
-            raise ValueError(f"{where}.cylinder.radius: must be positive, got {radius}")
-        z_min = _number(table["z_min"], f"{where}.cylinder.z_min")
-        z_max = _number(table["z_max"], f"{where}.cylinder.z_max")
+            raise ValueError(f"{where}.cylinder.radius: must be > 0, got {radius}")
+        z_min = json_number(table["z_min"], f"{where}.cylinder.z_min")
+        z_max = json_number(table["z_max"], f"{where}.cylinder.z_max")
         if z_max <= z_min:
             raise ValueError(f"{where}.cylinder.z_max: must exceed z_min ({z_min}), got {z_max}")
         return {"cylinder": {"center": center, "radius": radius, "z_min": z_min, "z_max": z_max}}
@@ -136,8 +122,8 @@ def _parse_structure(data: Any, where: str) -> dict:
     """Check the keys, types and sizes of one environment; returns the canonical dict."""
     table = _table(data, where, _TOP_KEYS, _OPTIONAL_KEYS)
     env: dict[str, Any] = {
-        "start": _numbers(table["start"], f"{where}.start", 4),
-        "goal": _numbers(table["goal"], f"{where}.goal", 4),
+        "start": list(json_vector(table["start"], 4, f"{where}.start")),
+        "goal": list(json_vector(table["goal"], 4, f"{where}.goal")),
     }
     obstacles = table["obstacles"]
     if not isinstance(obstacles, (list, tuple)):
@@ -167,7 +153,7 @@ def obstacles_of(env: Mapping[str, Any]) -> tuple[Obstacle, ...]:
 
 def pose_of(env: Mapping[str, Any], key: str) -> np.ndarray:
     """``env[key]`` (``"start"`` or ``"goal"``) as a (4,) array ``[x, y, z, yaw]``."""
-    return np.asarray(_numbers(env[key], f"env.{key}", 4))
+    return np.asarray(json_vector(env[key], 4, f"env.{key}"))
 
 
 def parse_environment(
@@ -291,10 +277,6 @@ def primary_obstacle(env: Mapping[str, Any]) -> tuple[int, Obstacle]:
     return best_index, obstacles[best_index]
 
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def features(env: Mapping[str, Any]) -> np.ndarray:
     """The k = 8 environment parameters ``r`` of the module docstring, shape (8,), in the order of
     :data:`FEATURE_NAMES` (metres, radians)."""
@@ -312,8 +294,8 @@ def features(env: Mapping[str, Any]) -> np.ndarray:
         right,
         float(obstacle.upper[2]) - line_height,
         float(obstacle.lower[2]) - line_height,
-        _wrap(start[3] - heading_yaw),
-        _wrap(goal[3] - heading_yaw),
+        float(wrap_angle(start[3] - heading_yaw)),
+        float(wrap_angle(goal[3] - heading_yaw)),
     ])
 
 

@@ -47,6 +47,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from pdmp import path_length_cost
+from pdmp._checks import finite_number, positive_number
 from planner.scenarios.aerial.settings import AerialGeometry
 
 __all__ = [
@@ -84,10 +85,14 @@ class Box:
     half_size: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        if len(self.center) != 3 or not all(math.isfinite(v) for v in self.center):
-            raise ValueError(f"center: expected three finite numbers, got {self.center!r}")
-        if len(self.half_size) != 3 or not all(math.isfinite(v) and v > 0 for v in self.half_size):
-            raise ValueError(f"half_size: must be positive, got {self.half_size!r}")
+        if len(self.center) != 3:
+            raise ValueError(f"center: must be three finite numbers, got {self.center!r}")
+        for i, value in enumerate(self.center):
+            finite_number(value, f"center[{i}]")
+        if len(self.half_size) != 3:
+            raise ValueError(f"half_size: must be three numbers > 0, got {self.half_size!r}")
+        for i, value in enumerate(self.half_size):
+            positive_number(value, f"half_size[{i}]")
 
     @property
     def lower(self) -> np.ndarray:
@@ -110,14 +115,15 @@ class Cylinder:
     z_max: float
 
     def __post_init__(self) -> None:
-        if len(self.center) != 2 or not all(math.isfinite(v) for v in self.center):
-            raise ValueError(f"center: expected two finite numbers, got {self.center!r}")
-        if not (math.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"radius: must be positive, got {self.radius!r}")
-        if not (math.isfinite(self.z_min) and math.isfinite(self.z_max)):
-            raise ValueError("z_min, z_max: must be finite")
+        if len(self.center) != 2:
+            raise ValueError(f"center: must be two finite numbers, got {self.center!r}")
+        for i, value in enumerate(self.center):
+            finite_number(value, f"center[{i}]")
+        positive_number(self.radius, "radius")
+        finite_number(self.z_min, "z_min")
+        finite_number(self.z_max, "z_max")
         if self.z_max <= self.z_min:
-            raise ValueError(f"z_max: must exceed z_min, got {self.z_min!r}..{self.z_max!r}")
+            raise ValueError(f"z_max: must exceed z_min ({self.z_min!r}), got {self.z_max!r}")
 
     @property
     def lower(self) -> np.ndarray:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import threading
 import time
 from collections.abc import Mapping
@@ -31,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._checks import positive_number
 from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
 from planner.scenarios.aerial.demos import avoidance_label, plan_demonstration
 from planner.scenarios.base import DemoSet
@@ -69,10 +69,8 @@ class OnlineSettings:
 
         _check(self.planner in OPTIMAL_PLANNERS,
                f"planner: expected one of {list(OPTIMAL_PLANNERS)}, got {self.planner!r}")
-        _check(math.isfinite(self.budget_s) and self.budget_s > 0.0,
-               f"budget_s: must be positive, got {self.budget_s!r}")
-        _check(math.isfinite(self.sample_dt_s) and self.sample_dt_s > 0.0,
-               f"sample_dt_s: must be positive, got {self.sample_dt_s!r}")
+        positive_number(self.budget_s, "budget_s")
+        positive_number(self.sample_dt_s, "sample_dt_s")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._checks import non_negative_number, positive_number
 from planner.scenarios.aerial.environment import obstacles_of, pose_of
 from planner.scenarios.aerial.geometry import (
     Box,
@@ -93,10 +94,8 @@ class EnvelopeChecker:
         margin_m: float,
         resolution_m: float,
     ) -> None:
-        if not (math.isfinite(margin_m) and margin_m >= 0.0):
-            raise ValueError(f"margin_m: must be >= 0, got {margin_m!r}")
-        if not (math.isfinite(resolution_m) and resolution_m > 0.0):
-            raise ValueError(f"resolution_m: must be positive, got {resolution_m!r}")
+        non_negative_number(margin_m, "margin_m")
+        positive_number(resolution_m, "resolution_m")
         self.obstacles = tuple(obstacles)
         self.geometry = geometry
         self.margin_m = float(margin_m)
@@ -399,13 +398,9 @@ def plan_with_ompl(
     if planner_name not in CONTINUABLE_PLANNERS:
         raise ValueError(f"planner_name: expected one of {list(CONTINUABLE_PLANNERS)} (planners "
                          f"that can continue a search), got {planner_name!r}")
-    if not (math.isfinite(budget_s) and budget_s > 0):
-        raise ValueError(f"budget_s: must be positive, got {budget_s!r}")
-    if not (math.isfinite(increment_s) and increment_s > 0):
-        raise ValueError(f"increment_s: must be positive, got {increment_s!r}")
-    checkpoints = [float(c) for c in checkpoints_s]
-    if any(not math.isfinite(c) or c <= 0 for c in checkpoints):
-        raise ValueError(f"checkpoints_s: must be positive, got {list(checkpoints_s)!r}")
+    positive_number(budget_s, "budget_s")
+    positive_number(increment_s, "increment_s")
+    checkpoints = [positive_number(c, f"checkpoints_s[{i}]") for i, c in enumerate(checkpoints_s)]
     geometry = geometry or AerialGeometry()
     bounds = bounds or PlanningBounds()
     obstacles, start, goal = _checked_env(env)

@@ -19,6 +19,7 @@ import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
+from pdmp._checks import check_inside, finite_number, interval, non_negative_number, positive_number
 from pdmp._config import from_dict
 
 __all__ = [
@@ -36,39 +37,6 @@ __all__ = [
 OPTIMAL_PLANNERS = ("RRTstar", "InformedRRTstar", "BITstar", "AORRTC")
 #: The subset that may be asked to continue with a second ``solve()`` (AORRTC segfaults there).
 CONTINUABLE_PLANNERS = ("RRTstar", "InformedRRTstar", "BITstar")
-
-
-def _finite(value: float, name: str) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name}: must be a finite number, got {value!r}")
-
-
-def _positive(value: float, name: str) -> None:
-    _finite(value, name)
-    if value <= 0.0:
-        raise ValueError(f"{name}: must be positive, got {value!r}")
-
-
-def _non_negative(value: float, name: str) -> None:
-    _finite(value, name)
-    if value < 0.0:
-        raise ValueError(f"{name}: must be >= 0, got {value!r}")
-
-
-def _interval(values: tuple[float, float], name: str, strict: bool = True) -> None:
-    if len(values) != 2:
-        raise ValueError(f"{name}: expected [low, high], got {values!r}")
-    _finite(values[0], f"{name}[0]")
-    _finite(values[1], f"{name}[1]")
-    if values[1] < values[0] or (strict and values[1] == values[0]):
-        raise ValueError(f"{name}: low must be below high, got {list(values)!r}")
-
-
-def _inside(
-    inner: tuple[float, float], outer: tuple[float, float], name: str, outer_name: str
-) -> None:
-    if inner[0] < outer[0] - 1e-12 or inner[1] > outer[1] + 1e-12:
-        raise ValueError(f"{name}: {list(inner)} must lie inside {outer_name} {list(outer)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,24 +65,26 @@ class AerialGeometry:
     gravity_m_s2: float = 9.81
 
     def __post_init__(self) -> None:
-        _positive(self.grasp_separation_m, "grasp_separation_m")
-        _positive(self.capsule_radius_m, "capsule_radius_m")
-        _positive(self.sphere_radius_m, "sphere_radius_m")
-        _non_negative(self.arm_mount_offset_m, "arm_mount_offset_m")
+        positive_number(self.grasp_separation_m, "grasp_separation_m")
+        positive_number(self.capsule_radius_m, "capsule_radius_m")
+        positive_number(self.sphere_radius_m, "sphere_radius_m")
+        non_negative_number(self.arm_mount_offset_m, "arm_mount_offset_m")
         if len(self.arm_link_lengths_m) != 2:
-            raise ValueError("arm_link_lengths_m: expected two link lengths")
+            raise ValueError("arm_link_lengths_m: must be two link lengths, "
+                             f"got {self.arm_link_lengths_m!r}")
         for i, length in enumerate(self.arm_link_lengths_m):
-            _positive(length, f"arm_link_lengths_m[{i}]")
+            positive_number(length, f"arm_link_lengths_m[{i}]")
         if len(self.arm_nominal_joints_rad) != 2:
-            raise ValueError("arm_nominal_joints_rad: expected two joint angles")
+            raise ValueError("arm_nominal_joints_rad: must be two joint angles, "
+                             f"got {self.arm_nominal_joints_rad!r}")
         for i, angle in enumerate(self.arm_nominal_joints_rad):
-            _finite(angle, f"arm_nominal_joints_rad[{i}]")
+            finite_number(angle, f"arm_nominal_joints_rad[{i}]")
         if abs(sum(self.arm_nominal_joints_rad) - math.pi / 2) > 1e-6:
             raise ValueError(
                 "arm_nominal_joints_rad: must sum to pi/2 (horizontal gripper on a level body), "
                 f"got sum {sum(self.arm_nominal_joints_rad)!r}"
             )
-        _positive(self.gravity_m_s2, "gravity_m_s2")
+        positive_number(self.gravity_m_s2, "gravity_m_s2")
 
     @property
     def half_length_m(self) -> float:
@@ -138,7 +108,7 @@ class PlanningBounds:
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "z_m", "yaw_rad"):
-            _interval(getattr(self, name), name)
+            interval(getattr(self, name), name)
 
     def as_array_rows(self) -> tuple[tuple[float, float], ...]:
         """The four (low, high) pairs in the order x, y, z, yaw."""
@@ -174,27 +144,27 @@ class EnvironmentFamily:
     max_draws: int = 1000
 
     def __post_init__(self) -> None:
-        _finite(self.start_x_m, "start_x_m")
-        _finite(self.goal_x_m, "goal_x_m")
+        finite_number(self.start_x_m, "start_x_m")
+        finite_number(self.goal_x_m, "goal_x_m")
         if self.goal_x_m <= self.start_x_m:
             raise ValueError(f"goal_x_m: must exceed start_x_m, got {self.goal_x_m!r}")
         for name in ("endpoint_y_m", "endpoint_z_m", "endpoint_yaw_rad"):
-            _interval(getattr(self, name), name, strict=False)
+            interval(getattr(self, name), name, strict=False)
         for name in ("obstacle_x_m", "obstacle_y_m", "obstacle_z_m"):
-            _interval(getattr(self, name), name)
+            interval(getattr(self, name), name)
         extents = (self.obstacle_x_m, self.obstacle_y_m, self.obstacle_z_m)
         for axis in range(3):
             low, high = self.half_size_min_m[axis], self.half_size_max_m[axis]
-            _positive(low, f"half_size_min_m[{axis}]")
-            _positive(high, f"half_size_max_m[{axis}]")
+            positive_number(low, f"half_size_min_m[{axis}]")
+            positive_number(high, f"half_size_max_m[{axis}]")
             if high < low:
                 raise ValueError(f"half_size_max_m[{axis}]: must be >= half_size_min_m[{axis}]")
             if 2.0 * low > extents[axis][1] - extents[axis][0]:
                 raise ValueError(f"half_size_min_m[{axis}]: a box this big does not fit the region")
-        _finite(self.floor_probability, "floor_probability")
+        finite_number(self.floor_probability, "floor_probability")
         if not 0.0 <= self.floor_probability <= 1.0:
             raise ValueError(f"floor_probability: must be in [0, 1], got {self.floor_probability}")
-        _positive(self.feasibility_budget_s, "feasibility_budget_s")
+        positive_number(self.feasibility_budget_s, "feasibility_budget_s")
         if self.max_draws < 1:
             raise ValueError(f"max_draws: must be at least 1, got {self.max_draws!r}")
 
@@ -262,17 +232,17 @@ class DemoSettings:
         if self.planner not in OPTIMAL_PLANNERS:
             raise ValueError(f"planner: expected one of {list(OPTIMAL_PLANNERS)}, "
                              f"got {self.planner!r}")
-        _positive(self.budget_s, "budget_s")
-        _positive(self.simplify_budget_s, "simplify_budget_s")
-        _non_negative(self.plan_margin_m, "plan_margin_m")
-        _positive(self.motion_resolution_m, "motion_resolution_m")
+        positive_number(self.budget_s, "budget_s")
+        positive_number(self.simplify_budget_s, "simplify_budget_s")
+        non_negative_number(self.plan_margin_m, "plan_margin_m")
+        positive_number(self.motion_resolution_m, "motion_resolution_m")
         if self.plan_margin_m < 0.5 * self.motion_resolution_m:
             # the signed distance is 1-Lipschitz in the envelope points: a margin of half a step
             # makes the sample-based motion check a continuous-motion guarantee
             raise ValueError("plan_margin_m: must be at least motion_resolution_m / 2")
-        _positive(self.resample_step_m, "resample_step_m")
-        _non_negative(self.smoothing_sigma_m, "smoothing_sigma_m")
-        _non_negative(self.trajectory_margin_m, "trajectory_margin_m")
+        positive_number(self.resample_step_m, "resample_step_m")
+        non_negative_number(self.smoothing_sigma_m, "smoothing_sigma_m")
+        non_negative_number(self.trajectory_margin_m, "trajectory_margin_m")
         if not 0.5 * self.motion_resolution_m <= self.trajectory_margin_m <= self.plan_margin_m:
             raise ValueError("trajectory_margin_m: must lie in [motion_resolution_m / 2, "
                              "plan_margin_m]")
@@ -282,28 +252,28 @@ class DemoSettings:
             raise ValueError(f"seed: must be >= 0, got {self.seed!r}")
         if self.n_workers < 0:
             raise ValueError(f"n_workers: must be >= 0 (0 = all cores), got {self.n_workers!r}")
-        _positive(self.max_speed_m_s, "max_speed_m_s")
-        _positive(self.max_accel_m_s2, "max_accel_m_s2")
-        _positive(self.min_duration_s, "min_duration_s")
-        _positive(self.sample_dt_s, "sample_dt_s")
-        _positive(self.yaw_threshold_rad, "yaw_threshold_rad")
+        positive_number(self.max_speed_m_s, "max_speed_m_s")
+        positive_number(self.max_accel_m_s2, "max_accel_m_s2")
+        positive_number(self.min_duration_s, "min_duration_s")
+        positive_number(self.sample_dt_s, "sample_dt_s")
+        positive_number(self.yaw_threshold_rad, "yaw_threshold_rad")
         if self.environment_rule not in ("table-3.2", "explicit"):
             raise ValueError(f"environment_rule: expected 'table-3.2' or 'explicit', got "
                              f"{self.environment_rule!r}")
-        _finite(self.rule_cruise_z_m, "rule_cruise_z_m")
+        finite_number(self.rule_cruise_z_m, "rule_cruise_z_m")
         for i, value in enumerate(self.rule_obstacle_x_m):
-            _finite(value, f"rule_obstacle_x_m[{i}]")
-        _positive(self.rule_obstacle_half_depth_m, "rule_obstacle_half_depth_m")
+            finite_number(value, f"rule_obstacle_x_m[{i}]")
+        positive_number(self.rule_obstacle_half_depth_m, "rule_obstacle_half_depth_m")
         for i, value in enumerate(self.rule_over_tops_m):
-            _positive(value, f"rule_over_tops_m[{i}]")
-        _positive(self.rule_over_half_width_m, "rule_over_half_width_m")
+            positive_number(value, f"rule_over_tops_m[{i}]")
+        positive_number(self.rule_over_half_width_m, "rule_over_half_width_m")
         for i, value in enumerate(self.rule_side_edges_m):
-            _finite(value, f"rule_side_edges_m[{i}]")
+            finite_number(value, f"rule_side_edges_m[{i}]")
             if value >= self.rule_side_far_edge_m:
                 raise ValueError(f"rule_side_edges_m[{i}]: must be below rule_side_far_edge_m")
-        _positive(self.rule_side_far_edge_m, "rule_side_far_edge_m")
-        _positive(self.rule_side_top_m, "rule_side_top_m")
-        _positive(self.rule_yaw_change_rad, "rule_yaw_change_rad")
+        positive_number(self.rule_side_far_edge_m, "rule_side_far_edge_m")
+        positive_number(self.rule_side_top_m, "rule_side_top_m")
+        positive_number(self.rule_yaw_change_rad, "rule_yaw_change_rad")
         if self.environment_rule == "explicit" and not self.environments:
             raise ValueError("environments: the 'explicit' rule needs at least one environment")
         for i, env in enumerate(self.environments):
@@ -324,7 +294,7 @@ class AerialSettings:
         family, bounds = self.environment_family, self.bounds
         for name, bound_name in (("endpoint_y_m", "y_m"), ("endpoint_z_m", "z_m"),
                                  ("endpoint_yaw_rad", "yaw_rad")):
-            _inside(getattr(family, name), getattr(bounds, bound_name),
+            check_inside(getattr(family, name), getattr(bounds, bound_name),
                     f"environment_family.{name}", f"bounds.{bound_name}")
         for name, value in (("start_x_m", family.start_x_m), ("goal_x_m", family.goal_x_m)):
             if not bounds.x_m[0] <= value <= bounds.x_m[1]:

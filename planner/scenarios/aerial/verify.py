@@ -42,6 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pdmp._checks import non_negative_number
 from planner.scenarios.aerial.geometry import (
     Box,
     Obstacle,
@@ -138,8 +139,7 @@ class EnvelopeVerifier:
 
     def __init__(self, obstacles: Sequence[Obstacle], geometry: AerialGeometry,
                  required_m: float, stride: int = 8) -> None:
-        if not (math.isfinite(required_m) and required_m >= 0.0):
-            raise ValueError(f"required_m: must be >= 0, got {required_m!r}")
+        non_negative_number(required_m, "required_m")
         if int(stride) < 1:
             raise ValueError(f"stride: must be >= 1, got {stride!r}")
         self.obstacles = tuple(obstacles)

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._checks import positive_number
+
 __all__ = [
     "RobotBody",
     "ClothBody",
@@ -159,10 +161,7 @@ def _attribute(root: ElementTree.Element, name: str, path: Path) -> float:
     tag = root.find("properties")
     if tag is None or name not in tag.attrib:
         raise ValueError(f"{path}: <properties> lacks the attribute {name!r}")
-    value = float(tag.attrib[name])
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{path}: <properties {name}> must be positive, got {value}")
-    return value
+    return positive_number(float(tag.attrib[name]), f"{path}: <properties {name}>")
 
 
 def read_robot_body(urdf_path: str | Path, mount_offset_m: float) -> RobotBody:

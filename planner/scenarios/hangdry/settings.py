@@ -9,9 +9,9 @@ along the mission (from the pile to the hanger), y to the left, z up; the *lane*
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
+from pdmp._checks import finite_number, interval, non_negative_number, positive_number
 from planner.scenarios.base import PrimitiveSettings
 
 __all__ = [
@@ -30,22 +30,6 @@ __all__ = [
 
 #: the six phases, in mission order (thesis 6.2); avoid and pass repeat once per obstacle
 PHASES = ("approach", "grasp", "avoid", "pass", "stretch", "hang")
-
-
-def _positive(value: float, name: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-
-
-def _non_negative(value: float, name: str) -> None:
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
-
-
-def _interval(values: tuple[float, float], name: str) -> None:
-    low, high = values
-    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-        raise ValueError(f"{name}: expected [low, high] with low <= high, got {list(values)}")
 
 
 @dataclass(frozen=True)
@@ -67,11 +51,11 @@ class RobotSettings:
     joint_limit_margin_rad: float = 0.1
 
     def __post_init__(self) -> None:
-        _non_negative(self.arm_mount_offset_m, "robot.arm_mount_offset_m")
+        non_negative_number(self.arm_mount_offset_m, "robot.arm_mount_offset_m")
         for name in ("max_speed_m_s", "max_turn_rate_rad_s", "max_acceleration_m_s2",
                      "max_joint_speed_rad_s"):
-            _positive(getattr(self, name), f"robot.{name}")
-        _non_negative(self.joint_limit_margin_rad, "robot.joint_limit_margin_rad")
+            positive_number(getattr(self, name), f"robot.{name}")
+        non_negative_number(self.joint_limit_margin_rad, "robot.joint_limit_margin_rad")
 
 
 @dataclass(frozen=True)
@@ -89,9 +73,9 @@ class ClothSettings:
     slack_min_m: float = 0.35
 
     def __post_init__(self) -> None:
-        _non_negative(self.grasp_inset_m, "cloth.grasp_inset_m")
-        _positive(self.hover_m, "cloth.hover_m")
-        _positive(self.slack_min_m, "cloth.slack_min_m")
+        non_negative_number(self.grasp_inset_m, "cloth.grasp_inset_m")
+        positive_number(self.hover_m, "cloth.hover_m")
+        positive_number(self.slack_min_m, "cloth.slack_min_m")
 
 
 @dataclass(frozen=True)
@@ -130,9 +114,9 @@ class FormationSettings:
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             if name != "nominal_joints_rad":
-                _positive(getattr(self, name), f"formation.{name}")
-        if not all(math.isfinite(v) for v in self.nominal_joints_rad):
-            raise ValueError("formation.nominal_joints_rad: must be finite")
+                positive_number(getattr(self, name), f"formation.{name}")
+        for i, value in enumerate(self.nominal_joints_rad):
+            finite_number(value, f"formation.nominal_joints_rad[{i}]")
 
 
 @dataclass(frozen=True)
@@ -148,9 +132,9 @@ class WorldSettings:
 
     def __post_init__(self) -> None:
         for i, value in enumerate(self.pile_half_size_m):
-            _positive(value, f"world.pile_half_size_m[{i}]")
+            positive_number(value, f"world.pile_half_size_m[{i}]")
         for name in ("hanger_bar_length_m", "hanger_bar_radius_m", "hanger_post_radius_m"):
-            _positive(getattr(self, name), f"world.{name}")
+            positive_number(getattr(self, name), f"world.{name}")
 
 
 @dataclass(frozen=True)
@@ -185,9 +169,9 @@ class OptimizerSettings:
                              f"{list(self.intervals)}")
         for name in ("margin_m", "pile_margin_m", "cloth_margin_m", "weight_turn",
                      "weight_joint", "weight_smooth"):
-            _non_negative(getattr(self, name), f"optimizer.{name}")
+            non_negative_number(getattr(self, name), f"optimizer.{name}")
         for name in ("cruise_fraction", "min_phase_time_s", "sample_dt_s", "tolerance"):
-            _positive(getattr(self, name), f"optimizer.{name}")
+            positive_number(getattr(self, name), f"optimizer.{name}")
         if self.cruise_fraction > 1.0:
             raise ValueError("optimizer.cruise_fraction: must be <= 1")
         if self.max_iterations < 10:
@@ -258,7 +242,7 @@ class FamilySettings:
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             if name != "max_obstacles":
-                _interval(getattr(self, name), f"family.{name}")
+                interval(getattr(self, name), f"family.{name}", strict=False)
         if not 0 <= self.max_obstacles <= 6:
             raise ValueError("family.max_obstacles: must be 0..6")
 
@@ -275,7 +259,7 @@ class SegSettingsTable:
     max_phases: int = 20
 
     def __post_init__(self) -> None:
-        _positive(self.plan_dt_s, "seg.plan_dt_s")
+        positive_number(self.plan_dt_s, "seg.plan_dt_s")
         if any(n < 3 for n in self.phase_samples):
             raise ValueError("seg.phase_samples: need at least 3 per phase")
         if self.decision not in ("centroid",):
@@ -295,8 +279,8 @@ class ValidationSettings:
     goal_tolerance_m: float = 0.01
 
     def __post_init__(self) -> None:
-        _non_negative(self.stretch_tolerance_m, "validation.stretch_tolerance_m")
-        _positive(self.goal_tolerance_m, "validation.goal_tolerance_m")
+        non_negative_number(self.stretch_tolerance_m, "validation.stretch_tolerance_m")
+        positive_number(self.goal_tolerance_m, "validation.goal_tolerance_m")
 
 
 @dataclass(frozen=True)
