@@ -144,9 +144,10 @@ class _FastClass:
 
     The GPR mean and variance (:class:`pdmp._mapping.GPRMapping`, same equations, its arrays
     read once), the duration, and the closed form of a fresh start at rest packed per state
-    variable: ``P[k, j] = Phi[k, n(j), j]`` (K + 1, L) with ``n(j)`` the variable style ``j``
-    drives, so ``q[k, n] = sum_{j in n} P[k, j] s_j + Psi[k] [q0, 0, q0, g]_n`` costs (K + 1) L
-    instead of the dense (K + 1) N L.
+    variable: ``P[k, j] = Phi[k, n(j), j]`` with ``n(j)`` the variable style ``j`` drives, held
+    as one (K + 1, W) block per variable (zero-padded to the widest, W), so
+    ``q[k, n] = sum_{j in n} P[k, j] s_j + Psi[k] [q0, 0, q0, g]_n`` costs (K + 1) N W instead of
+    the dense (K + 1) N L.
     """
 
     def __init__(self, primitive: GeneralizedPrimitive, closed: ClosedForm) -> None:
@@ -155,9 +156,17 @@ class _FastClass:
         slices = primitive.pdmp.style_slices()
         owner = np.concatenate([np.full(sl.stop - sl.start, n) for n, sl in enumerate(slices)])
         columns = np.arange(len(owner))
-        self.starts = np.array([sl.start for sl in slices])
-        self.packed_q = np.ascontiguousarray(closed.phi_positions[:, owner, columns])
-        self.packed_v = np.ascontiguousarray(closed.phi_velocities[:, owner, columns])
+        # each variable's block padded to the widest one, W: a stacked (N, K + 1, W) @ (N, W)
+        # product instead of an (K + 1, L) elementwise product and a reduceat (~20x faster)
+        width = max(sl.stop - sl.start for sl in slices)
+        self.slot = columns - np.array([slices[n].start for n in owner])  # (L,) place in block
+        self.owner = owner
+        self.n_dims, self.width = len(slices), width
+        blocks_q = np.zeros((len(slices), closed.phi_positions.shape[0], width))
+        blocks_v = np.zeros_like(blocks_q)
+        blocks_q[owner, :, self.slot] = closed.phi_positions[:, owner, columns].T
+        blocks_v[owner, :, self.slot] = closed.phi_velocities[:, owner, columns].T
+        self.blocks_q, self.blocks_v = blocks_q, blocks_v
         # [q_init, qd_init, q0, goal] with q_init = q0 at rest: Psi acts on [q0, goal] only
         self.psi_q = np.ascontiguousarray(closed.psi_positions[:, [0, 2]].sum(axis=1))
         self.psi_qg = np.ascontiguousarray(closed.psi_positions[:, 3])
@@ -201,14 +210,20 @@ class _FastClass:
         predicted = self.d_out + np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) @ self.d_alpha
         return max(float(predicted), 0.1 * self.primitive.duration_s)
 
+    def _blocked(self, style: np.ndarray) -> np.ndarray:
+        """(N, W, 1): the style (L,) as one zero-padded column per state variable."""
+        blocked = np.zeros((self.n_dims, self.width, 1))
+        blocked[self.owner, self.slot, 0] = style
+        return blocked
+
     def positions(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(K + 1, N) positions of a fresh start at rest."""
-        shaped = np.add.reduceat(self.packed_q * style, self.starts, axis=1)
+        shaped = np.matmul(self.blocks_q, self._blocked(style))[..., 0].T
         return shaped + np.multiply.outer(self.psi_q, q0) + np.multiply.outer(self.psi_qg, goal)
 
     def velocities(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(K + 1, N) velocities on the reference grid (divide by the time scale)."""
-        shaped = np.add.reduceat(self.packed_v * style, self.starts, axis=1)
+        shaped = np.matmul(self.blocks_v, self._blocked(style))[..., 0].T
         return shaped + np.multiply.outer(self.psi_v, q0) + np.multiply.outer(self.psi_vg, goal)
 
 
