@@ -17,6 +17,22 @@ processes read::
     command = ["sim-node"]          # the pdmp sub-command and its own arguments
     inputs = ["robot/*/command", ...]
     outputs = ["sim/world/clock", ...]
+    host = "ground"                 # optional: the host it runs on (see below)
+
+Several hosts (optional; a stack without ``[hosts]`` runs on one machine as before)::
+
+    [hosts.hub]                     # a host name: its address (IP literal or DNS name)
+    address = "10.231.0.1"
+    [hosts.ground]
+    address = "10.231.0.2"
+    [routers]                       # the Zenoh router(s) every node reaches in client mode
+    hosts = ["hub"]                 # one router, or two that connect to each other (a mesh)
+    port = 7447                     # default 7447
+    protocol = "tls"                # "tls" (default; mutual TLS) or "tcp"
+
+With ``[hosts]`` every process names its ``host``, ``[routers]`` is required, and a node's
+client configuration lists every router's endpoint, so a router restart loses no node for good
+(:meth:`StackSpec.router_endpoints`, :mod:`bus.security`).
 
 The launcher, the docker-compose test and every node read this file: a node subscribes to and
 publishes exactly the keys its process declares (:meth:`StackSpec.declared`).
@@ -24,6 +40,8 @@ publishes exactly the keys its process declares (:meth:`StackSpec.declared`).
 
 from __future__ import annotations
 
+import ipaddress
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,9 +49,16 @@ from typing import Any, Final
 
 from bus import keys
 
-__all__ = ["ROLES", "ProcessSpec", "StackSpec", "stack_dir", "load_stack"]
+__all__ = ["ROLES", "ROUTER_PROTOCOLS", "ProcessSpec", "RoutersSpec", "StackSpec", "stack_dir",
+           "load_stack"]
 
 ROLES: Final = ("sim", "planner", "agent")
+ROUTER_PROTOCOLS: Final = ("tls", "tcp")
+DEFAULT_ROUTER_PORT: Final = 7447
+MAX_ROUTERS: Final = 2
+_HOST_NAME: Final = re.compile(r"^[a-z][a-z0-9_-]{0,62}$")
+_DNS_NAME: Final = re.compile(r"^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)"
+                              r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
 
 
 def stack_dir() -> Path:
@@ -75,6 +100,8 @@ class ProcessSpec:
         Keys read and written, relative to the namespace (``robot/*/state``).
     robot : str or None
         For agents: the robot id (from ``--robot`` in the command).
+    host : str or None
+        The ``[hosts]`` name it runs on; None in a single-host stack.
     """
 
     id: str
@@ -83,6 +110,25 @@ class ProcessSpec:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     robot: str | None = None
+    host: str | None = None
+
+
+@dataclass(frozen=True)
+class RoutersSpec:
+    """The ``[routers]`` table: which hosts run a Zenoh router, on which port and protocol.
+
+    Attributes
+    ----------
+    hosts : tuple of str
+        One host, or two whose routers connect to each other.
+    port : int
+    protocol : str
+        ``"tls"`` (mutual TLS) or ``"tcp"``.
+    """
+
+    hosts: tuple[str, ...]
+    port: int = DEFAULT_ROUTER_PORT
+    protocol: str = "tls"
 
 
 @dataclass(frozen=True)
@@ -107,6 +153,42 @@ class StackSpec:
     sim_settings: dict[str, Any] = field(default_factory=dict)
     planner_settings: dict[str, Any] = field(default_factory=dict)
     agent_settings: dict[str, Any] = field(default_factory=dict)
+    hosts: dict[str, str] = field(default_factory=dict)
+    """``[hosts]``: host name -> address (empty: one machine)."""
+    routers: RoutersSpec | None = None
+
+    @property
+    def multihost(self) -> bool:
+        """Whether the stack places its processes on hosts (``[hosts]``)."""
+        return bool(self.hosts)
+
+    def router_endpoint(self, host: str) -> str:
+        """The Zenoh endpoint of the router on ``host`` (``tls/10.231.0.1:7447``)."""
+        if self.routers is None or host not in self.routers.hosts:
+            raise ValueError(f"stack {self.name!r}: no router on host {host!r}")
+        address = self.hosts[host]
+        if ":" in address:  # an IPv6 literal
+            address = f"[{address}]"
+        return f"{self.routers.protocol}/{address}:{self.routers.port}"
+
+    @property
+    def router_endpoints(self) -> list[str]:
+        """Every router's endpoint, in ``[routers] hosts`` order (what each client connects to)."""
+        return [] if self.routers is None else [self.router_endpoint(host)
+                                                for host in self.routers.hosts]
+
+    def processes_on(self, host: str) -> list[ProcessSpec]:
+        """The processes placed on ``host``, in file order.
+
+        Raises
+        ------
+        ValueError
+            ``host`` is not a host of the stack.
+        """
+        if host not in self.hosts:
+            raise ValueError(f"stack {self.name!r} has no host {host!r}; its hosts: "
+                             f"{sorted(self.hosts)}")
+        return [process for process in self.processes if process.host == host]
 
     def process(self, process_id: str) -> ProcessSpec:
         """The process named ``process_id``."""
@@ -159,6 +241,78 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(value)
 
 
+def _check_table(entry: Any, allowed: set[str], required: tuple[str, ...], where: str) -> None:
+    """A table with only ``allowed`` keys and every ``required`` one (errors name the field)."""
+    if not isinstance(entry, dict):
+        raise ValueError(f"{where}: expected a table")
+    extra = set(entry) - allowed
+    if extra:
+        raise ValueError(f"{where}: unknown key(s) {sorted(extra)}")
+    for name in required:
+        if name not in entry:
+            raise ValueError(f"{where}.{name}: missing")
+
+
+def _check_address(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{where}: expected an IP address or DNS name string, got {value!r}")
+    try:
+        return str(ipaddress.ip_address(value))
+    except ValueError:
+        pass
+    if not _DNS_NAME.match(value) or value.replace(".", "").isdigit():
+        raise ValueError(f"{where}: {value!r} is neither an IP address nor a DNS name")
+    return value
+
+
+def _parse_hosts(document: dict[str, Any], source: str) -> dict[str, str]:
+    table = document.get("hosts", {})
+    if not isinstance(table, dict):
+        raise ValueError(f"{source}: hosts: expected a table of [hosts.<name>] tables")
+    hosts: dict[str, str] = {}
+    for name, entry in table.items():
+        where = f"{source}: hosts.{name}"
+        if not _HOST_NAME.match(name):
+            raise ValueError(f"{where}: a host name is lower-case letters, digits, '_' and '-', "
+                             "starting with a letter")
+        _check_table(entry, {"address"}, ("address",), where)
+        hosts[name] = _check_address(entry["address"], f"{where}.address")
+    addresses = list(hosts.values())
+    for address in addresses:
+        if addresses.count(address) > 1:
+            raise ValueError(f"{source}: hosts: address {address!r} given to more than one host")
+    return hosts
+
+
+def _parse_routers(document: dict[str, Any], hosts: dict[str, str],
+                   source: str) -> RoutersSpec | None:
+    where = f"{source}: routers"
+    if "routers" not in document:
+        if hosts:
+            raise ValueError(f"{where}: missing (processes placed on [hosts] reach each other "
+                             "through one or two Zenoh routers: [routers] hosts = [\"...\"])")
+        return None
+    table = document["routers"]
+    _check_table(table, {"hosts", "port", "protocol"}, ("hosts",), where)
+    if not hosts:
+        raise ValueError(f"{where}: needs [hosts.<name>] tables that give the routers' addresses")
+    names = _strings(table["hosts"], f"{where}.hosts")
+    if not 1 <= len(names) <= MAX_ROUTERS or len(set(names)) != len(names):
+        raise ValueError(f"{where}.hosts: one host, or two different hosts (a mesh of two "
+                         f"routers), got {list(names)}")
+    for name in names:
+        if name not in hosts:
+            raise ValueError(f"{where}.hosts: {name!r} is not a [hosts] entry ({sorted(hosts)})")
+    port = table.get("port", DEFAULT_ROUTER_PORT)
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"{where}.port: expected an integer in 1..65535, got {port!r}")
+    protocol = table.get("protocol", "tls")
+    if protocol not in ROUTER_PROTOCOLS:
+        raise ValueError(f"{where}.protocol: must be one of {list(ROUTER_PROTOCOLS)}, got "
+                         f"{protocol!r}")
+    return RoutersSpec(names, port, protocol)
+
+
 def load_stack(name_or_path: str | Path) -> StackSpec:
     """Read and check a stack file, by name (``configs/stack/<name>.toml``) or path.
 
@@ -181,7 +335,7 @@ def load_stack(name_or_path: str | Path) -> StackSpec:
         raise ValueError(f"{path}: not valid TOML ({error})") from None
     source = str(path)
     allowed = {"name", "mission", "namespace", "description", "mission_settings", "sim",
-               "planner", "agent", "process"}
+               "planner", "agent", "process", "hosts", "routers"}
     document = dict(document)
     if "mission" in document and isinstance(document["mission"], dict):
         raise ValueError(f"{source}: 'mission' must be the adapter name; put its settings in "
@@ -194,18 +348,16 @@ def load_stack(name_or_path: str | Path) -> StackSpec:
             raise ValueError(f"{source}: {required}: missing")
     namespace = document.get("namespace", keys.DEFAULT_NAMESPACE)
     keys.validate_part(namespace, f"{source}: namespace")
+    hosts = _parse_hosts(document, source)
+    routers = _parse_routers(document, hosts, source)
+    if not isinstance(document["process"], list):
+        raise ValueError(f"{source}: process: expected [[process]] tables")
     processes = []
     seen: set[str] = set()
     for index, entry in enumerate(document["process"]):
         where = f"{source}: process[{index}]"
-        if not isinstance(entry, dict):
-            raise ValueError(f"{where}: expected a table")
-        extra = set(entry) - {"id", "role", "command", "inputs", "outputs"}
-        if extra:
-            raise ValueError(f"{where}: unknown key(s) {sorted(extra)}")
-        for required in ("id", "role", "command", "inputs", "outputs"):
-            if required not in entry:
-                raise ValueError(f"{where}.{required}: missing")
+        _check_table(entry, {"id", "role", "command", "inputs", "outputs", "host"},
+                     ("id", "role", "command", "inputs", "outputs"), where)
         process_id = entry["id"]
         keys.validate_part(process_id, f"{where}.id")
         if process_id in seen:
@@ -226,7 +378,16 @@ def load_stack(name_or_path: str | Path) -> StackSpec:
                        for key in _strings(entry["inputs"], f"{where}.inputs"))
         outputs = tuple(_check_key(key, namespace, f"{where}.outputs")
                         for key in _strings(entry["outputs"], f"{where}.outputs"))
-        processes.append(ProcessSpec(process_id, entry["role"], command, inputs, outputs, robot))
+        host = entry.get("host")
+        if host is not None and not hosts:
+            raise ValueError(f"{where}.host: {host!r}, but the stack declares no [hosts]")
+        if hosts and host is None:
+            raise ValueError(f"{where}.host: missing (the stack declares [hosts]; every process "
+                             f"names the one it runs on: {sorted(hosts)})")
+        if host is not None and (not isinstance(host, str) or host not in hosts):
+            raise ValueError(f"{where}.host: {host!r} is not a [hosts] entry ({sorted(hosts)})")
+        processes.append(ProcessSpec(process_id, entry["role"], command, inputs, outputs, robot,
+                                     host))
     for role in ("sim", "planner"):
         count = sum(process.role == role for process in processes)
         if count != 1:
@@ -238,4 +399,5 @@ def load_stack(name_or_path: str | Path) -> StackSpec:
         sim_settings=dict(document.get("sim", {})),
         planner_settings=dict(document.get("planner", {})),
         agent_settings=dict(document.get("agent", {})),
+        hosts=hosts, routers=routers,
     )

@@ -19,13 +19,15 @@ __all__ = ["COMMANDS", "main"]
 # order = order in --help
 COMMANDS = ["demo", "learn", "plan", "validate"]
 OPTIONAL_COMMANDS = ["demos", "safety", "compare", "up", "agent", "replay", "record-repair",
-                     "planner-node", "sim-node"]
+                     "planner-node", "sim-node", "router", "credentials"]
+# commands whose module is not stack.commands.<name>
+MODULES = {"router": "stack.router"}
 
 
 def _load_commands() -> dict[str, Any]:
     modules = {}
     for name in COMMANDS + OPTIONAL_COMMANDS:
-        module_name = "stack.commands." + name.replace("-", "_")
+        module_name = MODULES.get(name, "stack.commands." + name.replace("-", "_"))
         try:
             modules[name] = importlib.import_module(module_name)
         except ModuleNotFoundError as error:

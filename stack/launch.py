@@ -16,6 +16,12 @@ cross-talk; or ``PDMP_ZENOH_CONFIG`` with ``zenoh_config``, e.g. clients of a ro
 with SIGTERM to their process groups, then SIGKILL after ``stop_timeout_s``, on a normal end,
 on Ctrl-C, on SIGTERM and when a child crashes.
 
+Several hosts (a stack file with ``[hosts]``, ``pdmp up STACK --host NAME --credentials DIR``):
+the launcher starts only the processes placed on host ``NAME``, opens no router of its own
+(``pdmp router`` runs them), and gives every child the client configuration of its process
+from the credentials folder (``pdmp credentials``: every router's endpoint, user/password and
+mutual TLS); it watches the bus as ``launcher`` and reports the mission as on one host.
+
 With ``LaunchOptions.drivers`` (``pdmp up --drivers``, :mod:`stack.launch_drivers`) the sim is
 started with an ``--endpoint`` per robot driven through a robot protocol and those agents with
 ``--driver px4|pioneer --connect URL``; an external agent is not started, its command is logged.
@@ -139,6 +145,10 @@ class LaunchOptions:
         launcher that every process reaches as a client with credentials made for this run
         (:mod:`bus.security`; ``pdmp up --insecure`` turns it off). False: router-less
         loopback peers on ``peer_port``, which any local process can join.
+    host : str or None
+        Several hosts: start only the processes placed on this ``[hosts]`` entry.
+    credentials : Path or None
+        Several hosts: the folder made by ``pdmp credentials`` (copied to this host).
     """
 
     speed: float | None = 1.0
@@ -154,6 +164,32 @@ class LaunchOptions:
     zenoh_config: Path | None = None
     drivers: Any = None
     secure: bool = True
+    host: str | None = None
+    credentials: Path | None = None
+
+
+def check_host_options(stack: StackSpec, options: LaunchOptions) -> None:
+    """``--host`` and ``--credentials`` against the stack file (before anything starts).
+
+    Raises
+    ------
+    ValueError
+        A stack placed on hosts without both, either of them for a single-host stack, an unknown
+        host, or ``--zenoh-config`` / ``--insecure`` together with hosts.
+    """
+    if not stack.multihost:
+        if options.host is not None or options.credentials is not None:
+            raise ValueError(f"--host/--credentials: stack {stack.name!r} declares no [hosts] "
+                             "(it runs on one machine)")
+        return
+    if options.host is None or options.credentials is None:
+        raise ValueError(f"stack {stack.name!r} places its processes on hosts "
+                         f"{sorted(stack.hosts)}: give --host NAME and --credentials DIR "
+                         "(made by pdmp credentials)")
+    stack.processes_on(options.host)  # raises naming the hosts
+    if options.zenoh_config is not None or not options.secure:
+        raise ValueError("--zenoh-config/--insecure: a stack on several hosts goes through its "
+                         "routers with the credentials of --credentials")
 
 
 class Launcher:
@@ -170,6 +206,7 @@ class Launcher:
 
         self.stack = stack
         self.options = options if options is not None else LaunchOptions()
+        check_host_options(stack, self.options)
         self.peer_port = self.options.peer_port or free_loopback_port()
         self.log_dir = Path(self.options.log_dir) if self.options.log_dir else Path(
             tempfile.mkdtemp(prefix=f"pdmp-{stack.name}-"))
@@ -204,11 +241,33 @@ class Launcher:
     # ------------------------------------------------------------ environment
     @property
     def secured(self) -> bool:
-        """Whether this run goes through its own authenticating router (see ``secure``)."""
+        """Whether this run goes through an authenticating router: its own (see ``secure``), or
+        the routers of a stack on several hosts."""
         return self.options.secure and self.options.zenoh_config is None
 
+    @property
+    def multihost(self) -> bool:
+        """Whether this launcher runs one host's share of a stack placed on several hosts."""
+        return self.stack.multihost
+
+    def local_processes(self) -> list[ProcessSpec]:
+        """The processes this launcher starts (those of ``--host`` on several hosts)."""
+        if self.multihost:
+            return self.stack.processes_on(str(self.options.host))
+        return list(self.stack.processes)
+
     def _make_credentials(self) -> Any:
-        """The run's credentials (made once; the router starts in :meth:`start`)."""
+        """The run's credentials (made once; the router starts in :meth:`start`), or those of
+        ``--credentials`` on several hosts."""
+        if self.credentials is None and self.multihost:
+            from bus.security import RunCredentials
+
+            self.credentials = RunCredentials.load(Path(str(self.options.credentials)))
+            missing = [process.id for process in self.stack.processes
+                       if process.id not in self.credentials.passwords]
+            if missing:
+                raise ValueError(f"--credentials: no credentials for {missing} (made for "
+                                 "another stack?)")
         if self.credentials is None:
             from bus.security import RunCredentials
 
@@ -361,6 +420,13 @@ class Launcher:
         self._wall_start = time.monotonic()
         if self.options.zenoh_config is not None:
             self._bus = open_bus(session_config(self.options.zenoh_config, environ={}))
+        elif self.multihost:
+            local = [process.id for process in self.local_processes()]
+            only = local if only is None else [name for name in only if name in local]
+            self._bus = open_bus(session_config(
+                self._make_credentials().client_file(LAUNCHER_USER), environ={}))
+            logger.info("host %s: %s through %s", self.options.host, only,
+                        self.credentials.connect)
         elif self.secured:
             self._start_router(only)
             self._bus = open_bus(session_config(
@@ -632,10 +698,14 @@ class Launcher:
             "lockstep": p.lockstep if p is not None else None,
             "max_tracking_error_m": tracking,
             "absences": dict(p.absences) if p is not None else None,
+            "watchdog_holds": dict(p.watchdog_holds) if p is not None else None,
             "malformed_reports": malformed,
             "exit_codes": dict(self.exit_codes),
             "undeclared_keys": sorted(self._undeclared_keys),
             "secured": self.secured,
+            "host": self.options.host,
+            "processes": sorted(self.processes),
+            "routers": self.stack.router_endpoints,
             "log_dir": str(self.log_dir),
             "record": None if self.options.record is None else str(self.options.record),
             "drivers": (self.options.drivers.report()["drivers"] if self.options.drivers
@@ -651,13 +721,14 @@ class Launcher:
     def finish(self, outcome: str) -> None:
         """Stop the run: after a finished mission first let the simulator exit by itself (it
         ends after its final report; a SIGTERM while Python finalizes would kill it)."""
-        if outcome == "finished":
+        sim = self.stack.by_role("sim")[0].id
+        if outcome == "finished" and sim in self.processes:
             timeout = self.options.stop_timeout_s
             plan = self.options.drivers
             if plan is not None and plan.uses_endpoints:
                 # The sim runs on after its report until the robots have landed or disconnected.
                 timeout += plan.release_timeout_s / (self.options.speed or 1.0)
-            self.wait_process(self.stack.by_role("sim")[0].id, timeout)
+            self.wait_process(sim, timeout)
         self.stop()
 
     def run(self) -> dict[str, Any]:

@@ -82,6 +82,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--external-agent", action="append", default=[], metavar="ROBOT",
                         help="do not start ROBOT's agent: print the command that runs it (e.g. "
                              "in a second terminal); repeatable")
+    parser.add_argument("--host", default=None, metavar="NAME",
+                        help="a stack placed on several hosts: start only the processes of "
+                             "this [hosts] entry (with --credentials)")
+    parser.add_argument("--credentials", type=Path, default=None, metavar="DIR",
+                        help="the folder made by pdmp credentials (several hosts)")
     parser.add_argument("--fixed-ports", action="store_true",
                         help="endpoint ports PX4 14540+k and Pioneer 8101+k (k: that "
                              "protocol's robots in stack order) instead of free ports")
@@ -184,7 +189,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                             rerun_output=rerun_output, summary_png=summary_png,
                             timeout_s=args.timeout, log_dir=args.log_dir,
                             zenoh_config=args.zenoh_config, drivers=plan,
-                            secure=not args.insecure)
+                            secure=not args.insecure, host=args.host,
+                            credentials=args.credentials)
     try:
         launcher = Launcher(stack, options)
         for robot, command in launcher.external_agents().items():
