@@ -503,3 +503,95 @@ def test_pdmp_credentials_writes_the_folder_and_refuses_a_single_host_stack(tmp_
     assert result.returncode == 2 and "declares no [hosts]" in result.stderr
     result = _pdmp("up", str(STACK), "--headless")
     assert result.returncode == 2 and "give --host NAME and --credentials DIR" in result.stderr
+
+
+MESH_CLIENT = r'''
+import json, sys, time
+import numpy as np
+from bus import keys, schema
+from bus.node import Bus
+from bus.session import session_config
+config, action, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+bus = Bus(session_config(config, environ={}))
+key = keys.robot_trajectory("hexacopter_1")
+start = time.monotonic()
+if action == "listen":
+    heard = []
+    bus.subscribe(key, lambda m: heard.append(round(time.monotonic() - start, 2)),
+                  schema.Trajectory)
+    print(json.dumps({"listening": True}), flush=True)
+    time.sleep(seconds)
+    print(json.dumps({"heard_at": heard}), flush=True)
+else:
+    samples = np.zeros((5, 7))
+    names = ["x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21"]
+    plan = 0
+    while time.monotonic() - start < seconds:
+        plan += 1
+        bus.publish(key, schema.Trajectory(1.0, "hexacopter_1", plan, "transport", 0.0, 0.1,
+                                           names, samples, samples))
+        time.sleep(0.1)
+bus.close()
+'''
+
+
+@pytest.mark.slow
+def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
+    """Routers on hub and ground connect to each other; the agent (uav1) keeps hearing the
+    planner (control) while hub is stopped and restarted, then while ground is stopped."""
+    reason = _can_make_namespaces()
+    if reason is not None:
+        pytest.skip(reason)
+    path = tmp_path / "mesh.toml"
+    path.write_text(_stack_text(**{'hosts = ["hub"]': 'hosts = ["hub", "ground"]'}))
+    stack = load_stack(path)
+    credentials = RunCredentials.make_for_stack(stack, tmp_path / "credentials")
+    assert json.loads(credentials.client_file("planner").read_text())["connect"][
+        "endpoints"] == ["tls/10.231.0.1:7447", "tls/10.231.0.2:7447"]
+    script = tmp_path / "mesh_client.py"
+    script.write_text(MESH_CLIENT)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    network = Namespaces(stack.hosts)
+
+    def router(host: str, run: int) -> subprocess.Popen:
+        log = tmp_path / f"router-{host}-{run}.log"
+        child = network.run(host, ["-m", "stack", "router", "--stack", str(path), "--host", host,
+                                   "--credentials", str(credentials.directory)], log)
+        _wait_for_line(log, "pdmp router: listening on", child, 30.0)
+        return child
+
+    def stop(child: subprocess.Popen) -> None:
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(20) == 0
+
+    try:
+        hub, ground = router("hub", 0), router("ground", 0)
+        listener = network.run("uav1", [str(script), str(credentials.client_file(
+            "agent-hexacopter_1")), "listen", "22"], tmp_path / "listener.log", env=env)
+        assert json.loads(listener.stdout.readline()) == {"listening": True}
+        start = time.monotonic()
+        network.run("control", [str(script), str(credentials.client_file("planner")),
+                                "publish", "21"], tmp_path / "publisher.log", env=env)
+        marks = {}
+        time.sleep(4.0)
+        stop(hub)
+        marks["hub_stopped"] = time.monotonic() - start
+        time.sleep(4.0)
+        hub = router("hub", 1)
+        marks["hub_back"] = time.monotonic() - start
+        time.sleep(4.0)
+        stop(ground)
+        marks["ground_stopped"] = time.monotonic() - start
+        heard = _lines(listener, 60.0)[-1]["heard_at"]
+    finally:
+        network.close()
+    # listener and publisher clocks start within a fraction of a second of each other: look
+    # for messages well inside each window
+    windows = {"both": (1.0, marks["hub_stopped"]),
+               "hub down": (marks["hub_stopped"] + 2.5, marks["hub_back"]),
+               "hub back": (marks["hub_back"] + 1.0, marks["ground_stopped"]),
+               "ground down": (marks["ground_stopped"] + 2.5, 20.0)}
+    for name, (low, high) in windows.items():
+        assert high - low > 0.5, (name, marks)
+        count = sum(low <= t <= high for t in heard)
+        assert count >= 3, (name, marks, count, heard)
