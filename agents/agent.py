@@ -209,13 +209,15 @@ class Agent:
             return False, f"trajectory ended at {self.buffer.end_time_s:.3f} s"
         return True, "tracking"
 
-    def on_state(self, state: schema.RobotState) -> AgentStep:
+    def on_state(self, state: schema.RobotState, dropped: int = 0) -> AgentStep:
         """Answer one ground-truth state with a set-point (and maybe a heartbeat).
 
         Parameters
         ----------
         state : bus.schema.RobotState
             Must be this robot's (others raise ``ValueError``).
+        dropped : int
+            Messages the node's bus dropped so far, reported in the heartbeat's detail.
         """
         if state.robot_id != self.settings.robot_id:
             raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
@@ -226,7 +228,7 @@ class Agent:
         if early is not None and early.stamp <= self.now_s + self.settings.max_future_s:
             self._early = None
             self.buffer.offer(early)
-        yaw = yaw_from_quaternion_xyzw(state.quaternion_xyzw)
+        yaw = yaw_from_quaternion_xyzw(state.quaternion_xyzw.tolist())
         allowed, reason = self._tracking_allowed(now)
         previous = self.status
         if not allowed:
@@ -246,16 +248,18 @@ class Agent:
         self.reason = reason
         heartbeat = None
         if self.status != previous or now >= self._next_heartbeat_s:
-            heartbeat = self.heartbeat(now)
+            heartbeat = self.heartbeat(now, dropped)
             self._next_heartbeat_s = now + self.settings.heartbeat_period_s
         arm, self._arm_command = self._arm_command, None
         return AgentStep(command, heartbeat, arm if self.status == "ok" else None)
 
     def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
         desired = self.buffer.sample(now)
-        self.tracking_error_m = float(np.linalg.norm(
-            desired.positions[: 3 if self.kind == "aerial" else 2]
-            - state.position_m[: 3 if self.kind == "aerial" else 2]))
+        count = 3 if self.kind == "aerial" else 2
+        self.tracking_error_m = math.hypot(*(
+            wanted - actual for wanted, actual in zip(desired.positions[:count].tolist(),
+                                                      state.position_m[:count].tolist(),
+                                                      strict=True)))
         self.max_tracking_error_m = max(self.max_tracking_error_m, self.tracking_error_m)
         period = 1.0 / self.settings.control_hz
         due = now - self._last_control_s >= period - 1e-9

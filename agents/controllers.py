@@ -114,18 +114,24 @@ class TrajectoryBuffer:
             raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
         positions, velocities = trajectory.positions, trajectory.velocities
         last = positions.shape[0] - 1
-        zeros = np.zeros(positions.shape[1])
         offset = (time_s - trajectory.t0_s) / trajectory.dt_s
-        if offset >= last:
+        if offset >= last or last == 0:  # past the end, or a plan of one sample (a point)
+            zeros = np.zeros(positions.shape[1])
             return DesiredState(time_s, positions[last].copy(), zeros, zeros.copy(),
                                 time_s > self.end_time_s + 1e-9)
         index = 0 if offset <= 0.0 else int(math.floor(offset))
         weight = 0.0 if offset <= 0.0 else offset - index
+        # scalar arithmetic on the two samples around time_s: the same IEEE operations, in the
+        # same order, as the row arithmetic of numpy, at a fraction of its call overhead
+        rest = 1.0 - weight
+        dt_s = trajectory.dt_s
+        p0, p1 = positions[index].tolist(), positions[index + 1].tolist()
+        v0, v1 = velocities[index].tolist(), velocities[index + 1].tolist()
         return DesiredState(
             time_s,
-            (1.0 - weight) * positions[index] + weight * positions[index + 1],
-            (1.0 - weight) * velocities[index] + weight * velocities[index + 1],
-            (velocities[index + 1] - velocities[index]) / trajectory.dt_s,
+            np.array([rest * a + weight * b for a, b in zip(p0, p1, strict=True)]),
+            np.array([rest * a + weight * b for a, b in zip(v0, v1, strict=True)]),
+            np.array([(b - a) / dt_s for a, b in zip(v0, v1, strict=True)]),
             False,
         )
 
@@ -222,25 +228,33 @@ class GroundPIController:
         """
         gains = self.gains
         d = gains.lookahead_m
-        x_r, y_r, heading_r = desired.positions[:3]
-        vx_r, vy_r, rate_r = desired.velocities[:3]
-        point_r = np.array([x_r + d * math.cos(heading_r), y_r + d * math.sin(heading_r)])
-        point_rate_r = np.array([vx_r - d * rate_r * math.sin(heading_r),
-                                 vy_r + d * rate_r * math.cos(heading_r)])
+        limit = gains.integral_limit_m_s
+        # scalar arithmetic, operation for operation what the 2-vector form in the class
+        # docstring computes (np.clip(x, lo, hi) is min(max(x, lo), hi) for finite x)
+        x_r, y_r, heading_r = desired.positions[:3].tolist()
+        vx_r, vy_r, rate_r = desired.velocities[:3].tolist()
+        cos_r, sin_r = math.cos(heading_r), math.sin(heading_r)
+        point_r_x, point_r_y = x_r + d * cos_r, y_r + d * sin_r
+        rate_r_x, rate_r_y = vx_r - d * rate_r * sin_r, vy_r + d * rate_r * cos_r
         cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
-        point = np.asarray(position_m, dtype=float)[:2] + d * np.array([cos_h, sin_h])
-        error = point_r - point
-        candidate = np.clip(self._integral + error * max(dt_s, 0.0), -gains.integral_limit_m_s,
-                            gains.integral_limit_m_s)
-        u = point_rate_r + gains.kp_1_s * error + gains.ki_1_s2 * candidate
-        linear = cos_h * u[0] + sin_h * u[1]
-        angular = (-sin_h * u[0] + cos_h * u[1]) / d
+        x, y = (position_m[:2].tolist() if isinstance(position_m, np.ndarray)
+                else [float(value) for value in position_m[:2]])
+        error_x = point_r_x - (x + d * cos_h)
+        error_y = point_r_y - (y + d * sin_h)
+        step = max(dt_s, 0.0)
+        integral_x, integral_y = self._integral.tolist()
+        candidate_x = min(max(integral_x + error_x * step, -limit), limit)
+        candidate_y = min(max(integral_y + error_y * step, -limit), limit)
+        u_x = rate_r_x + gains.kp_1_s * error_x + gains.ki_1_s2 * candidate_x
+        u_y = rate_r_y + gains.kp_1_s * error_y + gains.ki_1_s2 * candidate_y
+        linear = cos_h * u_x + sin_h * u_y
+        angular = (-sin_h * u_x + cos_h * u_y) / d
         saturated = abs(linear) > gains.max_linear_m_s or abs(angular) > gains.max_angular_rad_s
         if not saturated:
-            self._integral = candidate
+            self._integral = np.array([candidate_x, candidate_y])
         return GroundSetpoint(
-            float(np.clip(linear, -gains.max_linear_m_s, gains.max_linear_m_s)),
-            float(np.clip(angular, -gains.max_angular_rad_s, gains.max_angular_rad_s)),
+            min(max(linear, -gains.max_linear_m_s), gains.max_linear_m_s),
+            min(max(angular, -gains.max_angular_rad_s), gains.max_angular_rad_s),
         )
 
 

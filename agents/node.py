@@ -144,13 +144,11 @@ class AgentNode:
             if self.agent.status == "ok" and not self.agent.planner_fresh(state.stamp):
                 self._planner_changed.wait_for(lambda: self.agent.planner_fresh(state.stamp),
                                                timeout=self.stale_grace_wall_s)
-            step = self.agent.on_state(state)
+            step = self.agent.on_state(state, self.bus.dropped)
             self._last_state_wall = time.monotonic()
             self._last_stamp = state.stamp
             self._stale_reported = False
             heartbeat = step.heartbeat
-            if heartbeat is not None:
-                heartbeat = self.agent.heartbeat(state.stamp, self.bus.dropped)
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
         if step.arm is not None:

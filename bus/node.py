@@ -83,6 +83,7 @@ class Bus:
         self._inputs: list[tuple[str, ...]] | None = None
         self._outputs: list[tuple[str, ...]] | None = None
         self._allowed_outputs: set[str] = set()
+        self._key_types: dict[str, type[Message]] = {}
 
     def declare_graph(self, inputs: Sequence[str], outputs: Sequence[str]) -> None:
         """Hold this bus to one process's declared keys (absolute key expressions).
@@ -208,7 +209,10 @@ class Bus:
         ValueError
             Invalid key, key/type mismatch, or invalid message (``MessageError``).
         """
-        expected = schema.message_type_for_key(key)
+        expected = self._key_types.get(key)
+        if expected is None:  # checked once per key (a node publishes on a few keys, often)
+            expected = schema.message_type_for_key(key)
+            self._key_types[key] = expected
         if type(message) is not expected:
             raise ValueError(
                 f"key {key!r} carries {expected.__name__}, got {type(message).__name__}"
@@ -217,7 +221,8 @@ class Bus:
         self._put(key, schema.encode(message), block)
 
     def _put(self, key: str, payload: bytes, block: bool) -> None:
-        publisher, lock = self._publisher(key, block)
+        entry = self._publishers.get((key, block))  # a dict read is atomic; declaring locks
+        publisher, lock = entry if entry is not None else self._publisher(key, block)
         with lock:
             if self._closed:  # closed while this thread waited for the lock
                 raise RuntimeError("bus is closed")
@@ -297,18 +302,21 @@ class Bus:
         if not callable(callback):
             raise ValueError("callback must be callable")
 
+        put, decode = zenoh.SampleKind.PUT, schema.decode
+
         def on_sample(sample: zenoh.Sample) -> None:
-            key = str(sample.key_expr)
-            if sample.kind != zenoh.SampleKind.PUT:
+            # runs for every sample: the key is made a string only when something is reported
+            if sample.kind != put:
                 return
             try:
-                message = schema.decode(sample.payload.to_bytes())
+                message = decode(sample.payload.to_bytes())
             except MessageError as error:
-                self._count_drop(key, str(error))
+                self._count_drop(str(sample.key_expr), str(error))
                 return
             if msg_type is not None and type(message) is not msg_type:
                 self._count_drop(
-                    key, f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}"
+                    str(sample.key_expr),
+                    f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}"
                 )
                 return
             try:
@@ -316,7 +324,7 @@ class Bus:
             except Exception:  # never raise into Zenoh's thread
                 with self._lock:
                     self._callback_errors += 1
-                logger.exception("subscriber callback for %s raised", key)
+                logger.exception("subscriber callback for %s raised", str(sample.key_expr))
 
         return self._declare(key_expr, on_sample)
 

@@ -210,6 +210,11 @@ def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.nda
     return array
 
 
+def _norm(vector: np.ndarray) -> float:
+    """Euclidean norm of a short finite vector (one formula for every check of it)."""
+    return math.hypot(*vector.tolist())
+
+
 def _arrays_equal(first: Any, second: Any) -> bool:
     if isinstance(first, np.ndarray) or isinstance(second, np.ndarray):
         return (
@@ -244,6 +249,17 @@ class Message:
     def validate(self) -> None:
         """Check (and normalize) every field; raise :class:`MessageError` on the first fault."""
         raise NotImplementedError
+
+    def _contents_valid(self) -> bool:
+        """The checks of :meth:`validate` that read array values beyond their finiteness.
+
+        :func:`encode` and :func:`decode` validate a message in full the first time they meet
+        its metadata (scalar fields and array shapes) and, for later messages with the same
+        metadata, check only what can differ: the stamp, the arrays' dtype, shape and
+        finiteness, and this (default: nothing more). A type whose :meth:`validate` reads
+        array values must override it, with the same arithmetic.
+        """
+        return True
 
     @property
     def stamp_s(self) -> float:
@@ -305,8 +321,8 @@ class Clock(Message):
     step: int
 
     def validate(self) -> None:
-        self._set("sim_time_s", _stamp(self.sim_time_s, self._field("sim_time_s")))
-        self._set("step", _integer(self.step, self._field("step")))
+        self._set("sim_time_s", _stamp(self.sim_time_s, "Clock.sim_time_s"))
+        self._set("step", _integer(self.step, "Clock.step"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -330,8 +346,8 @@ class Obstacles(Message):
     obstacles: list[dict[str, Any]]
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        name = self._field("obstacles")
+        self._set("stamp", _stamp(self.stamp, "Obstacles.stamp"))
+        name = "Obstacles.obstacles"
         if not isinstance(self.obstacles, list | tuple):
             raise MessageError(
                 f"{name} must be a list of dict, got {type(self.obstacles).__name__}"
@@ -386,15 +402,18 @@ class RobotState(Message):
     joint_positions_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
+        self._set("stamp", _stamp(self.stamp, "RobotState.stamp"))
+        self._set("robot_id", _identifier(self.robot_id, "RobotState.robot_id"))
         for name, shape in self.ARRAYS.items():
             self._set(name, _array(getattr(self, name), self._field(name), shape))
-        norm = float(np.linalg.norm(self.quaternion_xyzw))
+        norm = _norm(self.quaternion_xyzw)
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
             raise MessageError(
-                f"{self._field('quaternion_xyzw')} must have unit norm, got norm {norm:.6g}"
+                f"{'RobotState.quaternion_xyzw'} must have unit norm, got norm {norm:.6g}"
             )
+
+    def _contents_valid(self) -> bool:
+        return abs(_norm(self.quaternion_xyzw) - 1.0) <= QUATERNION_NORM_TOLERANCE
 
 
 @dataclass(frozen=True, eq=False)
@@ -444,29 +463,29 @@ class Trajectory(Message):
     velocities: np.ndarray
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
-        self._set("plan_id", _integer(self.plan_id, self._field("plan_id")))
-        self._set("phase", _text(self.phase, self._field("phase"), allow_empty=False))
-        self._set("t0_s", _real(self.t0_s, self._field("t0_s")))
-        dt_s = _real(self.dt_s, self._field("dt_s"))
+        self._set("stamp", _stamp(self.stamp, "Trajectory.stamp"))
+        self._set("robot_id", _identifier(self.robot_id, "Trajectory.robot_id"))
+        self._set("plan_id", _integer(self.plan_id, "Trajectory.plan_id"))
+        self._set("phase", _text(self.phase, "Trajectory.phase", allow_empty=False))
+        self._set("t0_s", _real(self.t0_s, "Trajectory.t0_s"))
+        dt_s = _real(self.dt_s, "Trajectory.dt_s")
         if dt_s <= 0.0:
-            raise MessageError(f"{self._field('dt_s')} must be > 0, got {dt_s}")
+            raise MessageError(f"{'Trajectory.dt_s'} must be > 0, got {dt_s}")
         self._set("dt_s", dt_s)
-        names = list(_names(self.state_names, self._field("state_names")))
+        names = list(_names(self.state_names, "Trajectory.state_names"))
         if len(set(names)) != len(names):
-            raise MessageError(f"{self._field('state_names')} must be unique, got {names}")
+            raise MessageError(f"{'Trajectory.state_names'} must be unique, got {names}")
         self._set("state_names", names)
         n = len(names)
         if n == 0:
-            raise MessageError(f"{self._field('state_names')} must name at least one variable")
-        positions = _array(self.positions, self._field("positions"), (None, n))
-        velocities = _array(self.velocities, self._field("velocities"), (None, n))
+            raise MessageError(f"{'Trajectory.state_names'} must name at least one variable")
+        positions = _array(self.positions, "Trajectory.positions", (None, n))
+        velocities = _array(self.velocities, "Trajectory.velocities", (None, n))
         if positions.shape[0] == 0:
-            raise MessageError(f"{self._field('positions')} must have at least one sample")
+            raise MessageError(f"{'Trajectory.positions'} must have at least one sample")
         if velocities.shape != positions.shape:
             raise MessageError(
-                f"{self._field('velocities')} must have the shape of positions "
+                f"{'Trajectory.velocities'} must have the shape of positions "
                 f"{positions.shape}, got {velocities.shape}"
             )
         self._set("positions", positions)
@@ -509,12 +528,12 @@ class Command(Message):
     values: np.ndarray
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("robot_id", _identifier(self.robot_id, self._field("robot_id")))
-        self._set("kind", _choice(self.kind, self._field("kind"), COMMAND_KINDS))
-        values = _array(self.values, self._field("values"), (None,))
+        self._set("stamp", _stamp(self.stamp, "Command.stamp"))
+        self._set("robot_id", _identifier(self.robot_id, "Command.robot_id"))
+        self._set("kind", _choice(self.kind, "Command.kind", COMMAND_KINDS))
+        values = _array(self.values, "Command.values", (None,))
         if self.kind != "hold" and values.shape[0] == 0:
-            raise MessageError(f"{self._field('values')} must not be empty for kind {self.kind!r}")
+            raise MessageError(f"{'Command.values'} must not be empty for kind {self.kind!r}")
         self._set("values", values)
 
 
@@ -543,10 +562,10 @@ class Heartbeat(Message):
     detail: str = ""
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("node", _identifier(self.node, self._field("node")))
-        self._set("status", _choice(self.status, self._field("status"), HEARTBEAT_STATUSES))
-        self._set("detail", _text(self.detail, self._field("detail")))
+        self._set("stamp", _stamp(self.stamp, "Heartbeat.stamp"))
+        self._set("node", _identifier(self.node, "Heartbeat.node"))
+        self._set("status", _choice(self.status, "Heartbeat.status", HEARTBEAT_STATUSES))
+        self._set("detail", _text(self.detail, "Heartbeat.detail"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -576,19 +595,19 @@ class Phase(Message):
     sequence: list[str]
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("planner_id", _identifier(self.planner_id, self._field("planner_id")))
-        self._set("phase", _text(self.phase, self._field("phase"), allow_empty=False))
-        sequence = list(_names(self.sequence, self._field("sequence")))
-        self._set("index", _integer(self.index, self._field("index")))
+        self._set("stamp", _stamp(self.stamp, "Phase.stamp"))
+        self._set("planner_id", _identifier(self.planner_id, "Phase.planner_id"))
+        self._set("phase", _text(self.phase, "Phase.phase", allow_empty=False))
+        sequence = list(_names(self.sequence, "Phase.sequence"))
+        self._set("index", _integer(self.index, "Phase.index"))
         if self.index >= len(sequence):
             raise MessageError(
-                f"{self._field('index')} must be < len(sequence) = {len(sequence)}, "
+                f"{'Phase.index'} must be < len(sequence) = {len(sequence)}, "
                 f"got {self.index}"
             )
         if sequence[self.index] != self.phase:
             raise MessageError(
-                f"{self._field('phase')} {self.phase!r} must equal sequence[{self.index}] "
+                f"{'Phase.phase'} {self.phase!r} must equal sequence[{self.index}] "
                 f"= {sequence[self.index]!r}"
             )
         self._set("sequence", sequence)
@@ -615,13 +634,13 @@ class MissionStatus(Message):
     summary: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
-        self._set("stamp", _stamp(self.stamp, self._field("stamp")))
-        self._set("state", _choice(self.state, self._field("state"), MISSION_STATES))
+        self._set("stamp", _stamp(self.stamp, "MissionStatus.stamp"))
+        self._set("state", _choice(self.state, "MissionStatus.state", MISSION_STATES))
         if not isinstance(self.summary, Mapping):
             raise MessageError(
-                f"{self._field('summary')} must be a dict, got {type(self.summary).__name__}"
+                f"{'MissionStatus.summary'} must be a dict, got {type(self.summary).__name__}"
             )
-        self._set("summary", _canonical_json(self.summary, self._field("summary")))
+        self._set("summary", _canonical_json(self.summary, "MissionStatus.summary"))
 
 
 MESSAGE_TYPES: Final[Mapping[str, type[Message]]] = MappingProxyType(
@@ -698,6 +717,24 @@ def encode(message: Message) -> bytes:
     cls = type(message)
     if MESSAGE_TYPES.get(getattr(cls, "TYPE_NAME", "")) is not cls:
         raise MessageError(f"cannot encode {cls.__name__}: not a message type of bus.schema")
+    values = message.__dict__
+    key = _encode_key(cls, values)
+    if key is not None:
+        plan = _ENCODE_PLANS.get(key)
+        if plan is not None:
+            payload = plan.encode(message, values)
+            if payload is not None:
+                return payload
+    payload = _encode_validated(message)
+    key = _encode_key(cls, values)  # of the validated (normalized) fields
+    if key is not None:
+        _remember(_ENCODE_PLANS, key, _EncodePlan(message, payload))
+    return payload
+
+
+def _encode_validated(message: Message) -> bytes:
+    """:func:`encode` the long way: validate everything, then serialize."""
+    cls = type(message)
     message.validate()
     arrays = [
         (name, np.ascontiguousarray(array, dtype=ARRAY_DTYPE))
@@ -732,13 +769,179 @@ def encode(message: Message) -> bytes:
 
 def _hashable(value: Any) -> Any:
     """A cache key for one metadata value: its type with it (``True`` and ``1`` hash alike but
-    serialize differently), lists of names as tuples; a dict or other list raises TypeError."""
+    serialize differently; so do ``0.0`` and ``-0.0``, hence the sign of floats), lists of
+    names as tuples; a dict or other list raises TypeError."""
     if isinstance(value, list):
         if not all(isinstance(item, str) for item in value):
             raise TypeError("not cacheable")
         return ("list", tuple(value))
     hash(value)
+    if isinstance(value, float):
+        return (type(value).__name__, value, math.copysign(1.0, value))
     return (type(value).__name__, value)
+
+
+# ---------------------------------------------------------------- fast paths
+#
+# A robot's states, commands and heartbeats repeat their metadata (type, scalar fields, array
+# shapes) message after message; only the stamp and the array values change. The first message
+# with given metadata is validated in full; what it proved about the metadata is kept in a plan
+# that checks, for the next ones, only what can differ (stamp, arrays' dtype, shape and
+# finiteness, Message._contents_valid). Any doubt (a check fails, an unusual type) falls back
+# to the full path, which raises the error it always raised. Plans are bounded in number.
+
+_PLAN_LIMIT: Final = 2048
+_WIRE_DTYPE: Final = np.dtype(ARRAY_DTYPE)
+_SMALL: Final = 64  # arrays of up to this many values are checked in scalar code
+_IMMUTABLE: Final = (str, int, float, bool, type(None))
+_SCALAR_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _remember(plans: dict, key: Any, plan: Any) -> None:
+    if len(plans) >= _PLAN_LIMIT:  # e.g. heartbeats whose detail changes every time
+        plans.clear()
+    plans[key] = plan
+
+
+def _scalar_names(cls: type[Message]) -> tuple[str, ...]:
+    names = _SCALAR_NAMES.get(cls)
+    if names is None:
+        names = _SCALAR_NAMES[cls] = cls.scalar_field_names()
+    return names
+
+
+def _encode_key(cls: type[Message], values: dict[str, Any]) -> tuple | None:
+    """The metadata of a message as a hashable key, or None when it has no cacheable form (a
+    dict field, an array that is not a float64 ndarray, a number of a numpy type)."""
+    key: list[Any] = [cls]
+    for name in _scalar_names(cls):
+        value = values.get(name)
+        kind = value.__class__
+        if kind is list:
+            if not all(item.__class__ is str for item in value):
+                return None
+            key.append((list, tuple(value)))
+        elif kind is float:
+            key.append((float, value, math.copysign(1.0, value)))
+        elif kind in _IMMUTABLE:
+            key.append((kind, value))
+        else:
+            return None
+    for name in cls.ARRAYS:
+        array = values.get(name)
+        if array.__class__ is not np.ndarray or array.dtype != _WIRE_DTYPE:
+            return None
+        key.append(array.shape)
+    return tuple(key)
+
+
+class _EncodePlan:
+    """Encode messages whose metadata equals that of one validated message."""
+
+    __slots__ = ("stamp_field", "arrays", "type_version", "tail", "name_length",
+                 "metadata_length", "contents")
+
+    def __init__(self, message: Message, payload: bytes) -> None:
+        cls = type(message)
+        _, _, self.type_version, _, self.name_length, self.metadata_length = (
+            _PREFIX.unpack_from(payload, 0))
+        head_end = _PREFIX.size + self.name_length + self.metadata_length
+        self.tail = bytes(payload[_PREFIX.size:head_end + _padding(head_end)])
+        self.stamp_field = cls.STAMP_FIELD
+        self.arrays = tuple(cls.ARRAYS)
+        self.contents = cls._contents_valid is not Message._contents_valid
+
+    def encode(self, message: Message, values: dict[str, Any]) -> bytes | None:
+        stamp = values[self.stamp_field]
+        if stamp.__class__ is not float or not 0.0 <= stamp < math.inf:
+            return None
+        pieces = [_PREFIX.pack(MAGIC, FORMAT_VERSION, self.type_version, stamp,
+                               self.name_length, self.metadata_length), self.tail]
+        for name in self.arrays:
+            array = values[name]
+            if array.size <= _SMALL:
+                if not all(map(math.isfinite, array.ravel().tolist())):
+                    return None
+            elif not np.isfinite(array).all():
+                return None
+            pieces.append(array.tobytes())  # float64: a multiple of 8 bytes, no padding
+        if self.contents and not message._contents_valid():
+            return None
+        return b"".join(pieces)
+
+
+class _DecodePlan:
+    """Build messages whose header (all but the stamp) equals that of one validated payload."""
+
+    __slots__ = ("cls", "size", "template", "stamp_field", "start", "count", "unpack",
+                 "arrays", "lists", "copies", "contents")
+
+    def __init__(self, message: Message, size: int,
+                 spans: list[tuple[str, tuple[int, ...], int]]) -> None:
+        cls = type(message)
+        template = dict(vars(message))
+        self.lists: list[str] = []
+        self.copies: list[str] = []
+        for name in _scalar_names(cls):
+            value = template[name]
+            # the plan keeps copies of its own: the message it was made from is a reader's,
+            # and a reader may change its message, never the plan
+            if isinstance(value, list) and all(item.__class__ is str for item in value):
+                self.lists.append(name)
+                template[name] = list(value)
+            elif isinstance(value, list | dict):
+                self.copies.append(name)
+                template[name] = copy.deepcopy(value)
+            elif value.__class__ not in _IMMUTABLE:
+                raise TypeError("not cacheable")
+        self.cls = cls
+        self.size = size
+        self.stamp_field = cls.STAMP_FIELD
+        template[cls.STAMP_FIELD] = None
+        itemsize = _WIRE_DTYPE.itemsize
+        self.start = spans[0][2] if spans else size
+        self.arrays = []
+        for name, shape, start in spans:
+            template[name] = None
+            begin = (start - self.start) // itemsize
+            self.arrays.append((name, begin, begin + math.prod(shape),
+                                None if len(shape) == 1 else shape))
+        self.template = template
+        self.count = (size - self.start) // itemsize
+        self.unpack = (struct.Struct(f"<{self.count}d").unpack_from
+                       if 0 < self.count <= _SMALL else None)
+        self.contents = cls._contents_valid is not Message._contents_valid
+
+    def build(self, view: memoryview, size: int, stamp: float) -> Message | None:
+        if size != self.size or not 0.0 <= stamp < math.inf:
+            return None
+        values = self.template.copy()
+        values[self.stamp_field] = stamp
+        if self.arrays:
+            if self.unpack is not None:
+                if not all(map(math.isfinite, self.unpack(view, self.start))):
+                    return None
+                section = np.frombuffer(view, ARRAY_DTYPE, self.count, self.start)
+            else:
+                section = np.frombuffer(view, ARRAY_DTYPE, self.count, self.start)
+                if not np.isfinite(section).all():
+                    return None
+            for name, begin, end, shape in self.arrays:
+                part = section[begin:end]
+                values[name] = part if shape is None else part.reshape(shape)
+        for name in self.lists:
+            values[name] = list(values[name])
+        for name in self.copies:
+            values[name] = copy.deepcopy(values[name])
+        message = self.cls.__new__(self.cls)
+        message.__dict__.update(values)
+        if self.contents and not message._contents_valid():
+            return None
+        return message
+
+
+_ENCODE_PLANS: dict[tuple, _EncodePlan] = {}
+_DECODE_PLANS: dict[tuple[int, int, int, int, bytes], _DecodePlan] = {}
 
 
 _INT_LIMIT: Final = 2**63 - 1  # metadata integers are int64, both ways
@@ -773,8 +976,8 @@ def _dump_metadata(scalars: Mapping[str, Any], shapes: tuple[tuple[str, tuple[in
 @functools.lru_cache(maxsize=1024)
 def _metadata_bytes(scalar_items: tuple[tuple[str, Any], ...],
                     shapes: tuple[tuple[str, tuple[int, ...]], ...]) -> bytes:
-    scalars = {name: list(value) if kind == "list" else value
-               for name, (kind, value) in scalar_items}
+    scalars = {name: list(value[1]) if value[0] == "list" else value[1]
+               for name, value in scalar_items}
     return _dump_metadata(scalars, shapes)
 
 
@@ -893,6 +1096,30 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
         raise MessageError(f"payload must be bytes, got {type(payload).__name__}")
     view = memoryview(payload).cast("B")
     size = len(view)
+    if size >= _PREFIX.size:
+        magic, format_version, type_version, stamp, name_length, metadata_length = (
+            _PREFIX.unpack_from(view, 0))
+        # the lengths belong to the key: the same bytes cut elsewhere are another header
+        plan_key = (format_version, type_version, name_length, metadata_length,
+                    bytes(view[_PREFIX.size:_PREFIX.size + name_length + metadata_length]))
+        plan = _DECODE_PLANS.get(plan_key)
+        if plan is not None and magic == MAGIC:
+            message = plan.build(view, size, stamp)
+            if message is not None:
+                return message
+        message, spans = _decode_validated(view, size)
+        try:
+            _remember(_DECODE_PLANS, plan_key, _DecodePlan(message, size, spans))
+        except TypeError:  # a field of a type the plans do not copy: always the long way
+            pass
+        return message
+    return _decode_validated(view, size)[0]
+
+
+def _decode_validated(view: memoryview, size: int
+                      ) -> tuple[Message, list[tuple[str, tuple[int, ...], int]]]:
+    """:func:`decode` the long way: check everything, build (and validate) the message; with
+    the (name, shape, offset) of each array."""
     head = bytes(view[: len(MAGIC)])
     if head != MAGIC[: len(head)]:
         raise MessageError(f"bad magic: expected {MAGIC!r}, got {head!r}")
@@ -946,7 +1173,7 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
         for name, shape, start in spans
     }
     try:
-        return cls(**{cls.STAMP_FIELD: stamp}, **scalar_values, **arrays)
+        return cls(**{cls.STAMP_FIELD: stamp}, **scalar_values, **arrays), spans
     except MessageError:
         raise
     except (TypeError, ValueError, OverflowError, RecursionError) as error:

@@ -57,6 +57,14 @@ __all__ = [
 
 DRIVER_KINDS: Final = ("sim", "px4", "pioneer")
 
+_LAYOUT_SHAPES: Final = {
+    "position": ((AERIAL_POSITION_LENGTH,),),
+    "velocity": ((GROUND_VELOCITY_LENGTH,),),
+    "hold": ((HOLD_LENGTH,),),
+    "arm": tuple((length,) for length in ARM_LENGTHS),
+}
+"""The shape of ``values`` each command kind has (:mod:`bus.commands`)."""
+
 
 class DriverError(RuntimeError):
     """A driver could not do what it was asked (not connected, closed, wrong set-point)."""
@@ -113,7 +121,10 @@ class Driver(abc.ABC):
                 f"{self.name} driver of {self.robot_id!r} does not accept {command.kind!r} "
                 f"set-points (accepts {list(self.command_kinds)})"
             )
-        parse_command(command)  # layout check before anything leaves the process
+        # layout check before anything leaves the process: the number of values of the kind
+        # (a Command's values are finite by construction); parse_command names any mismatch
+        if command.values.shape not in _LAYOUT_SHAPES.get(command.kind, ()):
+            parse_command(command)
         self._send(command)
 
     @abc.abstractmethod

@@ -1,0 +1,302 @@
+"""The agent's control cycle made cheap (issue 15, soak) without changing what it computes.
+
+- The codec's fast paths (bus.schema: a plan per distinct metadata) give the bytes and messages
+  of the full path, and refuse what it refuses, with its error.
+- The trajectory sampling and the ground PI controller in scalar arithmetic are bit-identical
+  to the numpy row arithmetic they replace (kept below as the reference).
+- The driver's layout check still refuses every wrong layout with parse_command's error.
+- bench/soak.py runs end to end through a real router (a few seconds; counts only).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.controllers import DesiredState, GroundPIController, GroundPIGains, TrajectoryBuffer
+from bus import schema
+from bus.schema import MessageError
+from drivers.base import Driver, GroundSetpoint
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# ---------------------------------------------------------------- codec fast paths
+
+
+def _state(t: float, position=(1.0, 2.0, 3.0), quaternion=(0.0, 0.0, 0.0, 1.0)):
+    return schema.RobotState(t, "r1", list(position), list(quaternion), [0.1, 0.2, 0.3],
+                             [0.0, 0.0, 0.5])
+
+
+def _messages(t: float) -> list[schema.Message]:
+    return [
+        _state(t),
+        schema.RobotState(t, "r1", [1, 2, 3], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0], [0.1, 0.2]),
+        schema.Command(t, "r1", "velocity", [0.5, -0.1]),
+        schema.Command(t, "r1", "hold", np.zeros(0)),
+        schema.Heartbeat(t, "main", "ok"),
+        schema.Clock(t, 7),
+        schema.Trajectory(t, "r1", 2, "U", 0.5, 0.1, ["x", "y", "heading"],
+                          np.arange(12.0).reshape(4, 3), np.ones((4, 3))),
+        schema.Phase(t, "main", "U", 0, ["U", "P"]),
+        schema.MissionStatus(t, "running", {"phase": "U", "done": [1, 2]}),
+        schema.Obstacles(t, [{"box": {"center": [1, 2, 3], "half_size": [1, 1, 1]}}]),
+    ]
+
+
+def test_fast_paths_give_the_bytes_and_messages_of_the_full_path():
+    for first, second in zip(_messages(1.0), _messages(2.5), strict=True):
+        schema.encode(first)  # makes the plans
+        schema.decode(schema.encode(first))
+        payload = schema.encode(second)  # the fast path from here on
+        assert payload == schema._encode_validated(second)
+        decoded = schema.decode(payload)
+        assert decoded == second
+        slow, _ = schema._decode_validated(memoryview(payload), len(payload))
+        assert decoded == slow
+        assert list(vars(decoded)) == list(vars(slow))  # the same fields, in the same order
+        for name in type(second).ARRAYS:
+            assert not getattr(decoded, name).flags.writeable
+
+
+def _refusal(payload: bytes) -> str:
+    with pytest.raises(MessageError) as caught:
+        schema.decode(payload)
+    return str(caught.value)
+
+
+def _patch_double(payload: bytes, index: int, value: float) -> bytes:
+    """Payload with the array section's double number ``index`` replaced."""
+    _, _, _, _, name_length, metadata_length = struct.unpack_from("<4sHHdHI", payload)
+    head_end = 22 + name_length + metadata_length
+    start = head_end + (-head_end % 8) + 8 * index
+    return payload[:start] + struct.pack("<d", value) + payload[start + 8:]
+
+
+def test_fast_decode_refuses_what_the_full_path_refuses_with_its_error():
+    schema.decode(schema.encode(_state(1.0)))  # a plan for this metadata exists
+    good = schema.encode(_state(2.0))
+    cases = {
+        "nan position": _patch_double(good, 0, math.nan),
+        "inf angular velocity": _patch_double(good, 12, math.inf),
+        "not a unit quaternion": _patch_double(good, 6, 0.5),
+        "negative stamp": good[:8] + struct.pack("<d", -1.0) + good[16:],
+        "nan stamp": good[:8] + struct.pack("<d", math.nan) + good[16:],
+        "truncated": good[:-8],
+        "trailing bytes": good + bytes(8),
+        "bad magic": b"XDMP" + good[4:],
+    }
+    for case, payload in cases.items():
+        expected = None
+        try:
+            schema._decode_validated(memoryview(payload).cast("B"), len(payload))
+        except MessageError as error:
+            expected = str(error)
+        assert expected is not None, case
+        assert _refusal(payload) == expected, case
+
+
+def test_the_same_header_bytes_cut_elsewhere_are_another_header():
+    schema.decode(schema.encode(_state(1.0)))
+    good = schema.encode(_state(2.0))
+    magic, fmt, version, stamp, name_length, metadata_length = struct.unpack_from(
+        "<4sHHdHI", good)
+    # one byte of the type name moved into the metadata: "RobotStat" + 'e{...'
+    moved = struct.pack("<4sHHdHI", magic, fmt, version, stamp, name_length - 1,
+                        metadata_length + 1) + good[22:]
+    assert "unknown message type" in _refusal(moved)
+
+
+def test_fast_encode_refuses_what_validation_refuses():
+    schema.encode(_state(1.0))
+    state = _state(2.0)
+    state.position_m.setflags(write=True)
+    state.position_m[1] = math.nan  # changed after construction: encode validates again
+    with pytest.raises(MessageError, match="position_m must be finite"):
+        schema.encode(state)
+    command = schema.Command(3.0, "r1", "velocity", [0.5, -0.1])
+    schema.encode(command)
+    object.__setattr__(command, "stamp", -1.0)
+    with pytest.raises(MessageError, match="stamp must be >= 0"):
+        schema.encode(command)
+
+
+def test_plans_keep_zero_and_negative_zero_apart():
+    plus = schema.Trajectory(0.0, "r1", 1, "U", 0.0, 0.1, ["x"], np.zeros((2, 1)),
+                             np.zeros((2, 1)))
+    minus = schema.Trajectory(0.0, "r1", 1, "U", -0.0, 0.1, ["x"], np.zeros((2, 1)),
+                              np.zeros((2, 1)))
+    assert b'"t0_s":0.0' in schema.encode(plus)
+    assert b'"t0_s":-0.0' in schema.encode(minus)
+
+
+def test_plans_are_bounded():
+    for index in range(schema._PLAN_LIMIT + 10):
+        schema.decode(schema.encode(schema.Heartbeat(1.0, "r1", "ok", f"detail {index}")))
+    assert len(schema._DECODE_PLANS) <= schema._PLAN_LIMIT
+    assert len(schema._ENCODE_PLANS) <= schema._PLAN_LIMIT
+
+
+# ---------------------------------------------------------------- controllers, bit for bit
+
+
+def reference_sample(buffer: TrajectoryBuffer, time_s: float) -> DesiredState:
+    """TrajectoryBuffer.sample before issue 15 (numpy row arithmetic)."""
+    trajectory = buffer.trajectory
+    positions, velocities = trajectory.positions, trajectory.velocities
+    last = positions.shape[0] - 1
+    zeros = np.zeros(positions.shape[1])
+    offset = (time_s - trajectory.t0_s) / trajectory.dt_s
+    if offset >= last:
+        return DesiredState(time_s, positions[last].copy(), zeros, zeros.copy(),
+                            time_s > buffer.end_time_s + 1e-9)
+    index = 0 if offset <= 0.0 else int(math.floor(offset))
+    weight = 0.0 if offset <= 0.0 else offset - index
+    return DesiredState(
+        time_s,
+        (1.0 - weight) * positions[index] + weight * positions[index + 1],
+        (1.0 - weight) * velocities[index] + weight * velocities[index + 1],
+        (velocities[index + 1] - velocities[index]) / trajectory.dt_s,
+        False,
+    )
+
+
+class ReferencePI:
+    """GroundPIController.update before issue 15 (2-vectors and np.clip)."""
+
+    def __init__(self, gains: GroundPIGains) -> None:
+        self.gains = gains
+        self._integral = np.zeros(2)
+
+    def update(self, desired, position_m, heading_rad, dt_s):
+        gains = self.gains
+        d = gains.lookahead_m
+        x_r, y_r, heading_r = desired.positions[:3]
+        vx_r, vy_r, rate_r = desired.velocities[:3]
+        point_r = np.array([x_r + d * math.cos(heading_r), y_r + d * math.sin(heading_r)])
+        point_rate_r = np.array([vx_r - d * rate_r * math.sin(heading_r),
+                                 vy_r + d * rate_r * math.cos(heading_r)])
+        cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
+        point = np.asarray(position_m, dtype=float)[:2] + d * np.array([cos_h, sin_h])
+        error = point_r - point
+        candidate = np.clip(self._integral + error * max(dt_s, 0.0), -gains.integral_limit_m_s,
+                            gains.integral_limit_m_s)
+        u = point_rate_r + gains.kp_1_s * error + gains.ki_1_s2 * candidate
+        linear = cos_h * u[0] + sin_h * u[1]
+        angular = (-sin_h * u[0] + cos_h * u[1]) / d
+        saturated = abs(linear) > gains.max_linear_m_s or abs(angular) > gains.max_angular_rad_s
+        if not saturated:
+            self._integral = candidate
+        return GroundSetpoint(
+            float(np.clip(linear, -gains.max_linear_m_s, gains.max_linear_m_s)),
+            float(np.clip(angular, -gains.max_angular_rad_s, gains.max_angular_rad_s)),
+        )
+
+
+def _same(first: np.ndarray, second: np.ndarray) -> bool:
+    return first.shape == second.shape and first.tobytes() == second.tobytes()
+
+
+def test_sampling_is_bit_identical_to_the_row_arithmetic():
+    rng = np.random.default_rng(15)
+    for _ in range(50):
+        samples, width = int(rng.integers(2, 40)), int(rng.integers(1, 8))
+        trajectory = schema.Trajectory(
+            0.0, "r1", 0, "p", float(rng.normal()), float(rng.uniform(0.01, 0.3)),
+            [f"v{i}" for i in range(width)], rng.normal(size=(samples, width)) * 10,
+            rng.normal(size=(samples, width)))
+        buffer = TrajectoryBuffer("r1")
+        buffer.offer(trajectory)
+        for time_s in rng.uniform(trajectory.t0_s - 1, buffer.end_time_s + 1, 40):
+            new, old = buffer.sample(float(time_s)), reference_sample(buffer, float(time_s))
+            assert new.time_s == old.time_s and new.finished == old.finished
+            for name in ("positions", "velocities", "accelerations"):
+                assert _same(getattr(new, name), getattr(old, name)), name
+
+
+def test_a_plan_of_one_sample_is_a_point_at_any_time():
+    """(Sampling it before its start raised IndexError, before issue 15 too.)"""
+    buffer = TrajectoryBuffer("r1")
+    buffer.offer(schema.Trajectory(0.0, "r1", 0, "p", 1.0, 0.1, ["x", "y"], [[1.0, 2.0]],
+                                   [[0.5, 0.5]]))
+    for time_s in (0.0, 1.0, 5.0):
+        desired = buffer.sample(time_s)
+        assert desired.positions.tolist() == [1.0, 2.0]
+        assert desired.velocities.tolist() == [0.0, 0.0]
+        assert desired.finished == (time_s > 1.0)
+
+
+@pytest.mark.parametrize("limit", [0.2, 0.0])
+def test_ground_pi_is_bit_identical_to_the_vector_form(limit):
+    rng = np.random.default_rng(7)
+    gains = GroundPIGains(integral_limit_m_s=limit, max_linear_m_s=0.8, max_angular_rad_s=2.0)
+    new, old = GroundPIController(gains), ReferencePI(gains)
+    for step in range(2000):
+        scale = 0.05 if step % 3 else 3.0  # in and out of saturation
+        desired = DesiredState(0.0, rng.normal(size=3) * scale, rng.normal(size=3) * scale,
+                               np.zeros(3), False)
+        position = rng.normal(size=3) * scale
+        heading, dt = float(rng.normal()), float(rng.choice([0.0, 0.01, -0.01, 0.02]))
+        position_arg = position if step % 2 else list(position)
+        a = new.update(desired, position_arg, heading, dt)
+        b = old.update(desired, position_arg, heading, dt)
+        assert (a.linear_m_s, a.angular_rad_s) == (b.linear_m_s, b.angular_rad_s)
+        assert _same(new._integral, old._integral)
+
+
+# ---------------------------------------------------------------- driver layout check
+
+
+class _Recorder(Driver):
+    name = "test"
+    command_kinds = ("position", "velocity", "hold", "arm")
+
+    def __init__(self) -> None:
+        super().__init__("r1")
+        self.sent: list[schema.Command] = []
+
+    def _send(self, command: schema.Command) -> None:
+        self.sent.append(command)
+
+
+def test_driver_layout_check_refuses_every_wrong_layout():
+    driver = _Recorder()
+    good = {"position": 12, "velocity": 2, "hold": 4, "arm": 2}
+    for kind, length in good.items():
+        driver.send(schema.Command(1.0, "r1", kind, np.zeros(length)))
+    driver.send(schema.Command(1.0, "r1", "arm", np.zeros(4)))
+    assert len(driver.sent) == 5
+    for kind, length in [("position", 11), ("velocity", 3), ("hold", 0), ("arm", 3)]:
+        with pytest.raises(ValueError, match=f"kind {kind!r}|kind 'arm'"):
+            driver.send(schema.Command(1.0, "r1", kind, np.zeros(length)))
+    assert len(driver.sent) == 5
+
+
+# ---------------------------------------------------------------- the soak, end to end
+
+
+@pytest.mark.slow
+def test_soak_smoke_through_a_real_router():
+    """One agent for a few seconds: the report has every key (no timing is asserted)."""
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "soak.py"), "--agents", "1", "--duration", "3"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    for key in ("agents", "rate_hz", "duration_s", "dropped", "achieved_rate_fraction",
+                "rss_growth_fraction", "cpu_percent", "agent_cycle_cpu_ms", "target_met",
+                "transport_floor_cycle_cpu_ms"):
+        assert key in report, key
+    assert report["agents"] == 1
+    assert isinstance(report["dropped"], int) and report["dropped"] >= 0
+    assert isinstance(report["target_met"], bool)
+    assert {"total", "per_agent", "router"} <= set(report["cpu_percent"])
+    assert report["agents_exited"] == []
