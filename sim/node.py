@@ -23,7 +23,9 @@ the mission (heartbeat status ``ok``), or ``startup_timeout_wall_s`` passes.
 
 Like the robots' own firmware (ARIA's watchdog, PX4's offboard timeout), a robot whose newest
 command is older than ``command_timeout_s`` of sim time (its agent died, or stopped) holds:
-a ground robot stops, an aerial robot hovers where it is.
+a ground robot stops, an aerial robot hovers where it is. A base command stamped more than
+``MAX_COMMAND_FUTURE_S`` ahead of the clock is refused (counted in ``command_errors``): the
+newest stamp wins, so one from the future would drive the robot for good.
 
 Protocol endpoints
 ------------------
@@ -66,7 +68,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -95,6 +97,14 @@ _TERMINAL = ("succeeded", "failed", "aborted", "unsafe")
 _RELEASE_LINGER_S = 1.5
 """Sim time the endpoints keep running after the last robot's release [s]: two of a PX4
 vehicle's 2 Hz heartbeats, so that its driver hears the disarm before the vehicle goes."""
+
+
+_LOGGED_REFUSALS: Final = 20
+"""Refused commands logged one by one; after these, every thousandth (the count is in the
+physics report's ``command_errors``)."""
+MAX_COMMAND_FUTURE_S: Final = 1.0
+"""A base set-point stamped further ahead of the sim's clock is refused [s, sim time]: agents
+stamp each command with the state it answers, so only a forger or a broken clock gets here."""
 
 
 @dataclass(frozen=True)
@@ -374,6 +384,11 @@ class SimNode:
         if command.kind not in accepted:
             return (f"{command.robot_id} takes {' or '.join(accepted)} set-points, "
                     f"not {command.kind}")
+        if command.stamp > self._published_t + MAX_COMMAND_FUTURE_S:
+            # the newest stamp wins and a command times out by its stamp: one from the future
+            # would drive the robot for good and never trip the watchdog
+            return (f"{command.robot_id}: command stamped {command.stamp:.3f} s, more than "
+                    f"{MAX_COMMAND_FUTURE_S} s ahead of the clock ({self._published_t:.3f} s)")
         return None
 
     def _on_command(self, command: schema.Command) -> None:
@@ -381,7 +396,9 @@ class SimNode:
         if refusal is not None:
             with self._condition:
                 self.command_errors += 1
-            logger.warning("command refused: %s", refusal)
+                errors = self.command_errors
+            if errors <= _LOGGED_REFUSALS or errors % 1000 == 0:  # a flood must not fill the disk
+                logger.warning("command refused (%d so far): %s", errors, refusal)
             return
         if command.kind == "arm":
             # Only the arm: never the answer of a lockstep step, never the base's watchdog.
@@ -467,8 +484,8 @@ class SimNode:
             hold = HoldSetpoint(state.position_m, state.yaw_rad)
             self._watchdog_pose[robot_id] = hold
             self.watchdog_holds[robot_id] = self.watchdog_holds.get(robot_id, 0) + 1
-            logger.warning("%s: no command for %.2f s; holding", robot_id,
-                           self.settings.command_timeout_s)
+            logger.warning("%s: no command for %.2f s; holding at %.3f s", robot_id,
+                           self.settings.command_timeout_s, now)
         if isinstance(robot, Hexacopter):
             self._apply_aerial(robot, hold)
         elif isinstance(robot, PioneerArm):
