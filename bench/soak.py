@@ -8,7 +8,8 @@ stack file; every process reaches it in client mode with its own credentials. Th
 user ``launcher``): every 10 ms it publishes the planner's heartbeat and one ground-truth state
 per robot (dropping under congestion, like the live simulator), and every 10 s a new plan per
 robot (a straight line covering the next 30 s). The agents are ``pdmp agent --driver sim
---stack FILE``: each answers every state with one command.
+--stack FILE --json`` (as ``pdmp up`` starts them): each answers every state with one
+command.
 
 ``floor`` is a control: a bare Zenoh client with the same two subscriptions as an agent (its
 state, the planner's heartbeats) that answers each state with a fixed payload and does nothing
@@ -17,7 +18,8 @@ this machine under this load, beside the agents' ``agent_cycle_cpu_ms`` (every s
 agent one cycle: receive and decode, decide, encode and publish).
 
 Reported (JSON last line): ``agents``, ``rate_hz``, ``duration_s``, ``states_sent``,
-``dropped`` (states no command answered, plus malformed messages), ``achieved_rate_fraction``
+``dropped`` (states no command answered, plus malformed messages; ``commands_lost`` says how many of
+those the agents did answer, by their own reports), ``achieved_rate_fraction``
 (min over agents of answered commands per second over ``rate_hz``), ``offered_rate_fraction``
 (states this process managed to send), ``rss_growth_fraction`` (max over agents of the resident
 memory growth from the end of the warm-up to the end), ``cpu_percent`` (``total`` of the agents,
@@ -169,8 +171,9 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         env = dict(environ)
         if user is not None:
             env["PDMP_ZENOH_CONFIG"] = str(credentials.client_file(user))
-        child = subprocess.Popen(command, env=env, stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE if log == "ready" else subprocess.DEVNULL,
+        stdout = (subprocess.PIPE if log == "ready"
+                  else open(folder / f"{user}.out", "w"))  # an agent's --json report
+        child = subprocess.Popen(command, env=env, stdin=subprocess.PIPE, stdout=stdout,
                                  stderr=open(folder / f"{user or 'router'}.log", "wb"), text=True)
         children.append(child)
         if log == "ready" and child.stdout.readline().strip() != "ready":
@@ -182,6 +185,7 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
     rate_period = 1.0 / rate_hz
     answered = {robot: bytearray() for robot in robots}  # answered[robot][step] = 1
     floor_answers = [0]
+    commands_received = [0]  # every agent's command, start-up included
     lock = threading.Lock()
 
     def on_command(command: schema.Command) -> None:
@@ -190,6 +194,7 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
             marks = answered.get(command.robot_id)
             if marks is None:
                 return
+            commands_received[0] += 1
             if step >= len(marks):
                 marks.extend(bytes(step + 1 - len(marks) + 4096))
             marks[step] = 1
@@ -206,8 +211,8 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
                    keys.robot_command(FLOOR_ROBOT, NAMESPACE), answer.hex(),
                    str(credentials.client_file(f"agent-{FLOOR_ROBOT}"))],
                   f"agent-{FLOOR_ROBOT}", "ready")
-    agents = [start([sys.executable, "-m", "stack.cli", "agent", "--robot", robot,
-                     "--driver", "sim", "--stack", str(stack_file)], f"agent-{robot}", "log")
+    agents = [start([sys.executable, "-m", "agents", "--robot", robot, "--driver", "sim",
+                     "--stack", str(stack_file), "--json"], f"agent-{robot}", "log")
               for robot in robots]
     heartbeat_key = keys.planner_heartbeat("main", NAMESPACE)
     state_keys = {robot: keys.robot_state(robot, NAMESPACE) for robot in [*robots,
@@ -281,7 +286,7 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         if not rss_warm:  # a run too short for a baseline after the warm-up
             rss_warm = dict(rss_end)
         time.sleep(1.0)  # the last commands in flight
-        exited = [agent.args[5] for agent in agents if agent.poll() is not None]
+        exited = [agent.args[4] for agent in agents if agent.poll() is not None]
     finally:
         for child in children:
             if child.poll() is None and child.stdin is not None:
@@ -298,6 +303,11 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
     with lock:
         counts = {robot: sum(marks[1:step + 1]) for robot, marks in answered.items()}
         floor_count = floor_answers[0]
+        received = commands_received[0]
+    commands_sent = 0
+    for robot in robots:  # each agent's own count, from its report
+        lines = (folder / f"agent-{robot}.out").read_text().strip().splitlines()
+        commands_sent += json.loads(lines[-1]).get("commands_sent", 0) if lines else 0
     unanswered = sum(step - count for count in counts.values())
     agent_cpu = [cpu[pid] for pid in agent_pids]
     cycle_ms = 1e3 * sum(agent_cpu) / max(sent, 1)
@@ -307,6 +317,9 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         "agents": agent_count, "rate_hz": rate_hz, "duration_s": wall, "warmup_s": warmup_s,
         "states_sent": sent, "dropped": unanswered + bus.dropped,
         "unanswered_states": unanswered, "malformed": bus.dropped,
+        # of the unanswered states, commands the agents sent that never arrived here
+        "agent_commands_sent": commands_sent, "commands_received": received,
+        "commands_lost": max(commands_sent - received, 0),
         "achieved_rate_fraction": achieved,
         "offered_rate_fraction": step / wall / rate_hz,
         "rss_growth_fraction": growth,

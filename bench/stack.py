@@ -7,7 +7,8 @@
    ``Trajectory`` here. Beside it, in the same run, the bare Zenoh round trip between this
    process and an echo process (a ``Heartbeat`` out and back). Reported: p50/p99 of both and
    ``replan_p99_over_zenoh_rtt`` (re-plan p99 over round-trip p99).
-2. Fleet load. 16 real agent processes (``pdmp agent --driver sim``) track a trajectory each
+2. Fleet load (``bench/soak.py`` runs it for long, through a secured router). 16 real agent
+   processes (``pdmp agent --driver sim``) track a trajectory each
    while this process plays the simulator: 16 ground-truth states every 10 ms (paced, dropping
    under congestion like the live simulator) and the planner's heartbeat. Dropped messages are
    the states that got no command back, plus malformed messages; CPU is the agents' user+system
@@ -264,6 +265,7 @@ def main() -> None:
               "met": {"dropped": fleet["dropped"] == 0,
                       "achieved_rate": fleet["achieved_rate_fraction"] >= 0.99,
                       "agent_cycle": fleet["agent_cycle_cpu_ms"] <= 0.3}}
+    report["target_met"] = all(report["met"].values())
     latency, rtt = replan["replan"], replan["zenoh_rtt"]
     print(f"re-plan p50 {latency['p50_ms']:.2f} ms, p99 {latency['p99_ms']:.2f} ms; Zenoh RTT "
           f"p50 {rtt['p50_ms']:.3f} ms, p99 {rtt['p99_ms']:.3f} ms; ratio "

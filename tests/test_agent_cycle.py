@@ -293,10 +293,11 @@ def test_soak_smoke_through_a_real_router():
     report = json.loads(result.stdout.strip().splitlines()[-1])
     for key in ("agents", "rate_hz", "duration_s", "dropped", "achieved_rate_fraction",
                 "rss_growth_fraction", "cpu_percent", "agent_cycle_cpu_ms", "target_met",
-                "transport_floor_cycle_cpu_ms"):
+                "transport_floor_cycle_cpu_ms", "commands_lost", "offered_rate_fraction"):
         assert key in report, key
     assert report["agents"] == 1
     assert isinstance(report["dropped"], int) and report["dropped"] >= 0
+    assert isinstance(report["commands_lost"], int) and report["commands_lost"] >= 0
     assert isinstance(report["target_met"], bool)
     assert {"total", "per_agent", "router"} <= set(report["cpu_percent"])
     assert report["agents_exited"] == []
