@@ -4,7 +4,7 @@ Unsafe sets
 -----------
 An unsafe set lives in a *projection* of the state: a named subset of the state variables and of
 their velocities (``"x"``, ``"y"``, ``"x_dot"`` ...; ``<name>_dot`` is the velocity of ``<name>``).
-Five kinds, each a frozen dataclass validated when built (:func:`parse_unsafe_sets` reads them from
+Six kinds, each a frozen dataclass validated when built (:func:`parse_unsafe_sets` reads them from
 parsed JSON/TOML; errors name the field, ``unsafe_sets[1].radius: must be > 0, got -0.1``):
 
 * :class:`Ball` — ``||z - c|| <= r`` (``unsafe="inside"``), or its outside ``||z - c|| >= r``
@@ -12,6 +12,10 @@ parsed JSON/TOML; errors name the field, ``unsafe_sets[1].radius: must be > 0, g
 * :class:`Box` — axis-aligned, ``lower <= z <= upper``;
 * :class:`Cylinder` — a disk over the first two states, optionally times an interval
   ``axial_range`` of a third one (a vertical cylinder obstacle over ``x, y, z``);
+* :class:`BodyCylinder` — a rigid body placed by the state (spheres and horizontal capsules at
+  offsets from a reference point ``x, y, z``, turned by the yaw ``psi``) meeting a vertical
+  cylinder: the robots' bodies rather than one point; exact in sign, its margin a Lipschitz
+  lower bound (the yaw is not affine in the style);
 * :class:`HalfSpace` — ``normal . z >= offset`` (a ceiling, a wall);
 * :class:`Bounds` — the outside of ``[lower, upper]`` per variable (joint or speed limits),
   a union of half-spaces; a bound may be infinite (none on that side).
@@ -34,6 +38,7 @@ import numpy as np
 from pdmp._safety._solvers import (
     _Prepared,
     _PreparedBall,
+    _PreparedBody,
     _PreparedBox,
     _PreparedCylinder,
     _PreparedHalfSpaces,
@@ -46,6 +51,7 @@ __all__ = [
     "Ball",
     "Box",
     "Cylinder",
+    "BodyCylinder",
     "HalfSpace",
     "Bounds",
     "UNSAFE_SET_KINDS",
@@ -378,6 +384,218 @@ class Cylinder(UnsafeSet):
         return data
 
 
+def _part_offset(values: Any, where: str) -> tuple[float, float, float]:
+    return _numbers(values, where, 3)  # type: ignore[return-value]
+
+
+def _part_radius(value: Any, where: str) -> float:
+    radius = _number(value, where)
+    if radius < 0:
+        raise ValueError(f"{where}: must be >= 0, got {radius!r}")
+    return radius
+
+
+def _part_fields(item: Any, where: str, fields: tuple[str, ...]) -> tuple[Any, ...]:
+    """The fields of one body part, from an object (JSON/TOML) or a tuple in field order."""
+    if isinstance(item, Mapping):
+        unknown = set(item) - set(fields)
+        if unknown:
+            raise ValueError(f"{where}: unknown field '{sorted(unknown)[0]}' "
+                             f"(known: {', '.join(fields)})")
+        for name in fields:
+            if name not in item:
+                raise ValueError(f"{where}.{name}: missing")
+        return tuple(item[name] for name in fields)
+    if isinstance(item, (str, bytes)) or not isinstance(item, Sequence) \
+            or len(item) != len(fields):
+        raise ValueError(f"{where}: expected an object with {', '.join(fields)}, got {item!r}")
+    return tuple(item)
+
+
+@dataclass(frozen=True)
+class BodyCylinder(UnsafeSet):
+    """A rigid body placed by the state, against a vertical cylinder: unsafe where any part of the
+    body meets the disk ``||p[:2] - center|| <= radius`` (times ``axial_range`` of ``p[2]``).
+
+    ``states`` names 4 positions: the body's reference point ``q = (x, y, z)`` and its yaw
+    ``psi`` (about the vertical). A body point with offset ``o`` in the body frame sits at
+    ``p(q, psi) = q + R_z(psi) o``. The parts:
+
+    * ``spheres`` — ``{"offset": [ox, oy, oz], "radius": r}``, the ball of radius ``r`` at
+      ``p(o)``;
+    * ``capsules`` — ``{"start": [..], "end": [..], "radius": r}``, the points within ``r`` of the
+      segment between the two offsets; ``start[2] == end[2]``: horizontal in the body frame, so
+      horizontal at every yaw.
+
+    Without ``axial_range`` the cylinder is infinite (``z`` is then not used).
+
+    Signed distance: the least over the parts of the part's clearance to the cylinder, exact: a
+    ball's is ``sd(p) - r`` (``sd`` the exact signed distance of a point to the solid cylinder);
+    a horizontal segment's nearest point to the cylinder is its point nearest the axis (the
+    cylinder's signed distance grows with the horizontal distance at a fixed height), so its
+    clearance is exact too. The sign is therefore exact at every sampled step: a style is called
+    safe only if every part is clear of the cylinder there.
+
+    Margin: the parts' positions are not affine in the style (the yaw enters through
+    ``cos psi``, ``sin psi``), so the style-space margin is a Lipschitz *lower bound*, not the
+    exact distance: a style change moves every point of part ``j`` by at most
+    ``|d q| + rho_j |d psi|`` (``rho_j`` the part's largest horizontal offset), see
+    :class:`pdmp._safety._solvers._PreparedBody`. Conservative: the reported margin never exceeds
+    the true one; the nearest style it reports touches the set (its distance is an upper bound).
+    """
+
+    center: tuple[float, ...] = ()
+    radius: float = 0.0
+    axial_range: tuple[float, ...] | None = None
+    spheres: tuple[tuple[tuple[float, float, float], float], ...] = ()
+    capsules: tuple[tuple[tuple[float, float, float], tuple[float, float, float], float], ...] = ()
+    kind: ClassVar[str] = "body_cylinder"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.dims != 4:
+            raise ValueError("states: a body needs 4 states (x, y, z and yaw of its reference "
+                             f"point), got {self.dims}")
+        _vector_field(self, "center", 2)
+        radius = _number(self.radius, "radius")
+        if radius <= 0:
+            raise ValueError(f"radius: must be > 0, got {radius!r}")
+        object.__setattr__(self, "radius", radius)
+        if self.axial_range is not None:
+            low, high = _vector_field(self, "axial_range", 2)
+            if not low < high:
+                raise ValueError(f"axial_range[1]: must exceed axial_range[0] = {low!r}")
+        for name in ("spheres", "capsules"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+                raise ValueError(f"{name}: expected a list of parts, got {value!r}")
+        spheres = []
+        for i, item in enumerate(self.spheres):
+            offset, part_radius = _part_fields(item, f"spheres[{i}]", ("offset", "radius"))
+            spheres.append((_part_offset(offset, f"spheres[{i}].offset"),
+                            _part_radius(part_radius, f"spheres[{i}].radius")))
+        capsules = []
+        for i, item in enumerate(self.capsules):
+            start, end, part_radius = _part_fields(item, f"capsules[{i}]",
+                                                   ("start", "end", "radius"))
+            start = _part_offset(start, f"capsules[{i}].start")
+            end = _part_offset(end, f"capsules[{i}].end")
+            if end[2] != start[2]:
+                raise ValueError(f"capsules[{i}].end[2]: must equal start[2] = {start[2]!r} "
+                                 "(a capsule is horizontal in the body frame)")
+            if end[:2] == start[:2]:
+                raise ValueError(f"capsules[{i}].end: must differ from start (else a sphere)")
+            capsules.append((start, end, _part_radius(part_radius, f"capsules[{i}].radius")))
+        if not spheres and not capsules:
+            raise ValueError("spheres: the body needs at least one sphere or capsule")
+        object.__setattr__(self, "spheres", tuple(spheres))
+        object.__setattr__(self, "capsules", tuple(capsules))
+
+    @property
+    def pillar(self) -> Cylinder:
+        """The cylinder itself, over the points' ``x, y`` (and ``z`` with ``axial_range``)."""
+        states = ("x", "y", "z") if self.axial_range is not None else ("x", "y")
+        return Cylinder(states=states, center=self.center, radius=self.radius,
+                        axial_range=self.axial_range)
+
+    @property
+    def reaches(self) -> np.ndarray:
+        """(J,) each part's largest horizontal offset (spheres first, then capsules)."""
+        spheres = [math.hypot(o[0], o[1]) for o, _ in self.spheres]
+        capsules = [max(math.hypot(a[0], a[1]), math.hypot(b[0], b[1]))
+                    for a, b, _ in self.capsules]
+        return np.array(spheres + capsules)
+
+    def _nearest_points(self, coordinates: Sequence[np.ndarray]) -> list[tuple[np.ndarray, ...]]:
+        """Per part the point nearest the cylinder ``(px, py, pz)``, its rotated offset from the
+        reference point ``(wx, wy)`` and the part's radius."""
+        x, y, z, yaw = (np.asarray(c, dtype=float) for c in coordinates)
+        cos, sin = np.cos(yaw), np.sin(yaw)
+        out = []
+        for offset, part_radius in self.spheres:
+            wx, wy = cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]
+            out.append((x + wx, y + wy, z + offset[2], wx, wy, part_radius))
+        for start, end, part_radius in self.capsules:
+            ax, ay = cos * start[0] - sin * start[1], sin * start[0] + cos * start[1]
+            dx, dy = end[0] - start[0], end[1] - start[1]
+            ex, ey = cos * dx - sin * dy, sin * dx + cos * dy  # rotated segment, |e| = |d|
+            # the segment point nearest the axis, in the horizontal plane
+            along = ((self.center[0] - x - ax) * ex + (self.center[1] - y - ay) * ey) \
+                / (dx * dx + dy * dy)
+            along = np.clip(along, 0.0, 1.0)
+            wx, wy = ax + along * ex, ay + along * ey
+            out.append((x + wx, y + wy, z + start[2], wx, wy, part_radius))
+        return out
+
+    def _point_distance(self, px: np.ndarray, py: np.ndarray, pz: np.ndarray) -> np.ndarray:
+        pillar = self.pillar
+        return pillar.signed_distance_of([px, py, pz] if self.axial_range is not None
+                                         else [px, py])
+
+    def part_clearances(self, coordinates: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """Each part's exact clearance (same shape as the coordinates) to the cylinder."""
+        return [self._point_distance(px, py, pz) - r
+                for px, py, pz, _, _, r in self._nearest_points(coordinates)]
+
+    def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        parts = self.part_clearances(coordinates)
+        out = parts[0]
+        for part in parts[1:]:
+            out = np.minimum(out, part)
+        return out
+
+    def _point_gradients(self, points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per part the gradient (P, 3) of the cylinder's distance at its nearest point and the
+        rotated offset (P, 2) of that point."""
+        coordinates = [points[:, i] for i in range(4)]
+        pillar = self.pillar
+        out = []
+        for px, py, pz, wx, wy, _ in self._nearest_points(coordinates):
+            if self.axial_range is not None:
+                grad = pillar.signed_distance_gradient(np.column_stack([px, py, pz]))
+            else:
+                grad = np.column_stack([pillar.signed_distance_gradient(
+                    np.column_stack([px, py])), np.zeros(len(px))])
+            out.append((grad, np.column_stack([wx, wy])))
+        return out
+
+    def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """Gradient (P, 4) with respect to ``(x, y, z, psi)``: of the part with the least
+        clearance, ``d/dq = grad sd`` and ``d/dpsi = grad sd . (e_z x R_z(psi) o)`` at its nearest
+        point (the nearest point of a capsule moves along it, which leaves the first-order change
+        unchanged)."""
+        points = np.asarray(points, dtype=float)
+        parts = self.part_clearances([points[:, i] for i in range(4)])
+        binding = np.argmin(np.stack(parts, axis=1), axis=1)
+        grad = np.zeros((len(points), 4))
+        for j, (point_grad, rotated) in enumerate(self._point_gradients(points)):
+            rows = binding == j
+            grad[rows, :3] = point_grad[rows]
+            grad[rows, 3] = (-point_grad[rows, 0] * rotated[rows, 1]
+                             + point_grad[rows, 1] * rotated[rows, 0])
+        return grad
+
+    def touching_translation(self, offset: np.ndarray, part: int) -> np.ndarray:
+        """The translation (3,) after which part ``part`` of the body at state ``offset`` (4,)
+        touches the cylinder: ``-c grad sd`` at its nearest point (``c`` its clearance)."""
+        offset = np.asarray(offset, dtype=float)[None, :]
+        clearance = self.part_clearances([offset[:, i] for i in range(4)])[part][0]
+        point_grad, _ = self._point_gradients(offset)[part]
+        return -float(clearance) * point_grad[0]
+
+    def _prepare(self, jac: np.ndarray) -> _Prepared:
+        return _PreparedBody(jac, self.part_clearances, self.reaches, self.touching_translation)
+
+    def to_json(self) -> dict[str, Any]:
+        data = {**super().to_json(), "center": list(self.center), "radius": self.radius}
+        if self.axial_range is not None:
+            data["axial_range"] = list(self.axial_range)
+        data["spheres"] = [{"offset": list(o), "radius": r} for o, r in self.spheres]
+        data["capsules"] = [{"start": list(a), "end": list(b), "radius": r}
+                            for a, b, r in self.capsules]
+        return data
+
+
 @dataclass(frozen=True)
 class HalfSpace(UnsafeSet):
     """``normal . z >= offset`` is unsafe (``normal`` (m,) nonzero)."""
@@ -485,13 +703,14 @@ class Bounds(UnsafeSet):
 
 
 UNSAFE_SET_KINDS: dict[str, type[UnsafeSet]] = {
-    cls.kind: cls for cls in (Ball, Box, Cylinder, HalfSpace, Bounds)
+    cls.kind: cls for cls in (Ball, Box, Cylinder, BodyCylinder, HalfSpace, Bounds)
 }
 
 _FIELDS = {
     "ball": ("center", "radius", "unsafe"),
     "box": ("lower", "upper"),
     "cylinder": ("center", "radius", "axial_range"),
+    "body_cylinder": ("center", "radius", "axial_range", "spheres", "capsules"),
     "half_space": ("normal", "offset"),
     "bounds": ("lower", "upper"),
 }
@@ -499,6 +718,7 @@ _REQUIRED = {
     "ball": ("center", "radius"),
     "box": ("lower", "upper"),
     "cylinder": ("center", "radius"),
+    "body_cylinder": ("center", "radius"),
     "half_space": ("normal", "offset"),
     "bounds": ("lower", "upper"),
 }
@@ -512,7 +732,8 @@ def parse_unsafe_sets(
     Parameters
     ----------
     data : a list of objects, or an object with key ``"unsafe_sets"`` holding that list. Each
-        object has ``type`` (``ball``, ``box``, ``cylinder``, ``half_space``, ``bounds``),
+        object has ``type`` (``ball``, ``box``, ``cylinder``, ``body_cylinder``, ``half_space``,
+        ``bounds``),
         ``states`` and the fields of its kind (see the classes); ``name`` is optional.
     state_names : the scenario's state variables; when given, every state name is checked.
     source : prefix of error messages (a file name, a config field).

@@ -545,3 +545,77 @@ class _PreparedCylinder(_Prepared):
         shift = (face - offset[2]) / self.axis_norm2[step]
         face_offset = offset[:2] + self.coupling[step] * shift
         return self.axis[step] * shift + self.face.delta(face_offset, step)
+
+
+class _PreparedBody(_Prepared):
+    """A rigid body's parts against a set (:class:`pdmp._safety._sets.BodyCylinder`): a
+    Lipschitz lower bound of the margin, not the exact one (the yaw makes the parts' positions
+    non-affine in the style).
+
+    A style change ``Delta`` moves the pose rows ``(x, y, z)`` of step ``t`` by ``A_t Delta`` and
+    the yaw by ``a_t . Delta``; a point of the body at horizontal distance ``rho_j`` from the
+    reference point then moves by at most ``|A_t Delta| + rho_j |a_t . Delta|`` (a rotation by
+    ``delta`` about the vertical moves it by ``2 rho_j |sin(delta / 2)| <= rho_j |delta|``), and a
+    part's clearance is 1-Lipschitz in its points. So ``c_j / K_tj`` with ``K_tj`` the Lipschitz
+    constant of ``Delta -> |A_t Delta| + rho_j |a_t . Delta|`` bounds the style distance to the
+    step's unsafe preimage from below. ``K_tj = sqrt(sigma_t^2 + rho_j^2 g_t^2)`` when the yaw row
+    is orthogonal to the position rows (``A_t a_t = 0``: a block-diagonal ``Phi``, each variable
+    on its own styles), ``sigma_t + rho_j g_t`` otherwise (``sigma_t = ||A_t||_2``,
+    ``g_t = |a_t|``).
+
+    Parameters
+    ----------
+    jac : (T, 4, L), rows ``x, y, z, yaw``.
+    clearances : ``f(coordinates) -> list of (...)`` arrays, each part's exact clearance.
+    reaches : (J,) each part's largest horizontal distance from the reference point.
+    touching : ``f(offset (4,), part) -> translation (3,)``: the translation that makes that
+        part touch the set.
+    """
+
+    exact_bounds = True
+
+    def __init__(self, jac: np.ndarray, clearances: Any, reaches: np.ndarray,
+                 touching: Any) -> None:
+        self.jac = jac
+        self.clearances = clearances
+        self.touching = touching
+        position, yaw = jac[:, :3, :], jac[:, 3, :]
+        gram = np.einsum("tml,tnl->tmn", position, position)
+        sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, -1], 0.0))  # (T,)
+        gain = np.linalg.norm(yaw, axis=1)  # (T,)
+        cross = np.linalg.norm(np.einsum("tml,tl->tm", position, yaw), axis=1)
+        orthogonal = cross <= 1e-12 * np.maximum(sigma * gain, 1e-300)
+        reaches = np.asarray(reaches, dtype=float)[None, :]  # (1, J)
+        self.lipschitz = np.where(
+            orthogonal[:, None],
+            np.sqrt(sigma[:, None] ** 2 + (reaches * gain[:, None]) ** 2),
+            sigma[:, None] + reaches * gain[:, None])  # (T, J)
+
+    def _bound(self, offsets: np.ndarray, lipschitz: np.ndarray) -> np.ndarray:
+        """``min_j c_j / K_j`` (0 inside; inf where no style moves a clear part)."""
+        parts = self.clearances([offsets[..., i] for i in range(offsets.shape[-1])])
+        out = None
+        for j, clearance in enumerate(parts):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                piece = np.where(clearance > 0, clearance / lipschitz[..., j], 0.0)
+            piece = np.where(np.isnan(piece), np.inf, piece)
+            out = piece if out is None else np.minimum(out, piece)
+        return out
+
+    def lower_bounds(self, offsets: np.ndarray) -> np.ndarray:
+        return self._bound(offsets, self.lipschitz[None])
+
+    def distances(self, offsets: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        return self._bound(offsets, self.lipschitz[steps])
+
+    def delta(self, offset: np.ndarray, step: int) -> np.ndarray:
+        """A style change whose motion touches the set at ``step`` (an upper bound of the
+        margin): the least change that translates the body onto the set with the yaw kept, if
+        ``A_t`` reaches that translation (else the least-squares change)."""
+        offset = np.asarray(offset, dtype=float)
+        parts = self.clearances([offset[i:i + 1] for i in range(offset.shape[-1])])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = [float(c[0]) / k for c, k in zip(parts, self.lipschitz[step], strict=True)]
+        part = int(np.nanargmin(ratios)) if not np.all(np.isnan(ratios)) else 0
+        target = np.append(self.touching(offset, part), 0.0)
+        return np.linalg.lstsq(self.jac[step], target, rcond=None)[0]
