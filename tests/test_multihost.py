@@ -512,6 +512,11 @@ from bus import keys, schema
 from bus.node import Bus
 from bus.session import session_config
 config, action, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+stop_file = sys.argv[4] if len(sys.argv) > 4 else None
+def running():
+    import os
+    return (time.monotonic() - start < seconds
+            and not (stop_file and os.path.exists(stop_file)))
 bus = Bus(session_config(config, environ={}))
 key = keys.robot_trajectory("hexacopter_1")
 start = time.monotonic()
@@ -520,13 +525,14 @@ if action == "listen":
     bus.subscribe(key, lambda m: heard.append(round(time.monotonic() - start, 2)),
                   schema.Trajectory)
     print(json.dumps({"listening": True}), flush=True)
-    time.sleep(seconds)
+    while running():
+        time.sleep(0.05)
     print(json.dumps({"heard_at": heard}), flush=True)
 else:
     samples = np.zeros((5, 7))
     names = ["x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21"]
     plan = 0
-    while time.monotonic() - start < seconds:
+    while running():
         plan += 1
         bus.publish(key, schema.Trajectory(1.0, "hexacopter_1", plan, "transport", 0.0, 0.1,
                                            names, samples, samples))
@@ -566,12 +572,17 @@ def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
 
     try:
         hub, ground = router("hub", 0), router("ground", 0)
+        # both clients run until the test says stop (router restarts take a variable time
+        # under load, so no fixed schedule), at most 120 s
+        stop_file = tmp_path / "stop"
         listener = network.run("uav1", [str(script), str(credentials.client_file(
-            "agent-hexacopter_1")), "listen", "22"], tmp_path / "listener.log", env=env)
+            "agent-hexacopter_1")), "listen", "120", str(stop_file)], tmp_path / "listener.log",
+            env=env)
         assert json.loads(listener.stdout.readline()) == {"listening": True}
         start = time.monotonic()
         network.run("control", [str(script), str(credentials.client_file("planner")),
-                                "publish", "21"], tmp_path / "publisher.log", env=env)
+                                "publish", "120", str(stop_file)], tmp_path / "publisher.log",
+                    env=env)
         marks = {}
         time.sleep(4.0)
         stop(hub)
@@ -582,6 +593,9 @@ def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
         time.sleep(4.0)
         stop(ground)
         marks["ground_stopped"] = time.monotonic() - start
+        time.sleep(5.0)
+        marks["end"] = time.monotonic() - start
+        stop_file.touch()
         heard = _lines(listener, 60.0)[-1]["heard_at"]
     finally:
         network.close()
@@ -590,7 +604,7 @@ def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
     windows = {"both": (1.0, marks["hub_stopped"]),
                "hub down": (marks["hub_stopped"] + 2.5, marks["hub_back"]),
                "hub back": (marks["hub_back"] + 1.0, marks["ground_stopped"]),
-               "ground down": (marks["ground_stopped"] + 2.5, 20.0)}
+               "ground down": (marks["ground_stopped"] + 2.5, marks["end"] - 0.5)}
     for name, (low, high) in windows.items():
         assert high - low > 0.5, (name, marks)
         count = sum(low <= t <= high for t in heard)
