@@ -457,10 +457,13 @@ class SimNode:
                     self.command_errors += 1
                 logger.warning("arm command for %s refused: %s", robot_id, error)
         now = self.world.sim_time_s
+        silent = {robot_id for robot_id, command in commands.items()
+                  if now - command.stamp > self.settings.command_timeout_s + 1e-9}
+        held = silent | self._team_mates(silent)
         for robot_id, command in commands.items():
             robot = self.robots[robot_id]
-            if now - command.stamp > self.settings.command_timeout_s + 1e-9:
-                self._watchdog(robot_id, robot, now)
+            if robot_id in held:
+                self._watchdog(robot_id, robot, now, None if robot_id in silent else silent)
                 continue
             self._watchdog_pose.pop(robot_id, None)
             try:
@@ -476,16 +479,39 @@ class SimNode:
                     del self._commands[robot_id]
                 logger.warning("command for %s refused: %s", robot_id, error)
 
-    def _watchdog(self, robot_id: str, robot: Any, now: float) -> None:
-        """Hold a robot whose commands stopped: latch its pose once, then keep holding it."""
+    def _team_mates(self, robot_ids: set[str]) -> set[str]:
+        """Robots that hold a payload together with one of ``robot_ids`` (the bar, the cloth).
+
+        A team carries its payload together: when one member's commands stop and the watchdog
+        holds it, the others must hold too, or they drag the payload (and the held robot) along
+        their plan into what the plan no longer avoids (a collision ``bench/faults.py`` found).
+        """
+        mates: set[str] = set()
+        if not robot_ids:
+            return mates
+        for payload in self.world.payloads.values():
+            holders = set(getattr(payload, "holder_names", {}).values())
+            if holders & robot_ids:
+                mates |= holders
+        return (mates - robot_ids) & set(self.robots)
+
+    def _watchdog(self, robot_id: str, robot: Any, now: float,
+                  with_mates_of: set[str] | None = None) -> None:
+        """Hold a robot whose commands stopped (or whose team mate's did, ``with_mates_of``):
+        latch its pose once, then keep holding it."""
         hold = self._watchdog_pose.get(robot_id)
         if hold is None:
             state = robot.state(now)
             hold = HoldSetpoint(state.position_m, state.yaw_rad)
             self._watchdog_pose[robot_id] = hold
             self.watchdog_holds[robot_id] = self.watchdog_holds.get(robot_id, 0) + 1
-            logger.warning("%s: no command for %.2f s; holding at %.3f s", robot_id,
-                           self.settings.command_timeout_s, now)
+            if with_mates_of:
+                logger.warning("%s: holding at %.3f s with its team mate(s) %s (no command from "
+                               "them for %.2f s)", robot_id, now, ", ".join(sorted(with_mates_of)),
+                               self.settings.command_timeout_s)
+            else:
+                logger.warning("%s: no command for %.2f s; holding at %.3f s", robot_id,
+                               self.settings.command_timeout_s, now)
         if isinstance(robot, Hexacopter):
             self._apply_aerial(robot, hold)
         elif isinstance(robot, PioneerArm):

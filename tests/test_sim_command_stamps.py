@@ -1,6 +1,11 @@
-"""The sim refuses a base set-point stamped from the future (bench/faults.py's direct
-commands): the newest stamp wins and a command times out by its stamp, so one stamped 1e6 s
-would drive the robot for good and never trip the firmware watchdog."""
+"""The sim's command table and watchdog against what bench/faults.py injects.
+
+* A base set-point stamped from the future is refused: the newest stamp wins and a command times
+  out by its stamp, so one stamped 1e6 s would drive the robot for good and never trip the
+  firmware watchdog.
+* A team holds together: when the watchdog holds one robot of a payload's team (its commands
+  stopped), its team mates hold too instead of dragging the payload along their plan (a stopped
+  agent's partner flew on and the bar hit the box)."""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import numpy as np
 import pytest
 
 from bus import keys
-from bus.commands import HoldSetpoint, hold_command
+from bus.commands import AerialSetpoint, HoldSetpoint, aerial_command, hold_command
 from bus.setup import SimSetup
 from sim.node import MAX_COMMAND_FUTURE_S, SimNode, SimSettings, build_world
 from tests.test_driver_wiring import FakeBus
@@ -54,3 +59,40 @@ def test_a_flood_of_refused_commands_is_counted_not_logged_one_by_one(node, capl
     refusals = [record for record in caplog.records if "command refused" in record.getMessage()]
     assert 20 <= len(refusals) <= 25
     assert "(3000 so far)" in refusals[-1].getMessage()
+
+
+def _setpoint(position: np.ndarray) -> AerialSetpoint:
+    return AerialSetpoint(position, 0.0, np.zeros(3), np.zeros(3), np.zeros(2))
+
+
+def test_the_partner_of_a_silent_robot_holds_with_it(node):
+    sim, bus, world = node
+    on_command = bus.callbacks[keys.wildcard("robot", "command")]
+    assert set(world.payloads["bar"].holder_names.values()) == {"hexacopter_1", "hexacopter_2"}
+    starts = {robot_id: world.robots[robot_id].state(0.0).position_m.copy()
+              for robot_id in ("hexacopter_1", "hexacopter_2")}
+    on_command(aerial_command(0.0, "hexacopter_2", _setpoint(starts["hexacopter_2"])))
+    for _ in range(100):  # 1 s: hexacopter_1's agent keeps asking for 1 m along +x
+        now = world.sim_time_s
+        on_command(aerial_command(now, "hexacopter_1",
+                                  _setpoint(starts["hexacopter_1"] + [1.0, 0.0, 0.0])))
+        sim._apply_commands()
+        world.step_control()
+    assert sim.watchdog_holds == {"hexacopter_2": 1, "hexacopter_1": 1}
+    moved = np.linalg.norm(world.robots["hexacopter_1"].state(world.sim_time_s).position_m
+                           - starts["hexacopter_1"])
+    assert moved < 0.2, moved  # it held near where its partner went silent, not 1 m on
+
+
+def test_a_robot_whose_partner_is_commanded_is_not_held(node):
+    sim, bus, world = node
+    on_command = bus.callbacks[keys.wildcard("robot", "command")]
+    starts = {robot_id: world.robots[robot_id].state(0.0).position_m.copy()
+              for robot_id in ("hexacopter_1", "hexacopter_2")}
+    for _ in range(50):
+        now = world.sim_time_s
+        for robot_id, start in starts.items():
+            on_command(aerial_command(now, robot_id, _setpoint(start + [0.3, 0.0, 0.0])))
+        sim._apply_commands()
+        world.step_control()
+    assert sim.watchdog_holds == {}
