@@ -8,12 +8,16 @@ style over the environment range; the managed model then plans collision-free wi
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from pdmp._safety import PrimitiveSafety
+from pdmp._safety import BodyCylinder, PrimitiveSafety, parse_unsafe_sets
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.scenario import swept_clearance
+from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.workflow import validate
 
 
@@ -30,6 +34,9 @@ def demos(world):
 @pytest.fixture(scope="module")
 def managed(world, demos):
     return world.manage_demonstrations(demos, world.unsafe_sets(), plan_missing=False)
+
+
+BODIES = Path(__file__).resolve().parent.parent / "configs/unsafe/aerial-transport-bodies.json"
 
 
 def _unsafe_styles(world, primitive, envs):
@@ -142,3 +149,30 @@ def test_pdmp_safety_command_manages_the_cylinder_case(tmp_path):
     assert report["iterations"] >= 1
     assert report["validation"]["success_rate"] == 1.0
     assert (tmp_path / "managed.npz").exists()
+
+
+def test_the_criterion_on_the_bodies_sees_what_the_centre_misses(world, demos, managed):
+    """Issue 10: the body set (both vehicle spheres and the bar's capsule against the cylinder
+    + 5 cm) flags the colliding demonstrations, and on the centre-managed model every pure motion
+    that brings a body into the cylinder by the envelope's certified bound, which the centre
+    criterion calls safe."""
+    (body,) = parse_unsafe_sets(json.loads(BODIES.read_text()), world.state_names)
+    assert isinstance(body, BodyCylinder)
+    geometry = world.geometry
+    assert body.spheres == (((-geometry.half_length_m, 0.0, 0.0), geometry.sphere_radius_m),
+                            ((geometry.half_length_m, 0.0, 0.0), geometry.sphere_radius_m))
+    assert body.capsules == (((-geometry.half_length_m, 0.0, 0.0),
+                              (geometry.half_length_m, 0.0, 0.0), geometry.capsule_radius_m),)
+    (cylinder,) = world.fixed_obstacles
+    envs = world.sample_environments(100, np.random.default_rng(77))
+    member = managed.primitive.primitives["right"]
+    features = np.array([world.features(env) for env in envs])
+    starts = np.array([world.start_goal(env)[0] for env in envs])
+    goals = np.array([world.start_goal(env)[1] for env in envs])
+    _, result = PrimitiveSafety(member, [body], world.state_names) \
+        .evaluate_environments(features, starts, goals)
+    verifier = EnvelopeVerifier([cylinder], geometry, 0.0)
+    entering = np.array([verifier.certified_clearance(member.plan(f, q0, goal).positions) < 0.0
+                         for f, q0, goal in zip(features, starts, goals, strict=True)])
+    assert entering.sum() > 10  # what the centre criterion managed away is not the bodies' case
+    assert np.all(~result.safe[entering])  # the body criterion calls each of them unsafe

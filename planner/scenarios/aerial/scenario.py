@@ -72,6 +72,7 @@ from pdmp._management import (
 from pdmp._mapping import make_mapping
 from pdmp._parametric import PDMP
 from pdmp._primitive import GeneralizedPrimitive, PlanResult, learn_primitive
+from pdmp._safety import BodyCylinder as SafetyBodyCylinder
 from pdmp._safety import Cylinder as SafetyCylinder
 from pdmp._safety import UnsafeSet
 from planner.scenarios.aerial.active import (
@@ -762,8 +763,8 @@ class AerialTransport(Scenario):
         Parameters
         ----------
         demos : the demonstrations (with their avoidance labels).
-        unsafe_sets : vertical cylinders over ``x_o, y_o, z_o``
-            (:meth:`ClassDemonstrator.obstacles_for`).
+        unsafe_sets : body cylinders over ``x_o, y_o, z_o, psi_o`` (the envelope's parts) or
+            vertical cylinders over ``x_o, y_o, z_o`` (:meth:`ClassDemonstrator.obstacles_for`).
         settings : the loop's settings (default the config's ``[safety.management]``).
         constrained : whether ``demos`` were made with the unsafe sets.
         cache_dirs : folders searched for already planned managed demonstrations (the package's
@@ -978,25 +979,34 @@ class ClassDemonstrator:
 
     # the generator
     def obstacles_for(self, unsafe_sets: Sequence[UnsafeSet], clearance_m: float) -> list[Cylinder]:
-        """Obstacles that keep the object centre ``clearance_m`` out of each unsafe set.
+        """Obstacles that keep the motion ``clearance_m`` out of each unsafe set.
 
-        A set ``||(x_o, y_o) - c|| <= rho`` (times ``z_o in [a, b]``) becomes the vertical
-        cylinder of radius ``rho - r_c + clearance``: the object centre lies on the bar's capsule
-        axis, so a capsule clear of that cylinder keeps the centre at least ``clearance`` outside
-        the set (and the whole envelope out of the cylinder the set was drawn around). It reaches
-        from below the floor to above the ceiling: demonstrations pass beside the set, never over
-        it, so that passing over and passing beside never mix in one class.
+        * A body set (:class:`pdmp._safety.BodyCylinder` over ``x_o, y_o, z_o, psi_o``: the
+          envelope's parts against a vertical cylinder) becomes that cylinder itself, widened by
+          ``clearance_m``: OMPL's checker already checks the whole envelope against it.
+        * A centre set ``||(x_o, y_o) - c|| <= rho`` (a :class:`pdmp._safety.Cylinder` over
+          ``x_o, y_o, z_o``) becomes the vertical cylinder of radius ``rho - r_c + clearance``:
+          the object centre lies on the bar's capsule axis, so a capsule clear of that cylinder
+          keeps the centre at least ``clearance`` outside the set.
+
+        Both reach from below the floor to above the ceiling: demonstrations pass beside the
+        set, never over it, so that passing over and passing beside never mix in one class.
         """
         radius_c = self.scenario.geometry.capsule_radius_m
         bounds = self.scenario.config.bounds
         obstacles = []
         for index, unsafe_set in enumerate(unsafe_sets):
             states = tuple(unsafe_set.states)
-            if not isinstance(unsafe_set, SafetyCylinder) or states != ("x_o", "y_o", "z_o"):
+            if isinstance(unsafe_set, SafetyBodyCylinder) \
+                    and states == ("x_o", "y_o", "z_o", "psi_o"):
+                radius = unsafe_set.radius + clearance_m
+            elif isinstance(unsafe_set, SafetyCylinder) and states == ("x_o", "y_o", "z_o"):
+                radius = unsafe_set.radius - radius_c + clearance_m
+            else:
                 raise ValueError(f"unsafe_sets[{index}]: the aerial generator takes vertical "
-                                 "cylinders over (x_o, y_o, z_o) only")
-            obstacles.append(Cylinder(tuple(unsafe_set.center),
-                                      unsafe_set.radius - radius_c + clearance_m,
+                                 "cylinders over (x_o, y_o, z_o) or body cylinders over "
+                                 "(x_o, y_o, z_o, psi_o) only")
+            obstacles.append(Cylinder(tuple(unsafe_set.center), radius,
                                       bounds.z_m[0] - 1.0, bounds.z_m[1] + 1.0))
         return obstacles
 
@@ -1029,23 +1039,34 @@ class ClassDemonstrator:
 
     def side_walls(self, unsafe_sets: Sequence[UnsafeSet], clearance_m: float,
                    guess: np.ndarray | None) -> list[Box]:
-        """Walls that make a new demonstration pass each unsafe set on ``guess``'s side.
+        """Walls that make a new demonstration pass each unsafe set on one side.
 
-        The side is the sign of ``y_o - c_y`` averaged over the guess's samples within the set's
-        x extent; the other side is closed by a thin slab (``2 * _SLAB_HALF_M`` thick, at the
-        set's x) from the set's centre out to the y bound. Without a guess (or one that never
-        comes near) the generator is free.
+        A centre set, and any set for ``over``: on ``guess``'s side, the sign of ``y_o - c_y``
+        averaged over the guess's samples within the set's x extent (without a guess, or one
+        that never comes near, the generator is free). A body set
+        (:class:`pdmp._safety.BodyCylinder`) for ``left`` and ``right``: on the class's own side
+        (+y, -y: the side it passes the box), so the class stays one homotopy class around the box
+        and the set together: with the whole envelope kept out of a set near the start, the gap
+        between the set and a box beside it is often too narrow (OMPL finds no path on the
+        guess's side there), and a class passing the set on one side here and on the other
+        elsewhere cannot be generalized (the regression between the two crosses the set). The
+        other side is closed by a thin slab (``2 * _SLAB_HALF_M`` thick, at the set's x) from the
+        set's centre out to the y bound.
         """
-        if guess is None:
-            return []
-        guess = np.asarray(guess, dtype=float)
         bounds = self.scenario.config.bounds
         walls = []
-        for obstacle in self.obstacles_for(unsafe_sets, clearance_m):
-            near = np.abs(guess[:, 0] - obstacle.center[0]) <= obstacle.radius
-            if not np.any(near):
-                continue
-            left = float(np.mean(guess[near, 1] - obstacle.center[1])) >= 0.0
+        for unsafe_set, obstacle in zip(unsafe_sets, self.obstacles_for(unsafe_sets, clearance_m),
+                                        strict=True):
+            if isinstance(unsafe_set, SafetyBodyCylinder) and self.direction != "over":
+                left = self.direction == "left"
+            else:
+                if guess is None:
+                    continue
+                guess = np.asarray(guess, dtype=float)
+                near = np.abs(guess[:, 0] - obstacle.center[0]) <= obstacle.radius
+                if not np.any(near):
+                    continue
+                left = float(np.mean(guess[near, 1] - obstacle.center[1])) >= 0.0
             x_low, x_high = obstacle.center[0] - _SLAB_HALF_M, obstacle.center[0] + _SLAB_HALF_M
             y_low, y_high = ((bounds.y_m[0] - 1.0, obstacle.center[1]) if left
                              else (obstacle.center[1], bounds.y_m[1] + 1.0))
@@ -1078,10 +1099,10 @@ class ClassDemonstrator:
     ) -> tuple[np.ndarray, np.ndarray]:
         """A demonstration of this class in ``env`` that keeps out of ``unsafe_sets``.
 
-        Walls fix the class around the box (:meth:`class_walls`) and, from ``initial_guess``
-        (the nearby demonstration the loop continues from), the side of each unsafe set
-        (:meth:`side_walls`). Raises ``RuntimeError`` when OMPL finds no valid path or the path
-        is not of this class.
+        Walls fix the class around the box (:meth:`class_walls`) and the side of each unsafe set
+        (:meth:`side_walls`: the side of ``initial_guess``, the nearby demonstration the loop
+        continues from, or for a body set the class's own side). Raises
+        ``RuntimeError`` when OMPL finds no valid path or the path is not of this class.
         """
         world = self._world(env, unsafe_sets, initial_guess)
         key = self._key(world)
