@@ -157,7 +157,8 @@ class _FastClass:
         owner = np.concatenate([np.full(sl.stop - sl.start, n) for n, sl in enumerate(slices)])
         columns = np.arange(len(owner))
         # each variable's block padded to the widest one, W: a stacked (N, K + 1, W) @ (N, W)
-        # product instead of an (K + 1, L) elementwise product and a reduceat (~20x faster)
+        # product instead of an (K + 1, L) elementwise product and a reduceat (2.6x faster
+        # measured side by side for N = 7, K + 1 = 1001, L = 224)
         width = max(sl.stop - sl.start for sl in slices)
         self.slot = columns - np.array([slices[n].start for n in owner])  # (L,) place in block
         self.owner = owner

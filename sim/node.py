@@ -459,11 +459,11 @@ class SimNode:
         now = self.world.sim_time_s
         silent = {robot_id for robot_id, command in commands.items()
                   if now - command.stamp > self.settings.command_timeout_s + 1e-9}
-        held = silent | self._team_mates(silent)
+        mates = self._team_mates(silent)
         for robot_id, command in commands.items():
             robot = self.robots[robot_id]
-            if robot_id in held:
-                self._watchdog(robot_id, robot, now, None if robot_id in silent else silent)
+            if robot_id in silent or robot_id in mates:
+                self._watchdog(robot_id, robot, now, mates.get(robot_id))
                 continue
             self._watchdog_pose.pop(robot_id, None)
             try:
@@ -479,21 +479,22 @@ class SimNode:
                     del self._commands[robot_id]
                 logger.warning("command for %s refused: %s", robot_id, error)
 
-    def _team_mates(self, robot_ids: set[str]) -> set[str]:
-        """Robots that hold a payload together with one of ``robot_ids`` (the bar, the cloth).
+    def _team_mates(self, robot_ids: set[str]) -> dict[str, set[str]]:
+        """Robots (not in ``robot_ids``) that hold a payload (the bar, the cloth) together with
+        some of ``robot_ids``: ``{mate: those of robot_ids it holds a payload with}``.
 
         A team carries its payload together: when one member's commands stop and the watchdog
         holds it, the others must hold too, or they drag the payload (and the held robot) along
         their plan into what the plan no longer avoids (a collision ``bench/faults.py`` found).
         """
-        mates: set[str] = set()
+        mates: dict[str, set[str]] = {}
         if not robot_ids:
             return mates
         for payload in self.world.payloads.values():
             holders = set(getattr(payload, "holder_names", {}).values())
-            if holders & robot_ids:
-                mates |= holders
-        return (mates - robot_ids) & set(self.robots)
+            for mate in (holders - robot_ids) & set(self.robots):
+                mates.setdefault(mate, set()).update(holders & robot_ids)
+        return {mate: silent for mate, silent in mates.items() if silent}
 
     def _watchdog(self, robot_id: str, robot: Any, now: float,
                   with_mates_of: set[str] | None = None) -> None:
