@@ -13,6 +13,11 @@ control step), stamped with the state's time:
   aerial robots hover there, ground robots stop. Tracking resumes only on a trajectory planned
   *after* holding began, with the planner alive again (never back onto the stale plan).
 
+A state whose stamp jumps (before the newest accepted state, or more than ``max_stamp_jump_s``
+after it) is not believed: the agent's time stays, and the state is answered with a hold at
+the last accepted pose, stamped with the state's time (status ``holding``, as for any other
+doubt; tracking resumes as after any hold).
+
 Heartbeats say which, and why, as compact JSON in their ``detail``.
 """
 
@@ -71,6 +76,18 @@ class AgentSettings:
         A trajectory or planner heartbeat stamped more than this ahead of the newest state is
         not believed [s, sim time]: the newest stamp wins, so one from the future (forged, or
         from a clock that jumped) would otherwise shut out every later plan.
+    max_stamp_jump_s : float
+        A state stamped before the newest accepted state, or more than this after it, is
+        refused [s, sim time]: the agent's time does not follow it (else one forged or broken
+        stamp would move the agent's clock, and with it what :attr:`max_future_s` lets in),
+        the state is answered with a hold at the last accepted pose, and the refusal is
+        counted (``stamp_jumps`` in the heartbeat's detail). Sim time advances one mocap
+        period per state (0.01 s at 100 Hz; at most 1 s, since ``mocap_hz`` is a whole
+        number of Hz), and not at all while the sim is paused or waits in lockstep, so the
+        default 1.0 s never trips in a lockstep or real-time run: it would take 100 states
+        in a row lost at 100 Hz. The first state is always accepted (an agent may start
+        mid-run). A driven agent applies the same bound to the stack clock it follows
+        (:class:`agents.driven.DrivenAgentNode`).
     """
 
     robot_id: str
@@ -82,6 +99,7 @@ class AgentSettings:
     ground_gains: GroundPIGains = field(default_factory=GroundPIGains)
     aerial_lookahead_s: float = 0.0
     max_future_s: float = 1.0
+    max_stamp_jump_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot_id, str) or not self.robot_id:
@@ -91,7 +109,7 @@ class AgentSettings:
             raise ValueError(f"AgentSettings.kind must be one of {list(ROBOT_KINDS)}, "
                              f"got {self.kind!r}")
         for name in ("control_hz", "planner_timeout_s", "trajectory_timeout_s",
-                     "heartbeat_period_s", "max_future_s"):
+                     "heartbeat_period_s", "max_future_s", "max_stamp_jump_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
                     math.isfinite(value) and value > 0.0):
@@ -141,7 +159,12 @@ class Agent:
         self.hold_since_s = -math.inf
         self.rejected = 0
         self.future_stamps = 0
+        self.stamp_jumps = 0  # states (or clock ticks) refused for a jump in their stamps
         self.now_s = 0.0  # the newest state's stamp (sim time starts at 0)
+        self._last_state: schema.RobotState | None = None  # the newest accepted state
+        # the stamps a state may have to be accepted (any, before the first)
+        self._stamp_low, self._stamp_high = -math.inf, math.inf
+        self._clock_low, self._clock_high = -math.inf, math.inf  # the same, of the clock
         self._early: schema.Trajectory | None = None  # ahead of the states, offered later
         self.tracking_error_m = 0.0
         self.max_tracking_error_m = 0.0
@@ -186,6 +209,19 @@ class Agent:
             self.planner_stamp = heartbeat.stamp
             self.planner_status = heartbeat.status
 
+    def accept_clock(self, stamp: float) -> bool:
+        """Whether a tick of the clock the agent follows (stamped ``stamp``) is believed: not
+        before the newest accepted tick, not more than ``max_stamp_jump_s`` after it (the
+        first is always accepted); a refusal is counted in :attr:`stamp_jumps`. For a node
+        whose time is a clock rather than the states (:class:`agents.driven.DrivenAgentNode`).
+        """
+        if not self._clock_low <= stamp <= self._clock_high:
+            self.stamp_jumps += 1
+            return False
+        self._clock_low = max(self._clock_low, stamp - 1e-9)
+        self._clock_high = stamp + self.settings.max_stamp_jump_s + 1e-9
+        return True
+
     # ------------------------------------------------------------ decision
     def planner_fresh(self, now_s: float) -> bool:
         """Whether the newest planner heartbeat is within ``planner_timeout_s`` of ``now_s``."""
@@ -209,7 +245,8 @@ class Agent:
             return False, f"trajectory ended at {self.buffer.end_time_s:.3f} s"
         return True, "tracking"
 
-    def on_state(self, state: schema.RobotState, dropped: int = 0) -> AgentStep:
+    def on_state(self, state: schema.RobotState, dropped: int = 0,
+                 check_stamp: bool = True) -> AgentStep:
         """Answer one ground-truth state with a set-point (and maybe a heartbeat).
 
         Parameters
@@ -218,11 +255,21 @@ class Agent:
             Must be this robot's (others raise ``ValueError``).
         dropped : int
             Messages the node's bus dropped so far, reported in the heartbeat's detail.
+        check_stamp : bool
+            Refuse a state whose stamp jumps (see ``AgentSettings.max_stamp_jump_s``): it is
+            answered with a hold and moves nothing. False for a node that stamps the states
+            itself, with a clock it checks (:meth:`accept_clock`).
         """
         if state.robot_id != self.settings.robot_id:
             raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
                              f"{self.settings.robot_id!r}")
         now = state.stamp
+        if check_stamp:
+            if not self._stamp_low <= now <= self._stamp_high:
+                return self._refuse(state, dropped)
+            self._stamp_low = max(self._stamp_low, now - 1e-9)
+            self._stamp_high = now + self.settings.max_stamp_jump_s + 1e-9
+        self._last_state = state
         self.now_s = max(self.now_s, now)
         early = self._early
         if early is not None and early.stamp <= self.now_s + self.settings.max_future_s:
@@ -252,6 +299,35 @@ class Agent:
             self._next_heartbeat_s = now + self.settings.heartbeat_period_s
         arm, self._arm_command = self._arm_command, None
         return AgentStep(command, heartbeat, arm if self.status == "ok" else None)
+
+    def _refuse(self, state: schema.RobotState, dropped: int) -> AgentStep:
+        """A state whose stamp jumped: hold at the newest accepted state's pose (answered at
+        the state's stamp, which a lockstep sim waits for; a sim refuses a future one, and an
+        old one loses to the newer commands); the agent's time stays where it was."""
+        self.stamp_jumps += 1
+        accepted = self._last_state
+        last = accepted.stamp if accepted is not None else self.now_s
+        if self.hold is None:
+            source = accepted if accepted is not None else state
+            self.hold = HoldSetpoint(np.array(source.position_m),
+                                     yaw_from_quaternion_xyzw(source.quaternion_xyzw.tolist()))
+            self.hold_since_s = last
+        if state.stamp < last:
+            self.reason = (f"state stamped {state.stamp:.3f} s refused: before the last "
+                           f"accepted one ({last:.3f} s)")
+        else:
+            self.reason = (f"state stamped {state.stamp:.3f} s refused: more than "
+                           f"{self.settings.max_stamp_jump_s:g} s after the last accepted one "
+                           f"({last:.3f} s)")
+        previous, self.status = self.status, "holding"
+        self._setpoint_command = None
+        self._arm_command = None
+        heartbeat = None
+        every = max(1, round(self.settings.heartbeat_period_s * self.settings.control_hz))
+        if previous != "holding" or (self.stamp_jumps - 1) % every == 0:
+            heartbeat = self.heartbeat(last, dropped)  # stamped with the agent's own time
+        return AgentStep(hold_command(state.stamp, self.settings.robot_id, self.hold),
+                         heartbeat)
 
     def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
         desired = self.buffer.sample(now)
@@ -294,6 +370,7 @@ class Agent:
             rejected=self.rejected,
             future_stamps=self.future_stamps,
             dropped=dropped,
+            extra={"stamp_jumps": self.stamp_jumps},
         )
         return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,
                                 detail.to_json())

@@ -17,6 +17,10 @@ State and time
   mocap bridge's). Commands, the trajectory and the planner's heartbeats are all on that clock.
   While the clock is silent for longer than ``state_timeout_wall_s`` (sim or mocap gone), it is
   run on at wall-clock pace from its last stamp, so that the failsafes below still count down.
+  A tick stamped before the newest one, or more than ``max_stamp_jump_s`` after it
+  (:class:`agents.agent.AgentSettings`), is refused and counted (``stamp_jumps`` in the
+  heartbeat's detail): the agent's time does not follow it (if the clock then goes silent, the
+  wall clock runs it on as above).
 - The telemetry is extrapolated to that time, over the wall time between its arrival and the
   clock tick's (times the clock's measured rate, sim seconds per wall second; at most
   ``MAX_PREDICTION_S``), as a state estimator would (:func:`predict_state`): a Pioneer's SIP is
@@ -324,7 +328,15 @@ class DrivenAgentNode:
     def _on_clock(self, clock: schema.Clock) -> None:
         wall = time.monotonic()
         with self._lock:
-            if clock.sim_time_s < self._clock_stamp:
+            if clock.sim_time_s < self._clock_stamp or not self.agent.accept_clock(
+                    clock.sim_time_s):  # back, or too far ahead: refused (a stamp jump)
+                if clock.sim_time_s < self._clock_stamp:
+                    self.agent.stamp_jumps += 1
+                jumps = self.agent.stamp_jumps
+                if jumps == 1 or jumps % 1000 == 0:
+                    logger.warning("%s: clock tick stamped %.3f s refused (%d so far): the "
+                                   "last accepted one is %.3f s", self.robot_id,
+                                   clock.sim_time_s, jumps, self._clock_stamp)
                 return
             self._clock_stamp = clock.sim_time_s
             self._clock_wall = wall
@@ -478,7 +490,7 @@ class DrivenAgentNode:
         with self._lock:
             twist = ground_twist(state, self._twist) if self.agent.kind == "ground" else None
             state = predict_state(state, age, twist)
-            step = self.agent.on_state(state)
+            step = self.agent.on_state(state, check_stamp=False)  # stamped by its clock
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
         silent = self.clock_silent()

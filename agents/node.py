@@ -16,8 +16,10 @@ time for a late heartbeat callback (once per transition; holding is then immedia
 
 A malformed message on any input is logged and dropped by :class:`bus.node.Bus`; a well-formed
 one that does not fit (another robot's trajectory, unknown variables) is refused by the agent;
-neither stops the node. If no state arrives for ``state_timeout_wall_s`` of wall time
-(simulator or mocap gone), the agent sends a hold and reports ``stale``.
+neither stops the node. A state whose stamp jumps (back, or more than ``max_stamp_jump_s``
+ahead) is answered with a hold and logged (the first, then every 1000th). If no state arrives
+for ``state_timeout_wall_s`` of wall time (simulator or mocap gone), the agent sends a hold
+and reports ``stale``.
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ class AgentNode:
         self._last_state_wall = time.monotonic()
         self._last_stamp = 0.0
         self._stale_reported = False
+        self._stamp_jumps = 0
         self.commands_sent = 0
         self.driver_errors = 0
         self._viz_status = ""
@@ -151,6 +154,11 @@ class AgentNode:
             heartbeat = step.heartbeat
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
+            jumps = self.agent.stamp_jumps
+        if jumps != self._stamp_jumps:  # a state refused for a jump in its stamp
+            self._stamp_jumps = jumps
+            if jumps == 1 or jumps % 1000 == 0:  # a flood must not fill the disk
+                logger.warning("%s: %s (%d so far)", self.robot_id, reason, jumps)
         if step.arm is not None:
             self._send(step.arm)  # first: the sim applies it within the step the command answers
         if self._send(step.command):
