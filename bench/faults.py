@@ -296,6 +296,7 @@ def _robots(stack_name: str) -> list[str]:
 def _hostile_messages(stack_name: str, sim_t: float, k: int) -> dict[str, list[tuple[str, Any]]]:
     """Forged messages by purpose: key -> message (plan ids and numbers mark them)."""
     from bus import keys, schema
+    from bus.reports import PhysicsReport
 
     robots = _robots(stack_name)
     aerial = stack_name.startswith("aerial")
@@ -304,10 +305,9 @@ def _hostile_messages(stack_name: str, sim_t: float, k: int) -> dict[str, list[t
     out["status"].append((keys.mission_status("main"), schema.MissionStatus(
         sim_t, "succeeded", {"state": "succeeded", "replans": FORGED_REPLANS,
                              "goal_error_m": FORGED_GOAL_ERROR_M})))
-    out["physics"].append((keys.mission_status("physics"), schema.MissionStatus(
-        sim_t, "succeeded", {"collision_free": True, "contacts": 0,
-                             "sim_time_s": FORGED_SIM_TIME_S,
-                             "min_clearance_m": FORGED_CLEARANCE_M})))
+    out["physics"].append((keys.physics(), schema.PhysicsStatus(sim_t, PhysicsReport(
+        state="succeeded", collision_free=True, contacts=0, sim_time_s=FORGED_SIM_TIME_S,
+        min_clearance_m=FORGED_CLEARANCE_M))))
     for index, robot in enumerate(robots):
         if aerial:  # down into the low wall
             names = ["x", "y", "z", "yaw", "eta_1", "eta_2"]

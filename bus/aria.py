@@ -38,6 +38,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Final
 
+from bus.frames import wrap_angle
+
 __all__ = [
     "SYNC_BYTES",
     "MAX_COUNT",
@@ -603,11 +605,9 @@ def decode_sip(packet: Packet) -> Sip:
 # ----------------------------------------------------------------------- robot parameters
 def _wrap_angle(angle_rad: float) -> float:
     """``angle_rad`` mapped into (-pi, pi]."""
-    # The ARIA protocol's own convention (+pi stays +pi on the wire), deliberately not the
-    # method's pdmp.wrap_angle, [-pi, pi): bus imports nothing of pdmp, and the codec must
-    # round-trip the robot's angles as the protocol defines them.
-    wrapped = math.remainder(angle_rad, math.tau)
-    return math.pi if wrapped == -math.pi else wrapped
+    # The ARIA protocol's own convention (+pi stays +pi on the wire): the stack's wrap,
+    # [-pi, pi), mirrored (the IEEE remainder is odd, so elsewhere it is the same number).
+    return -wrap_angle(-angle_rad)
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,15 @@ def quaternion_xyzw_from_yaw(yaw_rad: float) -> np.ndarray:
     return np.array([0.0, 0.0, np.sin(half), np.cos(half)])
 
 
+def wrap_angle(angle_rad: float) -> float:
+    """``angle_rad`` mapped into ``[-pi, pi)`` [rad]: the stack's one wrap, the convention of
+    the method's ``pdmp.wrap_angle`` (scalar, as it runs in control cycles; bus imports nothing
+    of pdmp). ``math.remainder`` is exact (IEEE remainder), so no round-off creeps in.
+    """
+    wrapped = math.remainder(angle_rad, math.tau)
+    return -math.pi if wrapped == math.pi else wrapped
+
+
 def yaw_from_quaternion_xyzw(quaternion_xyzw: np.ndarray) -> float:
     """Yaw (rotation about world z of the body x axis) of a unit quaternion, in ``(-pi, pi]``.
 

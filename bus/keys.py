@@ -12,7 +12,8 @@ Only the (entity, stream) pairs listed in :data:`STREAMS` exist:
 ==========  ====================  ===================================================
 entity      streams               carried by (``bus.schema``)
 ==========  ====================  ===================================================
-sim         clock, obstacles      ``Clock``, ``Obstacles`` (entity id ``world``)
+sim         clock, obstacles,     ``Clock``, ``Obstacles``, ``PhysicsStatus`` (the
+            physics               physics report; entity id ``world``)
 robot       state, trajectory,    ``RobotState`` (ground truth, mocap-like),
             command, heartbeat    ``Trajectory`` (from the planner), ``Command``
                                   (set-point to a driver), ``Heartbeat`` (agent)
@@ -37,7 +38,7 @@ SIM_WORLD_ID: Final = "world"
 """Entity id of the (single) simulated world."""
 
 STREAMS: Final[dict[str, tuple[str, ...]]] = {
-    "sim": ("clock", "obstacles"),
+    "sim": ("clock", "obstacles", "physics"),
     "robot": ("state", "trajectory", "command", "heartbeat"),
     "planner": ("phase", "heartbeat"),
     "mission": ("status",),
@@ -47,6 +48,7 @@ STREAMS: Final[dict[str, tuple[str, ...]]] = {
 KEY_TYPES: Final[dict[str, str]] = {
     "clock": "Clock",
     "obstacles": "Obstacles",
+    "physics": "PhysicsStatus",
     "state": "RobotState",
     "trajectory": "Trajectory",
     "command": "Command",
@@ -250,6 +252,11 @@ def clock(namespace: str = DEFAULT_NAMESPACE) -> str:
 def obstacles(namespace: str = DEFAULT_NAMESPACE) -> str:
     """Environment observations: ``<ns>/sim/world/obstacles``."""
     return build_key("sim", SIM_WORLD_ID, "obstacles", namespace)
+
+
+def physics(namespace: str = DEFAULT_NAMESPACE) -> str:
+    """``<ns>/sim/world/physics``: the sim's physics report (contacts, clearances, payloads)."""
+    return build_key("sim", SIM_WORLD_ID, "physics", namespace)
 
 
 def robot_state(robot_id: str, namespace: str = DEFAULT_NAMESPACE) -> str:

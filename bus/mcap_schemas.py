@@ -11,7 +11,8 @@ Each message type ``T`` of :data:`bus.schema.MESSAGE_TYPES` has one JSON schema,
 fixed array lengths, allowed values and the field descriptions of its docstring). A message is one
 JSON object with every dataclass field in declaration order: numbers as JSON numbers, arrays as
 (nested) lists of numbers (``Trajectory.positions`` of shape (T, n) is a list of T lists of n),
-``Obstacles.obstacles`` and ``MissionStatus.summary`` as they are. Units and frames are those of
+``Obstacles.obstacles`` and ``MissionStatus.summary`` as they are, ``PhysicsStatus.report`` as
+its ``to_dict()``. Units and frames are those of
 :mod:`bus.schema` (SI, world frame W, quaternions ``[x, y, z, w]``).
 
 Floats are written with Python's ``repr`` (what :func:`json.dumps` does), which round-trips a
@@ -47,7 +48,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from bus import schema
+from bus import reports, schema
 
 __all__ = [
     "SCHEMA_ENCODING",
@@ -93,6 +94,47 @@ _SCALAR_TYPES: Final[Mapping[str, dict[str, Any]]] = {
     "list[dict[str, Any]]": {"type": "array", "items": {"type": "object"}},
     "dict[str, Any]": {"type": "object"},
 }
+
+
+# Field annotations of the typed reports (bus.reports) a message may carry.
+_REPORT_TYPES: Final[Mapping[str, dict[str, Any]]] = {
+    "str": {"type": "string"},
+    "bool": {"type": "boolean"},
+    "int": {"type": "integer"},
+    "float": {"type": "number"},
+    "float | None": {"type": ["number", "null"]},
+    "str | None": {"type": ["string", "null"]},
+    "list[str]": {"type": "array", "items": {"type": "string"}},
+    "list[float]": {"type": "array", "items": {"type": "number"}},
+    "list[str] | None": {"type": ["array", "null"], "items": {"type": "string"}},
+    "dict[str, float]": {"type": "object", "additionalProperties": {"type": "number"}},
+    "dict[str, int]": {"type": "object", "additionalProperties": {"type": "integer"}},
+    "dict[str, dict[str, Any]]": {"type": "object",
+                                  "additionalProperties": {"type": "object"}},
+}
+
+
+def _report_schema(cls: type) -> dict[str, Any]:
+    """The JSON schema of a typed report of :mod:`bus.reports` (its ``to_dict()`` form: fields
+    left out when None or empty, unknown keys allowed)."""
+    described = _field_descriptions(cls)
+    properties: dict[str, Any] = {}
+    for item in fields(cls):
+        if item.name == "extra":
+            continue
+        annotation = str(item.type)
+        nested = re.fullmatch(r"dict\[str, (\w+)\]", annotation)
+        if annotation in _REPORT_TYPES:
+            prop = dict(_REPORT_TYPES[annotation])
+        elif nested and isinstance(getattr(reports, nested.group(1), None), type):
+            prop = {"type": "object",
+                    "additionalProperties": _report_schema(getattr(reports, nested.group(1)))}
+        else:
+            raise ValueError(f"{cls.__name__}.{item.name}: no JSON schema for type {annotation}")
+        if item.name in described:
+            prop["description"] = described[item.name]
+        properties[item.name] = prop
+    return {"type": "object", "properties": properties, "additionalProperties": True}
 
 
 def dumps(value: Any) -> bytes:
@@ -165,6 +207,8 @@ def message_json_schema(cls: type[schema.Message]) -> dict[str, Any]:
             prop = _array_schema(cls.ARRAYS[item.name])
         elif str(item.type) in _SCALAR_TYPES:
             prop = dict(_SCALAR_TYPES[str(item.type)])
+        elif isinstance(getattr(reports, str(item.type), None), type):
+            prop = _report_schema(getattr(reports, str(item.type)))
         else:
             raise ValueError(f"{cls.TYPE_NAME}.{item.name}: no JSON schema for type {item.type}")
         if item.name == cls.STAMP_FIELD:
@@ -211,6 +255,8 @@ def message_to_json(message: schema.Message) -> dict[str, Any]:
         value = getattr(message, item.name)
         if isinstance(value, np.ndarray):
             value = value.tolist()
+        elif hasattr(value, "to_dict"):  # a typed report (bus.reports)
+            value = value.to_dict()
         elif isinstance(value, tuple):
             value = list(value)
         values[item.name] = value

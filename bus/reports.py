@@ -1,17 +1,18 @@
 """Typed reports carried inside messages: what one process tells another beyond the schema's
 own fields.
 
-Three payloads travel as JSON inside :mod:`bus.schema` messages and are read by other
-processes (the launcher's run report, the run summary):
+Three payloads travel inside :mod:`bus.schema` messages and are read by other processes (the
+launcher's run report, the run summary):
 
 - :class:`MissionReport`: the planner's ``MissionStatus.summary`` on ``mission/<id>/status``;
-- :class:`PhysicsReport`: the sim's ``MissionStatus.summary`` on ``mission/physics/status``;
+- :class:`PhysicsReport`: the ``report`` field of the sim's ``PhysicsStatus`` on
+  ``sim/world/physics``, checked by the message itself on construction and so on decode;
 - :class:`AgentDetail`: an agent's ``Heartbeat.detail`` (a JSON text) on
   ``robot/<id>/heartbeat``.
 
-The carriers and their encoding do not change (the summary stays a JSON dict, the detail a JSON
-string; same message version): a writer builds the dataclass and sends :meth:`to_dict`
-(``to_json`` for the detail); a reader parses with ``from_dict(data, source)``, which checks
+The summary stays a JSON dict and the detail a JSON string (same message versions); a writer
+builds the dataclass and sends :meth:`to_dict` (``to_json`` for the detail); a reader parses
+with ``from_dict(data, source)``, which checks
 every field (type, finiteness of numbers) and raises :class:`bus.schema.MessageError` naming
 the source and the field. A key missing from the data takes the field's default (older
 recordings lack newer keys); unknown keys are kept, in order, in ``extra`` (adapters add
@@ -27,7 +28,9 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from bus.schema import MessageError, _canonical_json, _real
+from bus.validation import MessageError, str_keyed
+from bus.validation import canonical_json as _canonical_json
+from bus.validation import real as _real
 
 __all__ = [
     "MissionReport",
@@ -90,14 +93,7 @@ def _list_of(check: _Check) -> _Check:
 
 def _dict_of(check: _Check) -> _Check:
     def entries(value: Any, name: str) -> dict[str, Any]:
-        if not isinstance(value, Mapping):
-            raise MessageError(f"{name} must be a dict, got {_type_name(value)}")
-        result = {}
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise MessageError(f"{name} keys must be str, got {key!r}")
-            result[key] = check(item, f"{name}[{key!r}]")
-        return result
+        return str_keyed(value, name, check)
 
     return entries
 
@@ -357,7 +353,7 @@ class ClothReport(_Typed):
 
 @dataclass(frozen=True)
 class PhysicsReport(_Typed):
-    """The sim's physics report (``MissionStatus.summary`` on ``mission/physics/status``),
+    """The sim's physics report (``PhysicsStatus.report`` on ``sim/world/physics``),
     written by :meth:`sim.node.SimNode.report`: routinely while the mission runs and once at
     its end (state not ``running``).
 

@@ -64,6 +64,8 @@ from typing import Any, ClassVar, Final
 import numpy as np
 
 from bus import keys
+from bus.reports import PhysicsReport
+from bus.validation import MessageError, canonical_json, real
 
 MAGIC: Final = b"PDMP"
 FORMAT_VERSION: Final = 1
@@ -83,20 +85,9 @@ MISSION_STATES: Final = ("idle", "running", "paused", "succeeded", "failed", "ab
 QUATERNION_NORM_TOLERANCE: Final = 1e-4
 
 
-class MessageError(ValueError):
-    """A message could not be encoded, decoded or constructed; the text says why."""
-
-
 # ---------------------------------------------------------------- field checks
 
-
-def _real(value: Any, field_name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise MessageError(f"{field_name} must be a real number, got {type(value).__name__}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise MessageError(f"{field_name} must be finite, got {number}")
-    return number
+_real = real
 
 
 def _stamp(value: Any, field_name: str) -> float:
@@ -147,26 +138,7 @@ def _names(value: Any, field_name: str) -> tuple[str, ...]:
     return names
 
 
-def _canonical_json(value: Any, field_name: str) -> Any:
-    """Return ``value`` as plain JSON types (dict with str keys, list, str, finite numbers)."""
-    if value is None or isinstance(value, bool | str):
-        return value
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return _real(value, field_name)
-    if isinstance(value, np.ndarray):
-        return _canonical_json(value.tolist(), field_name)
-    if isinstance(value, list | tuple):
-        return [_canonical_json(item, f"{field_name}[{i}]") for i, item in enumerate(value)]
-    if isinstance(value, Mapping):
-        canonical = {}
-        for name, item in value.items():
-            if not isinstance(name, str):
-                raise MessageError(f"{field_name} keys must be str, got {name!r}")
-            canonical[name] = _canonical_json(item, f"{field_name}[{name!r}]")
-        return canonical
-    raise MessageError(f"{field_name} must be JSON-able, got {type(value).__name__}")
+_canonical_json = canonical_json
 
 
 _FLOAT64 = np.dtype(np.float64)
@@ -643,6 +615,47 @@ class MissionStatus(Message):
         self._set("summary", _canonical_json(self.summary, "MissionStatus.summary"))
 
 
+@dataclass(frozen=True, eq=False)
+class PhysicsStatus(Message):
+    """The sim's physics report: what the world saw (contacts, clearances, payloads, timing).
+
+    Published by the sim routinely while the mission runs and once at its end. The report is a
+    typed field: its every sub-field is checked on construction, so on :func:`decode`
+    (:class:`bus.reports.PhysicsReport`, whose ``from_dict`` gives the missing keys their
+    defaults and keeps unknown ones in ``extra``). On the wire it is its ``to_dict()`` inside
+    the metadata JSON.
+
+    Attributes
+    ----------
+    stamp : float
+        Simulation time [s] of the report.
+    report : PhysicsReport
+        The report; ``report.state`` is one of :data:`MISSION_STATES` (``running`` until the
+        final report).
+    """
+
+    TYPE_NAME: ClassVar[str] = "PhysicsStatus"
+
+    stamp: float
+    report: PhysicsReport
+
+    def validate(self) -> None:
+        self._set("stamp", _stamp(self.stamp, "PhysicsStatus.stamp"))
+        report = self.report
+        if isinstance(report, PhysicsReport):
+            report = report.to_dict()  # checked again: a report may be built unchecked
+        self._set("report", PhysicsReport.from_dict(report, "PhysicsStatus.report"))
+        _choice(self.report.state, "PhysicsStatus.report.state", MISSION_STATES)
+
+    @property
+    def state(self) -> str:
+        """The report's mission state (``running`` until the final report)."""
+        return self.report.state
+
+    def scalar_fields(self) -> dict[str, Any]:
+        return {"report": self.report.to_dict()}
+
+
 MESSAGE_TYPES: Final[Mapping[str, type[Message]]] = MappingProxyType(
     {
         cls.TYPE_NAME: cls
@@ -655,6 +668,7 @@ MESSAGE_TYPES: Final[Mapping[str, type[Message]]] = MappingProxyType(
             Heartbeat,
             Phase,
             MissionStatus,
+            PhysicsStatus,
         )
     }
 )
@@ -664,6 +678,7 @@ STREAM_TYPES: Final[Mapping[tuple[str, str], type[Message]]] = MappingProxyType(
     {
         ("sim", "clock"): Clock,
         ("sim", "obstacles"): Obstacles,
+        ("sim", "physics"): PhysicsStatus,
         ("robot", "state"): RobotState,
         ("robot", "trajectory"): Trajectory,
         ("robot", "command"): Command,

@@ -74,6 +74,10 @@ def _check_key(key: str, namespace: str, where: str) -> str:
     if len(parts) != 3:
         raise ValueError(f"{where}: key {key!r} must be <entity>/<id>/<stream>")
     entity, entity_id, stream = parts
+    if key == "mission/physics/status":
+        # the key of the physics report before it became a message type of its own
+        raise ValueError(f"{where}: {key!r} is no longer used: the sim's physics report is a "
+                         f"PhysicsStatus on 'sim/world/physics'; write that key instead")
     try:
         if entity_id == "*":
             keys.wildcard(entity, stream, namespace)

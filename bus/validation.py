@@ -1,14 +1,77 @@
-"""Input checks of the stack's processes (sim, drivers, command layouts), one message style:
-``<field> must ...``, naming the field. The method (``pdmp``) has its own, in ``pdmp._checks``:
-it imports nothing of the stack."""
+"""Input checks of the stack's side, one module: the wire's (messages and the typed reports
+they carry: :class:`MessageError`, :func:`real`, :func:`canonical_json`) and the processes'
+(sim, drivers, command layouts: :func:`finite_number`, :func:`positive_number`,
+:func:`finite_vector`, which raise a plain ``ValueError``). One message style, ``<field> must
+...``, naming the field. The method (``pdmp``) has its own, in ``pdmp._checks``: it imports
+nothing of the stack."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-__all__ = ["finite_number", "positive_number", "finite_vector"]
+__all__ = ["MessageError", "real", "canonical_json", "str_keyed", "finite_number",
+           "positive_number", "finite_vector"]
+
+
+class MessageError(ValueError):
+    """A message could not be encoded, decoded or constructed; the text says why."""
+
+
+def real(value: Any, field_name: str) -> float:
+    """``value`` as a finite float (an int or numpy number is taken; a bool is not).
+
+    Raises
+    ------
+    MessageError
+        ``<field_name> must be a real number`` or ``<field_name> must be finite``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise MessageError(f"{field_name} must be a real number, got {type(value).__name__}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise MessageError(f"{field_name} must be finite, got {number}")
+    return number
+
+
+def canonical_json(value: Any, field_name: str) -> Any:
+    """Return ``value`` as plain JSON types (dict with str keys, list, str, finite numbers)."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return real(value, field_name)
+    if isinstance(value, np.ndarray):
+        return canonical_json(value.tolist(), field_name)
+    if isinstance(value, list | tuple):
+        return [canonical_json(item, f"{field_name}[{i}]") for i, item in enumerate(value)]
+    if isinstance(value, Mapping):
+        return str_keyed(value, field_name, canonical_json)
+    raise MessageError(f"{field_name} must be JSON-able, got {type(value).__name__}")
+
+
+def str_keyed(value: Any, field_name: str, check: Any) -> dict[str, Any]:
+    """``value`` as a dict with str keys, each item passed through ``check(item, name)`` (its
+    name ``<field_name>['<key>']``).
+
+    Raises
+    ------
+    MessageError
+        ``<field_name> must be a dict`` or ``<field_name> keys must be str``; or what ``check``
+        raises.
+    """
+    if not isinstance(value, Mapping):
+        raise MessageError(f"{field_name} must be a dict, got {type(value).__name__}")
+    result = {}
+    for key, item in value.items():
+        if not isinstance(key, str):
+            raise MessageError(f"{field_name} keys must be str, got {key!r}")
+        result[key] = check(item, f"{field_name}[{key!r}]")
+    return result
 
 
 def finite_number(value: object, field_name: str) -> float:
@@ -18,12 +81,10 @@ def finite_number(value: object, field_name: str) -> float:
     ------
     ValueError
     """
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{field_name} must be a finite number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{field_name} must be a finite number, got {value!r}")
-    return number
+    try:
+        return real(value, field_name)
+    except MessageError:  # a file's or a process's input, not a message: a plain ValueError
+        raise ValueError(f"{field_name} must be a finite number, got {value!r}") from None
 
 
 def positive_number(value: object, field_name: str) -> float:

@@ -74,6 +74,7 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 
 from bus import aria, schema
+from bus.frames import wrap_angle
 from drivers.base import (
     Driver,
     DriverError,
@@ -794,7 +795,7 @@ class PioneerDriver(Driver):
                 wall_time_s=now,
                 x_m=origin_x + cos_o * x_o - sin_o * y_o,
                 y_m=origin_y + sin_o * x_o + cos_o * y_o,
-                yaw_rad=math.remainder(origin_yaw + yaw_o, math.tau),
+                yaw_rad=wrap_angle(origin_yaw + yaw_o),
                 v_m_s=v,
                 omega_rad_s=omega,
                 battery_v=0.1 * battery,

@@ -64,6 +64,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry, Telemet
 from scipy.spatial.transform import Rotation
 
 from bus import schema
+from bus.frames import wrap_angle
 from bus.validation import positive_number
 from drivers.base import AerialSetpoint, Driver, DriverError, HoldSetpoint, parse_command
 
@@ -158,7 +159,7 @@ def swap_vector_frames(vector: np.ndarray) -> np.ndarray:
 
 def swap_yaw_frames(yaw_rad: float) -> float:
     """A heading in the other frame, ENU <-> NED: ``pi/2 - yaw``, wrapped to [-pi, pi] [rad]."""
-    return math.remainder(0.5 * math.pi - float(yaw_rad), math.tau)
+    return wrap_angle(0.5 * math.pi - float(yaw_rad))
 
 
 def swap_attitude_frames(quaternion_xyzw: np.ndarray) -> np.ndarray:

@@ -55,7 +55,8 @@ right before the physics. Its agent then drives it through :mod:`drivers.px4` or
   and returned in ``released``.
 
 The mission ends when the planner's ``MissionStatus`` is terminal, after ``max_sim_time_s``, or
-on ``stop``. The node then publishes its physics report on ``mission/physics/status``: contacts
+on ``stop``. The node then publishes its physics report (``PhysicsStatus``) on
+``sim/world/physics``: contacts
 (collisions) seen, minimum clearance between robots or payloads and obstacles, sim and wall time.
 """
 
@@ -86,12 +87,9 @@ from sim.world import World
 from sim.world_viz import WorldLog
 from viz import Viz
 
-__all__ = ["PHYSICS_MISSION_ID", "SimSettings", "SimNode", "build_world", "obstacle_spec"]
+__all__ = ["SimSettings", "SimNode", "build_world", "obstacle_spec"]
 
 logger = logging.getLogger(__name__)
-
-PHYSICS_MISSION_ID = "physics"
-"""Entity id of the sim's physics report: ``mission/physics/status``."""
 
 _TERMINAL = ("succeeded", "failed", "aborted", "unsafe")
 _RELEASE_LINGER_S = 1.5
@@ -665,8 +663,8 @@ class SimNode:
 
     def _publish_report(self, state: str, wall_s: float) -> dict[str, Any]:
         report = self.report(state, wall_s)
-        self.bus.publish(keys.mission_status(PHYSICS_MISSION_ID, self.namespace),
-                         schema.MissionStatus(self.world.sim_time_s, state, report), block=True)
+        self.bus.publish(keys.physics(self.namespace),
+                         schema.PhysicsStatus(self.world.sim_time_s, report), block=True)
         return report
 
     # ------------------------------------------------------------ waiting

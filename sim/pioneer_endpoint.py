@@ -46,7 +46,7 @@ from typing import Protocol
 import numpy as np
 
 from bus import aria
-from bus.frames import yaw_from_quaternion_xyzw
+from bus.frames import wrap_angle, yaw_from_quaternion_xyzw
 from bus.validation import finite_number, finite_vector, positive_number
 from sim.bodies import base_frame_state
 from sim.pioneer import PioneerArm, wheel_speeds_from_twist
@@ -157,7 +157,7 @@ class UnicycleBody:
                 radius = v / omega
                 x += radius * (math.sin(yaw + turn) - math.sin(yaw))
                 y -= radius * (math.cos(yaw + turn) - math.cos(yaw))
-            self._pose = (x, y, math.remainder(yaw + turn, math.tau))
+            self._pose = (x, y, wrap_angle(yaw + turn))
 
 
 class PioneerBody:

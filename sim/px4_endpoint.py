@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING, Any, Final, NamedTuple, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw
+from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw, wrap_angle
 from bus.validation import finite_number, finite_vector, positive_number
 
 if TYPE_CHECKING:
@@ -344,11 +344,11 @@ class PointMassBody:
         if self.position_m[2] <= self.ground_z_m:
             self.position_m[2] = self.ground_z_m
             self.velocity_m_s[2] = max(self.velocity_m_s[2], 0.0)
-        yaw_error = math.remainder(self.target_yaw_rad - self.yaw_rad, math.tau)
+        yaw_error = wrap_angle(self.target_yaw_rad - self.yaw_rad)
         max_turn = self.max_yaw_rate_rad_s * dt_s
         turn = min(max(yaw_error, -max_turn), max_turn)
         self.yaw_rate_rad_s = turn / dt_s if dt_s > 0.0 else 0.0
-        self.yaw_rad = math.remainder(self.yaw_rad + turn, math.tau)
+        self.yaw_rad = wrap_angle(self.yaw_rad + turn)
 
 
 class HexacopterBody:
@@ -989,7 +989,7 @@ class Px4Endpoint:
             if not math.isfinite(message.yaw):
                 problem = "yaw must be finite"
             else:
-                setpoint["yaw"] = math.remainder(0.5 * math.pi - message.yaw, math.tau)
+                setpoint["yaw"] = wrap_angle(0.5 * math.pi - message.yaw)
         if problem is None and setpoint["position"] is None and not (
                 mask & _IGNORE_VELOCITY != _IGNORE_VELOCITY):
             problem = "neither position nor velocity given"

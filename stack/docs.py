@@ -70,7 +70,8 @@ slowest node allows:
    and not waited for until it answers again, so a dead planner does not stop the clock: the sim
    then runs at real time and the agents see the planner's heartbeat go stale and hold.
 6. **End.** When the planner's `MissionStatus` is terminal, after `max_sim_time_s` or on stop,
-   the sim publishes its physics report (contacts, clearances, times) on `mission/physics/status`.
+   the sim publishes its physics report (contacts, clearances, times), a `PhysicsStatus`, on
+   `sim/world/physics`.
 
 With `speed = X` sim time runs X times faster than wall time and nobody is waited for (robots
 served by PX4 or ARIA endpoints need it; the sim still waits for the planner's tick). Details:
@@ -99,6 +100,7 @@ DEPENDENCY_RULE: Final[dict[str, set[str]]] = {
 RATES: Final[dict[tuple[str, str], tuple[str, str, str]]] = {
     ("sim", "clock"): ("sim", "control_hz", "one per control step"),
     ("sim", "obstacles"): ("sim", "obstacle_period_s", "on change, and periodically"),
+    ("sim", "physics"): ("sim", "status_period_s", "and once at the mission's end"),
     ("robot", "state"): ("sim", "mocap_hz", "ground truth, mocap-like"),
     ("robot", "command"): ("sim", "mocap_hz", "one answer per state"),
     ("robot", "heartbeat"): ("agent", "heartbeat_period_s", "on change, and periodically"),

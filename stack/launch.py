@@ -497,7 +497,6 @@ class Launcher:
     # ------------------------------------------------------------ monitoring
     def _subscribe(self, bus: Any) -> None:
         from bus import schema
-        from sim.node import PHYSICS_MISSION_ID
 
         namespace = self.stack.namespace
 
@@ -519,15 +518,10 @@ class Launcher:
             if message.state in ("succeeded", "failed", "aborted", "unsafe"):
                 self._mission_done.set()
 
-        def on_physics(message: schema.MissionStatus) -> None:
-            try:
-                report = PhysicsReport.from_dict(message.summary, "physics report")
-            except schema.MessageError as error:
-                refused(error)
-                report = None
-            if report is not None:
-                with self._lock:
-                    self._physics = report
+        def on_physics(message: schema.PhysicsStatus) -> None:
+            # typed on decode: a malformed report never gets here (the bus counts it dropped)
+            with self._lock:
+                self._physics = message.report
             if message.state != "running":
                 self._physics_final.set()
 
@@ -560,8 +554,7 @@ class Launcher:
 
         bus.subscribe(keys.mission_status(self.stack.mission_id, namespace), on_mission,
                       schema.MissionStatus)
-        bus.subscribe(keys.mission_status(PHYSICS_MISSION_ID, namespace), on_physics,
-                      schema.MissionStatus)
+        bus.subscribe(keys.physics(namespace), on_physics, schema.PhysicsStatus)
         bus.subscribe(keys.planner_phase(self.stack.planner_id, namespace), on_phase,
                       schema.Phase)
         bus.subscribe(keys.wildcard("robot", "heartbeat", namespace), on_agent, schema.Heartbeat)

@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from bus import keys, schema
 from bus.node import Bus
+from bus.reports import PayloadReport, PhysicsReport
 from bus.recording import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
@@ -68,6 +69,9 @@ def sample_messages() -> list[tuple[str, schema.Message]]:
         (keys.robot_heartbeat("r1"), schema.Heartbeat(0.02, "r1", "ok", "déjà vu ✓")),
         (keys.mission_status("main"), schema.MissionStatus(0.02, "running", {
             "n": 3, "x": 3.0, "none": None, "nested": {"list": [1, 2.5, "a"], "ok": True}})),
+        (keys.physics(), schema.PhysicsStatus(0.02, PhysicsReport(
+            state="running", min_clearance_m=1.0 / 3.0, payloads={"bar": PayloadReport(
+                position_m=[0.1, -0.0, 5e-324], held_by=["h1", "h2"])}))),
     ]
 
 
@@ -121,7 +125,8 @@ def test_written_file_reads_back_exactly_and_is_a_standard_json_mcap(tmp_path):
         names = sorted(s.name for s in summary.schemas.values())
         assert names == sorted(["pdmp.Clock", "pdmp.RobotState", "pdmp.Phase", "pdmp.Obstacles",
                                 "pdmp.Trajectory", "pdmp.Command", "pdmp.Heartbeat",
-                                "pdmp.MissionStatus", "pdmp.RawPayload",
+                                "pdmp.MissionStatus", "pdmp.PhysicsStatus",
+                                "pdmp.RawPayload",
                                 "foxglove.FrameTransform", "foxglove.PoseInFrame",
                                 "foxglove.SceneUpdate"])  # each registered once
         topics = {channel.topic for channel in summary.channels.values()}
@@ -154,6 +159,8 @@ def test_a_generic_json_decoder_gets_every_field_as_published(tmp_path):
         assert (topic, name) == (key, f"pdmp.{original.TYPE_NAME}")
         for field_name, value in message.items():
             expected = getattr(original, field_name)
+            if isinstance(expected, PhysicsReport):  # a typed report: its wire dict
+                expected = expected.to_dict()
             if isinstance(expected, np.ndarray):
                 np.testing.assert_array_equal(np.array(value, dtype=float).reshape(
                     expected.shape), expected)
@@ -252,7 +259,7 @@ def test_a_former_pdmp_bin_recording_is_refused_and_converts_losslessly(tmp_path
     with pytest.raises(ValueError, match="former pdmp-bin/1 format.*bus.recording convert"):
         list(read_recording(old))
     assert main(["convert", str(old), str(new)]) == 0
-    assert "converted 10 messages" in capsys.readouterr().out
+    assert f"converted {len(traffic)} messages" in capsys.readouterr().out
     assert list(read_recording(new)) == traffic
     with open(new, "rb") as stream:  # offline copies are compressed chunks, still standard
         summary = make_reader(stream).get_summary()

@@ -154,9 +154,10 @@ def test_the_sims_physics_report_parses():
         node._check_physics(world.sim_time_s, True)
         for state, wall_s in (("running", 0.0), ("succeeded", 0.5)):
             sent = node.report(state, wall_s)
-            wire = schema.decode(schema.encode(schema.MissionStatus(1.0, state, sent)))
-            report = PhysicsReport.from_dict(wire.summary)
-            assert report.to_dict() == wire.summary and not report.extra
+            wire = schema.decode(schema.encode(schema.PhysicsStatus(1.0, sent)))
+            report = wire.report  # typed by the message itself
+            assert isinstance(report, PhysicsReport) and wire.state == state
+            assert report.to_dict() == sent and not report.extra
             assert report.state == state and report.lockstep is True and report.payloads
         assert report.real_time_factor == pytest.approx(world.sim_time_s / 0.5)
         assert all(len(payload.position_m) == 3 for payload in report.payloads.values())

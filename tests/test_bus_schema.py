@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from bus import keys, schema
+from bus.reports import PhysicsReport
 from bus.schema import MessageError
 
 # ------------------------------------------------------------------ an independent encoder
@@ -98,6 +99,9 @@ ONE_OF_EACH = [
         sequence=["approach", "avoid", "avoid", "hang"],
     ),
     schema.MissionStatus(stamp=6.0, state="running", summary={"phases_done": 2, "ok": True}),
+    schema.PhysicsStatus(stamp=7.0, report=PhysicsReport(
+        state="running", contacts=1, contact_pairs={"bar|wall": 6.5}, min_clearance_m=0.04,
+        min_clearance_pair=["bar", "wall"], sim_time_s=7.0, extra={"note": "adapter"})),
 ]
 
 
@@ -411,6 +415,11 @@ def test_malformed_metadata_is_rejected():
         ),
         (lambda: schema.MissionStatus(0.0, "done", {}), "MissionStatus.state must be one of"),
         (lambda: schema.MissionStatus(0.0, "idle", []), "MissionStatus.summary must be a dict"),
+        (lambda: schema.PhysicsStatus(0.0, PhysicsReport(state="done")),
+         "PhysicsStatus.report.state must be one of"),
+        (lambda: schema.PhysicsStatus(0.0, {"state": "running", "contacts": 1.5}),
+         "PhysicsStatus.report.contacts must be an int"),
+        (lambda: schema.PhysicsStatus(0.0, []), "PhysicsStatus.report must be a dict"),
     ],
 )
 def test_construction_validates_every_field(build, reason):

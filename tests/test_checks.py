@@ -96,3 +96,36 @@ def test_the_missions_and_the_aerial_features_use_the_method_s_wrap():
     from planner.missions import base
 
     assert base.wrap_angle is pdmp.wrap_angle
+
+
+def test_the_stack_side_wrap_has_the_method_s_convention_and_is_exact():
+    """bus.frames.wrap_angle (the stack's processes: endpoints, drivers, the ARIA codec) lands in
+    the same [-pi, pi) as pdmp.wrap_angle, within round-off of it, and is exact itself."""
+    import ast
+    from pathlib import Path
+
+    from bus import aria
+    from bus.frames import wrap_angle
+
+    rng = np.random.default_rng(3)
+    angles = np.concatenate([rng.uniform(-100.0, 100.0, 2000),
+                             [-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.0, math.tau]])
+    wrapped = np.array([wrap_angle(float(angle)) for angle in angles])
+    assert np.all(wrapped >= -math.pi) and np.all(wrapped < math.pi)
+    assert wrap_angle(math.pi) == wrap_angle(-math.pi) == -math.pi
+    assert np.allclose(wrapped, pdmp.wrap_angle(angles), rtol=0.0, atol=1e-12)
+    # exact: the remainder is the angle minus a whole number of turns, to the last bit
+    turns = np.round((angles - wrapped) / math.tau)
+    assert np.allclose(angles - turns * math.tau, wrapped, rtol=0.0, atol=1e-13)
+    # the ARIA protocol's (-pi, pi] is the same wrap mirrored
+    assert aria._wrap_angle(math.pi) == aria._wrap_angle(-math.pi) == math.pi
+    assert all(aria._wrap_angle(float(a)) == w for a, w in zip(angles, wrapped, strict=True)
+               if abs(w) != math.pi)
+    # and no stack module wraps by hand any more
+    root = Path(__file__).resolve().parent.parent
+    for package in ("bus", "sim", "drivers", "agents", "stack"):
+        for path in (root / package).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if (isinstance(node, ast.Attribute) and node.attr == "remainder"
+                        and path.name != "frames.py"):
+                    raise AssertionError(f"{path.relative_to(root)}:{node.lineno} wraps by hand")

@@ -16,6 +16,7 @@ import zenoh
 
 from bus import keys, schema
 from bus.node import Bus
+from bus.reports import PhysicsReport
 from bus.security import (
     LAUNCHER_USER,
     RunCredentials,
@@ -111,7 +112,7 @@ def test_only_the_declared_writer_of_a_key_is_heard(run):
         "agent-pioneer", "planner", "sim", LAUNCHER_USER))
     plans = Inbox(agent, keys.robot_trajectory("pioneer"), schema.Trajectory)
     status = Inbox(launcher, keys.mission_status("main"), schema.MissionStatus)
-    physics = Inbox(launcher, keys.mission_status("physics"), schema.MissionStatus)
+    physics = Inbox(launcher, keys.physics(), schema.PhysicsStatus)
     commands = Inbox(sim, keys.wildcard("robot", "command"), schema.Command)
     assert planner.wait_for_subscribers(keys.robot_trajectory("pioneer"), WAIT_S)
 
@@ -120,8 +121,8 @@ def test_only_the_declared_writer_of_a_key_is_heard(run):
     forger.publish(keys.robot_trajectory("pioneer"), trajectory(1e9, plan_id=666))
     forger.publish(keys.mission_status("main"),
                    schema.MissionStatus(1.0, "succeeded", {"goal_error_m": 0.0}))
-    as_user("planner").publish(keys.mission_status("physics"),
-                               schema.MissionStatus(1.0, "succeeded", {"collision_free": True}))
+    as_user("planner").publish(keys.physics(), schema.PhysicsStatus(1.0, PhysicsReport(
+        state="succeeded", collision_free=True)))
     as_user("planner").publish(keys.robot_command("pioneer"),
                                schema.Command(1.0, "pioneer", "velocity", [9.0, 0.0]))
     assert not plans.arrived.wait(1.0) and not status.arrived.is_set()
@@ -130,7 +131,7 @@ def test_only_the_declared_writer_of_a_key_is_heard(run):
     # The declared writers are heard.
     planner.publish(keys.robot_trajectory("pioneer"), trajectory(1.0))
     planner.publish(keys.mission_status("main"), schema.MissionStatus(1.0, "running", {}))
-    sim.publish(keys.mission_status("physics"), schema.MissionStatus(1.0, "running", {}))
+    sim.publish(keys.physics(), schema.PhysicsStatus(1.0, PhysicsReport(state="running")))
     assert agent.wait_for_subscribers(keys.robot_command("pioneer"), WAIT_S)
     agent.publish(keys.robot_command("pioneer"),
                   schema.Command(1.0, "pioneer", "velocity", [0.1, 0.0]))

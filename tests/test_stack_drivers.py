@@ -190,7 +190,7 @@ def test_px4_failsafes_a_stopped_agent_and_a_killed_planner(tmp_path):
     try:
         launcher.start()
         bus = launcher.bus
-        physics = Listener(bus, keys.mission_status("physics"), schema.MissionStatus)
+        physics = Listener(bus, keys.physics(), schema.PhysicsStatus)
         second = Listener(bus, keys.robot_heartbeat("hexacopter_2"), schema.Heartbeat)
         deadline = time.monotonic() + 90
         while (launcher.last_planner_stamp or 0.0) < 3.0:
@@ -213,8 +213,8 @@ def test_px4_failsafes_a_stopped_agent_and_a_killed_planner(tmp_path):
         assert land is not None, heartbeat_detail(second.messages[-1])
         assert hold_then_land_s - 0.5 <= land.stamp - hold.stamp <= hold_then_land_s + 1.0
 
-        def endpoint(message: schema.MissionStatus, robot: str) -> dict:
-            return (message.summary.get("endpoints") or {}).get(robot, {})
+        def endpoint(message: schema.PhysicsStatus, robot: str) -> dict:
+            return message.report.endpoints.get(robot, {})
 
         # hexacopter_1: nobody sends set-points; its own offboard-loss failsafe holds it.
         lost = physics.wait_for(lambda m: endpoint(m, "hexacopter_1").get(

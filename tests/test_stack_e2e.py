@@ -95,7 +95,7 @@ def test_tracks_mission_through_every_process_recorded_and_logged_to_rerun(tmp_p
     for key in ("sim/world/clock", "sim/world/obstacles", "robot/pioneer/state",
                 "robot/pioneer/command", "robot/pioneer/trajectory", "robot/pioneer/heartbeat",
                 "planner/main/phase", "planner/main/heartbeat", "mission/main/status",
-                "mission/physics/status"):
+                "sim/world/physics"):
         assert counts.get(f"pdmp/{key}", 0) > 0, key
     # Start and two phase switches (plus one per recovery, if a hold ever left it behind).
     assert counts["pdmp/robot/pioneer/trajectory"] == 3 + report["recoveries"]
@@ -279,7 +279,7 @@ def test_the_simulator_fed_garbage_keeps_running_and_applies_commands(tmp_path):
         launcher.start(only=["sim"])
         bus = launcher.bus
         states = Listener(bus, keys.robot_state("pioneer"), schema.RobotState)
-        physics = Listener(bus, keys.mission_status("physics"), schema.MissionStatus)
+        physics = Listener(bus, keys.physics(), schema.PhysicsStatus)
         assert states.wait_for(lambda m: m.stamp == 0.0, 60)  # at its start gate
         command = schema.encode(schema.Command(0.0, "pioneer", "velocity", [0.5, 0.0]))
         heartbeat = schema.encode(schema.Heartbeat(0.0, "main", "ok"))
@@ -318,13 +318,13 @@ def test_the_simulator_fed_garbage_keeps_running_and_applies_commands(tmp_path):
         assert launcher.wait_process("sim", 20) == 0  # it ends by itself
     finally:
         launcher.stop()
-    report = final.summary
-    assert report["state"] == "succeeded" and report["mission_state"] == "succeeded"
-    assert report["dropped"] == sent
+    report = final.report
+    assert report.state == "succeeded" and report.mission_state == "succeeded"
+    assert report.dropped == sent
     # the aerial set-point for a ground robot; the ghost's command never reaches the sim: no
     # process of the stack may write robot/ghost/command, so the run's router drops it
-    assert report["command_errors"] == 1
-    assert report["watchdog_holds"] == {"pioneer": 1}
+    assert report.command_errors == 1
+    assert report.watchdog_holds == {"pioneer": 1}
 
 
 @pytest.mark.slow

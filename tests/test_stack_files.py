@@ -76,6 +76,9 @@ def test_malformed_stack_files_are_refused_naming_the_field(tmp_path):
             'command = ["planner-node"]', 'command = ["agent", "--robot", "x"]'),
          "exactly one planner"),
         (good + "\ncolour = 1\n", None),
+        # the physics report's key before it became a message type of its own
+        (good.replace('"sim/world/physics"', '"mission/physics/status"'),
+         r"outputs: 'mission/physics/status' is no longer used: .* 'sim/world/physics'"),
     ]
     for index, (text, message) in enumerate(cases):
         path = tmp_path / f"case{index}.toml"
