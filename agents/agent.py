@@ -370,7 +370,7 @@ class Agent:
             rejected=self.rejected,
             future_stamps=self.future_stamps,
             dropped=dropped,
-            extra={"stamp_jumps": self.stamp_jumps},
+            stamp_jumps=self.stamp_jumps,
         )
         return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,
                                 detail.to_json())

@@ -532,6 +532,9 @@ class AgentDetail(_Typed):
         Trajectories it refused.
     future_stamps : int or None
         States stamped ahead of the clock it saw.
+    stamp_jumps : int or None
+        States (or clock ticks) refused because their stamp jumped (back, or ahead by more
+        than the agent's ``max_stamp_jump_s``).
     dropped : int or None
         Malformed messages its bus dropped.
     driver : DriverDetail or None
@@ -553,6 +556,7 @@ class AgentDetail(_Typed):
     hold_since_s: float | None = _spec(_optional(_float), None)
     rejected: int | None = _spec(_optional(_int), None)
     future_stamps: int | None = _spec(_optional(_int), None)
+    stamp_jumps: int | None = _spec(_optional(_int), None)
     dropped: int | None = _spec(_optional(_int), None)
     driver: DriverDetail | None = _spec(_optional(_nested(DriverDetail)), None, omit=(None,))
     driver_event: DriverEvent | None = _spec(_optional(_nested(DriverEvent)), None, omit=(None,))

@@ -52,7 +52,7 @@ def test_a_state_that_jumps_forward_is_refused_and_answered_with_a_hold():
     assert step.heartbeat is not None and step.heartbeat.status == "holding"
     assert step.heartbeat.stamp == 0.5  # the agent's own time, not the forged one
     assert detail(step)["stamp_jumps"] == 1
-    assert AgentDetail.from_json(step.heartbeat.detail).extra == {"stamp_jumps": 1}
+    assert AgentDetail.from_json(step.heartbeat.detail).stamp_jumps == 1
     # just over the bound is a jump too
     jumpy = tracking_agent(max_stamp_jump_s=0.2)
     assert jumpy.on_state(state(0.71)).command.kind == "hold" and jumpy.stamp_jumps == 1
@@ -140,7 +140,7 @@ def test_the_driven_agent_refuses_a_clock_tick_that_jumps():
     far = ground_trajectory(1000.5, 9, t0=1000.5, robot="h1")
     assert not agent.on_trajectory(far) and agent.future_stamps == 1
     detail = AgentDetail.from_json(agent.heartbeat(now).detail)
-    assert detail.extra["stamp_jumps"] == 2
+    assert detail.stamp_jumps == 2
 
 
 @pytest.mark.parametrize("value", [0.0, -1.0, math.nan, math.inf, True, "1"])

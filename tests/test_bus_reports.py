@@ -54,7 +54,7 @@ PHYSICS = {
 AGENT = {
     "reason": "tracking", "plan_id": 3, "plan_stamp": 2.5, "phase": "b",
     "tracking_error_m": 0.01, "max_tracking_error_m": 0.05, "hold_since_s": None,
-    "rejected": 0, "future_stamps": 0, "dropped": 0,
+    "rejected": 0, "future_stamps": 0, "stamp_jumps": 0, "dropped": 0,
     "driver": {"name": "px4", "url": "udp://:14540", "link_ok": True, "events": {"hold": 1},
                "last_event": {"kind": "hold", "reason": "planner late", "stamp": 3.0},
                "failsafe_landing": False, "finished": None, "mode": "OFFBOARD",
