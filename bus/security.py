@@ -29,6 +29,13 @@ both the user name and the certificate's common name. Each client lists every ro
 the routers of a mesh connect to each other as ``router-<host>`` users that may pass everything
 of the namespace on (each router holds its own clients to their rules). The CA's private key is
 not kept: to add a host, make new credentials.
+
+Each host needs only its share (:meth:`RunCredentials.write_host_subsets`, ``hosts/<host>/``):
+the users of the processes placed on it and ``launcher`` (their passwords, client files,
+certificates and keys), ``router-<host>`` if it runs a router, and the CA's certificate. Zenoh's
+``usrpwd`` checks a connecting session against the accepting router's dictionary, so a router
+host's share holds every user's password (``users.txt``: the processes, ``launcher`` and the
+other routers of a mesh, which connect to it); any other host's holds only its own users'.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import ipaddress
 import json
 import os
 import secrets
+import shutil
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,14 +53,16 @@ from typing import Any, Final
 
 from bus.stackfile import StackSpec
 
-__all__ = ["LAUNCHER_USER", "RunCredentials", "TlsFiles", "access_control", "router_config_dict",
-           "host_router_config_dict", "client_config_dict", "router_user"]
+__all__ = ["LAUNCHER_USER", "MissingCredentials", "RunCredentials", "TlsFiles", "access_control",
+           "router_config_dict", "host_router_config_dict", "client_config_dict", "router_user"]
 
 LAUNCHER_USER: Final = "launcher"
 _ROUTER_USER: Final = "router"
 ROUTER_USER_PREFIX: Final = "router-"
 MANIFEST: Final = "credentials.json"
 MANIFEST_FORMAT: Final = "pdmp-credentials"
+HOSTS_DIR: Final = "hosts"
+"""Sub-folder of ``pdmp credentials`` with each host's share, ``hosts/<host>/``."""
 CERTIFICATE_DAYS: Final = 30
 CLIENT_CONNECT_TIMEOUT_MS: Final = 60000
 """How long a client of a multi-host run waits for a router at start-up."""
@@ -60,6 +70,13 @@ RETRY: Final = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_f
 _ALL_MESSAGES: Final = ("put", "delete", "declare_subscriber", "query", "declare_queryable",
                         "reply", "liveliness_token", "declare_liveliness_subscriber",
                         "liveliness_query")
+
+
+class MissingCredentials(KeyError, ValueError):
+    """A user whose credentials a folder does not hold (a ``ValueError``: the CLI exits 2)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
 
 
 def router_user(host: str) -> str:
@@ -115,6 +132,12 @@ class RunCredentials:
         The run's certificates (several hosts with ``protocol = "tls"``).
     routers : dict of str to str
         Host -> its router's endpoint (several hosts).
+    users : tuple of str
+        The users this folder can act as (client file, certificate and key); default: every
+        user of ``passwords``. A host's share knows more passwords (a router's dictionary)
+        than it has users.
+    host : str or None
+        The host whose share this folder is (``hosts/<host>/``), None for the whole run.
     """
 
     directory: Path
@@ -123,6 +146,23 @@ class RunCredentials:
     endpoints: tuple[str, ...] = ()
     tls: TlsFiles | None = None
     routers: Mapping[str, str] = field(default_factory=dict)
+    users: tuple[str, ...] = ()
+    host: str | None = None
+
+    @property
+    def own_users(self) -> tuple[str, ...]:
+        """The users this folder can act as (see ``users``)."""
+        return self.users or tuple(self.passwords)
+
+    def require(self, users: Iterable[str], what: str = "") -> None:
+        """Raise :class:`MissingCredentials` naming the first of ``users`` this folder lacks
+        (and the folder) so a process without credentials stops before it starts."""
+        for user in users:
+            if user not in self.own_users:
+                share = "" if self.host is None else f" (the share of host {self.host!r})"
+                raise MissingCredentials(
+                    f"--credentials: {self.directory}{share} holds no credentials for user "
+                    f"{user!r}{what}; it holds {sorted(self.own_users)}")
 
     @property
     def connect(self) -> list[str]:
@@ -206,7 +246,54 @@ class RunCredentials:
             "format": MANIFEST_FORMAT, "version": 1, "stack": stack.name,
             "namespace": stack.namespace, "routers": routers, "tls": use_tls,
             "users": users}, indent=2) + "\n")
-        return cls.load(directory)
+        made = cls.load(directory)
+        made.write_host_subsets(stack)
+        return made
+
+    def write_host_subsets(self, stack: StackSpec) -> dict[str, RunCredentials]:
+        """Write each host's share under ``<directory>/hosts/<host>/`` (see the module
+        docstring): the users of its processes and ``launcher`` if any process is placed there,
+        ``router-<host>`` if it runs a router, the CA's certificate (there is no CA key), and
+        the dictionary of every user for a router host, else only its own users' passwords.
+
+        Returns
+        -------
+        dict of str to RunCredentials
+            Host -> its share (loaded: the client files name the share's own TLS files).
+        """
+        if self.host is not None or stack.routers is None:
+            raise ValueError(f"{self.directory}: host shares are made from the whole run's "
+                             "credentials of a stack with [hosts] and [routers]")
+        root = self.directory / HOSTS_DIR
+        root.mkdir(exist_ok=True)
+        os.chmod(root, 0o700)
+        manifest = json.loads((self.directory / MANIFEST).read_text())
+        shares: dict[str, RunCredentials] = {}
+        for host in stack.hosts:
+            placed = [process.id for process in stack.processes_on(host)]
+            users = [*([LAUNCHER_USER] if placed else []), *placed,
+                     *([router_user(host)] if host in stack.routers.hosts else [])]
+            self.require(users, f" (wanted by host {host!r})")
+            known = list(self.passwords) if host in stack.routers.hosts else users
+            folder = root / host
+            if folder.exists():
+                shutil.rmtree(folder)
+            folder.mkdir()
+            os.chmod(folder, 0o700)
+            _write_private(folder / "users.txt", "".join(
+                f"{user}:{self.passwords[user]}\n" for user in known))
+            if self.tls is not None:
+                tls = TlsFiles(folder / "tls")
+                tls.directory.mkdir()
+                os.chmod(tls.directory, 0o700)
+                _write_private(tls.ca, self.tls.ca.read_text())
+                for user in users:
+                    _write_private(tls.certificate(user), self.tls.certificate(user).read_text())
+                    _write_private(tls.key(user), self.tls.key(user).read_text())
+            _write_private(folder / MANIFEST, json.dumps(
+                {**manifest, "host": host, "users": users}, indent=2) + "\n")
+            shares[host] = type(self).load(folder)
+        return shares
 
     @classmethod
     def load(cls, directory: str | Path) -> RunCredentials:
@@ -244,18 +331,25 @@ class RunCredentials:
             if not colon or not user or not password:
                 raise ValueError(f"{dictionary}: line {number}: expected user:password")
             passwords[user] = password
-        for user in manifest.get("users", []):
+        users = manifest.get("users", [])
+        host = manifest.get("host")
+        if (not isinstance(users, list) or not all(isinstance(u, str) for u in users)
+                or not (host is None or isinstance(host, str))):
+            raise ValueError(f"{manifest_file}: users: expected a list of names (host: a name)")
+        for user in users:
             if user not in passwords:
                 raise ValueError(f"{dictionary}: no password for {user!r}")
+        own = tuple(users) or tuple(passwords)
         tls = TlsFiles(directory / "tls") if manifest.get("tls") else None
         if tls is not None:
-            for path in [tls.ca, *(p for user in passwords
+            for path in [tls.ca, *(p for user in own
                                    for p in (tls.certificate(user), tls.key(user)))]:
                 if not path.is_file():
                     raise ValueError(f"--credentials: missing TLS file {path}")
         endpoints = tuple(routers.values())
-        credentials = cls(directory, passwords, endpoints[0], endpoints, tls, dict(routers))
-        for user in passwords:
+        credentials = cls(directory, passwords, endpoints[0], endpoints, tls, dict(routers),
+                          own, host)
+        for user in own:
             if not user.startswith(ROUTER_USER_PREFIX):
                 _write_private(credentials.client_file(user), json.dumps(
                     credentials.client_config(user), indent=2) + "\n")
@@ -276,11 +370,11 @@ class RunCredentials:
 
         Raises
         ------
-        KeyError
-            An unknown user.
+        MissingCredentials
+            A user this folder holds no credentials for (a ``KeyError`` and a ``ValueError``),
+            naming the user and the folder.
         """
-        if user not in self.passwords:
-            raise KeyError(f"no credentials for {user!r}; known: {sorted(self.passwords)}")
+        self.require([user])
         return self.directory / f"{user}.json5"
 
 
@@ -400,8 +494,16 @@ def host_router_config_dict(stack: StackSpec, credentials: RunCredentials, host:
                          f"([routers] hosts = {hosts})")
     me = router_user(host)
     if me not in credentials.passwords:
-        raise ValueError(f"--credentials: {credentials.directory} has no user {me!r} (made for "
-                         "another stack?)")
+        raise MissingCredentials(f"--credentials: {credentials.directory} has no user {me!r} "
+                                 "(made for another stack, or the share of another host?)")
+    credentials.require([me], f" (the router of host {host!r})")
+    expected = [LAUNCHER_USER, *(process.id for process in stack.processes),
+                *(router_user(other) for other in stack.routers.hosts)]
+    missing = [user for user in expected if user not in credentials.passwords]
+    if missing:
+        raise MissingCredentials(f"--credentials: {credentials.dictionary_file}: the router "
+                                 f"of host {host!r} needs every user's password, it lacks "
+                                 f"{missing} (give it the share made for {host!r})")
     others = [other for other in stack.routers.hosts if other != host]
     tls = credentials.tls
     transport: dict[str, Any] = {"auth": {"usrpwd": {

@@ -4,7 +4,9 @@ Two ways to configure it:
 
 - ``--config FILE``: a configuration in ``zenohd``'s JSON5 format (the same file runs under
   ``zenohd -c FILE``), checked before the router opens: ``mode`` must be ``router``, at least
-  one ``listen/endpoints`` entry, every file named under ``transport/link/tls`` and
+  one ``listen/endpoints`` entry given by the file (a file without ``listen`` is refused:
+  Zenoh's default, which ``zenohd`` would use, listens on every interface, ``tcp/[::]:7447``;
+  write that endpoint if it is meant), every file named under ``transport/link/tls`` and
   ``transport/auth/usrpwd/dictionary_file`` must exist, a TLS listener needs
   ``listen_certificate`` and ``listen_private_key``, and an enabled ``access_control`` needs
   ``rules``, ``subjects`` and ``policies`` whose ids agree. A bad file exits 2 naming the field
@@ -99,10 +101,18 @@ def check_router_config(config: Any, source: str) -> dict[str, Any]:
     ValueError
         Naming ``source`` and the field.
     """
+    import zenoh
+
     mode = _get(config, "mode")
     if mode != "router":
         raise ValueError(f"{source}: mode: must be \"router\" for pdmp router, got {mode!r}")
-    listen = [str(item) for item in _mode_list(_get(config, "listen/endpoints"))]
+    endpoints = _get(config, "listen/endpoints")
+    if endpoints == _get(zenoh.Config(), "listen/endpoints"):
+        default = ", ".join(str(item) for item in _mode_list(endpoints))
+        raise ValueError(f"{source}: listen/endpoints: missing (Zenoh's default listens on every "
+                         f"interface, {default}); name the endpoint(s), e.g. "
+                         "[\"tls/ADDRESS:7447\"]")
+    listen = [str(item) for item in _mode_list(endpoints)]
     if not listen:
         raise ValueError(f"{source}: listen/endpoints: no endpoint to listen on")
     connect = [str(item) for item in _mode_list(_get(config, "connect/endpoints"))]
@@ -146,6 +156,26 @@ def check_router_config(config: Any, source: str) -> dict[str, Any]:
                         raise ValueError(f"{source}: access_control/policies[{index}]/{field}: "
                                          f"unknown id {item!r}")
     return {"listen": listen, "connect": connect, "access_control": enabled, "tls": uses_tls}
+
+
+def config_from_tree(tree: Any, source: str) -> Any:
+    """A router configuration from a JSON-like tree, loaded by Zenoh itself.
+
+    Raises
+    ------
+    ValueError
+        A tree that is not JSON or that Zenoh refuses, naming ``source``.
+    """
+    import zenoh
+
+    try:
+        text = json.dumps(tree, allow_nan=False)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{source}: not a JSON configuration ({error})") from None
+    try:
+        return zenoh.Config.from_json5(text)
+    except zenoh.ZError as error:
+        raise ValueError(clean_error(error, source)) from None
 
 
 def load_config_file(path: Path) -> Any:
@@ -237,8 +267,6 @@ def run_router(config: Any, source: str, stop: threading.Event | None = None) ->
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    import zenoh
-
     if (args.config is None) == (args.stack is None):
         raise ValueError("give either --config FILE or --stack STACK --credentials DIR")
     if args.config is not None:
@@ -252,10 +280,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError("--stack: needs --credentials DIR (made by pdmp credentials)")
         tree, host = stack_router_config(args.stack, args.credentials, args.host, args.listen)
         source = f"router of host {host!r} of {args.stack}"
-        try:
-            config = zenoh.Config.from_json5(json.dumps(tree))
-        except zenoh.ZError as error:
-            raise ValueError(clean_error(error, source)) from None
+        config = config_from_tree(tree, source)
     if args.print_config:
         if tree is None:
             tree = {key: _get(config, key) for key in ("mode", "listen", "connect",

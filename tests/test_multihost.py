@@ -5,8 +5,9 @@ Each host of ``configs/stack/multihost/aerial-transport-multihost.toml`` is a ne
 file's private test address (10.231.0.x) on its end; nothing of this is visible outside the
 namespaces, and the fixture deletes them all (and ends what it started) whatever happens.
 Processes run inside them with ``ip netns exec``: ``pdmp router`` on ``hub`` (mutual TLS,
-user/password, the stack's access control), ``pdmp up --host NAME`` on the others. No router or
-network is mocked. Skipped, saying why, where namespaces cannot be made (not root, no ``ip``).
+user/password, the stack's access control), ``pdmp up --host NAME`` on the others, each given
+only its host's share of the credentials (``hosts/<host>/``). No router or network is mocked.
+Skipped, saying why, where namespaces cannot be made (not root, no ``ip``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from bus.security import RunCredentials, access_control, host_router_config_dict
+from bus.security import HOSTS_DIR, RunCredentials, access_control, host_router_config_dict
 from bus.stackfile import load_stack, stack_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,12 +133,18 @@ def hosts(tmp_path):
     network = Namespaces(stack.hosts)
     try:
         router = network.run("hub", ["-m", "stack", "router", "--stack", str(STACK),
-                                     "--credentials", str(credentials.directory), "--json"],
+                                     "--credentials", str(_share(credentials, "hub")),
+                                     "--json"],
                              tmp_path / "router.log")
         _wait_for_line(tmp_path / "router.log", "pdmp router: listening on", router, 30.0)
         yield stack, credentials, network, router
     finally:
         network.close()
+
+
+def _share(credentials: RunCredentials, host: str) -> Path:
+    """The folder ``pdmp credentials`` made for ``host`` only (what that host is given)."""
+    return credentials.directory / HOSTS_DIR / host
 
 
 def _wait_for_line(log: Path, text: str, child: subprocess.Popen, timeout_s: float) -> None:
@@ -287,7 +294,7 @@ def test_router_over_tls_holds_every_client_to_the_stack(hosts, tmp_path):
 
 def _up(network, tmp_path, host, credentials, extra=()):
     return network.run(host, ["-m", "stack", "up", str(STACK), "--host", host, "--credentials",
-                              str(credentials.directory), "--speed", "max", "--headless",
+                              str(_share(credentials, host)), "--speed", "max", "--headless",
                               "--rerun", "none", "--summary", "none", "--timeout", "240",
                               "--log-dir", str(tmp_path / f"logs-{host}"), "--json", *extra],
                        tmp_path / f"up-{host}.log")
@@ -435,6 +442,7 @@ def test_pdmp_router_refuses_a_bad_config_naming_the_field(tmp_path, capsys):
     bad = {
         '{mode: "peer", listen: {endpoints: ["tcp/127.0.0.1:0"]}}': "mode: must be \"router\"",
         '{mode: "router", listen: {endpoints: []}}': "listen/endpoints: no endpoint",
+        '{mode: "router"}': "listen/endpoints: missing (Zenoh's default listens on every",
         '{mode: "routr"}': ":1:8: unknown variant `routr`",
         '{mode: "router", listen: {endpoints: ["tls/127.0.0.1:0"]}}':
             "transport/link/tls/listen_certificate: a tls/ listener needs it",
@@ -499,6 +507,11 @@ def test_pdmp_credentials_writes_the_folder_and_refuses_a_single_host_stack(tmp_
     assert report["tls"] is True and report["routers"] == {"hub": "tls/10.231.0.1:7447"}
     assert "tls/ca.pem" in report["files"] and "tls/router-hub.key" in report["files"]
     assert "router-hub" in report["users"] and "launcher" in report["users"]
+    assert report["hosts"]["uav1"]["users"] == ["launcher", "agent-hexacopter_1"]
+    assert report["hosts"]["uav1"]["passwords"] == 2  # its own users' only
+    assert report["hosts"]["hub"] == {"folder": str(tmp_path / "c" / "hosts" / "hub"),
+                                      "users": ["router-hub"],
+                                      "passwords": len(report["users"])}  # the dictionary
     result = _pdmp("credentials", "tracks", "--out", str(tmp_path / "d"))
     assert result.returncode == 2 and "declares no [hosts]" in result.stderr
     result = _pdmp("up", str(STACK), "--headless")
@@ -562,7 +575,7 @@ def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
     def router(host: str, run: int) -> subprocess.Popen:
         log = tmp_path / f"router-{host}-{run}.log"
         child = network.run(host, ["-m", "stack", "router", "--stack", str(path), "--host", host,
-                                   "--credentials", str(credentials.directory)], log)
+                                   "--credentials", str(_share(credentials, host))], log)
         _wait_for_line(log, "pdmp router: listening on", child, 30.0)
         return child
 

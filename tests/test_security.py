@@ -7,6 +7,7 @@ no mocks: the rules come from ``configs/stack/tracks.toml`` through :mod:`bus.se
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 
@@ -152,3 +153,86 @@ def test_a_process_receives_nothing_beyond_its_inputs(run):
     sim.publish(keys.obstacles(), schema.Obstacles(1.0, []))
     assert reader.arrived.wait(WAIT_S)
     assert not spy.arrived.wait(0.5)
+
+
+# ------------------------------------------------------------------ each host's share
+
+
+def _names(folder):
+    return sorted(str(path.relative_to(folder)) for path in folder.rglob("*"))
+
+
+def test_each_host_gets_only_its_share(tmp_path):
+    from bus.security import HOSTS_DIR
+    from bus.stackfile import stack_dir
+
+    stack = load_stack(stack_dir() / "multihost" / "aerial-transport-multihost.toml")
+    whole = RunCredentials.make_for_stack(stack, tmp_path / "c")
+    shares = whole.directory / HOSTS_DIR
+    assert sorted(path.name for path in shares.iterdir()) == sorted(stack.hosts)
+    assert _names(shares / "uav1") == [
+        "agent-hexacopter_1.json5", "credentials.json", "launcher.json5", "tls",
+        "tls/agent-hexacopter_1.key", "tls/agent-hexacopter_1.pem", "tls/ca.pem",
+        "tls/launcher.key", "tls/launcher.pem", "users.txt"]
+    # the router host: its own certificate and the dictionary of every user, no client file
+    assert _names(shares / "hub") == ["credentials.json", "tls", "tls/ca.pem",
+                                      "tls/router-hub.key", "tls/router-hub.pem", "users.txt"]
+    users = [line.partition(":")[0] for line in (shares / "hub" / "users.txt").read_text()
+             .splitlines()]
+    assert sorted(users) == sorted(whole.passwords)
+    assert (shares / "uav1" / "users.txt").read_text() == "".join(
+        f"{user}:{whole.passwords[user]}\n" for user in ("launcher", "agent-hexacopter_1"))
+    for path in shares.rglob("*"):
+        assert (path.stat().st_mode & 0o777) == (0o700 if path.is_dir() else 0o600), path
+        if path.is_file():
+            assert "PRIVATE KEY" not in path.read_text() or path.suffix == ".key", path
+    assert not any(path.name.startswith("ca.") and path.suffix == ".key"
+                   for path in whole.directory.rglob("*"))  # the CA's key is never kept
+    uav1 = RunCredentials.load(shares / "uav1")
+    assert uav1.host == "uav1" and uav1.own_users == ("launcher", "agent-hexacopter_1")
+    client = json.loads(uav1.client_file("agent-hexacopter_1").read_text())
+    assert client["transport"]["link"]["tls"]["connect_certificate"] == str(
+        (shares / "uav1" / "tls" / "agent-hexacopter_1.pem").resolve())
+
+
+def test_a_user_missing_from_a_share_is_named_with_the_folder(tmp_path):
+    import subprocess
+    import sys
+
+    from bus.security import HOSTS_DIR, MissingCredentials, host_router_config_dict
+    from bus.stackfile import stack_dir
+
+    path = stack_dir() / "multihost" / "aerial-transport-multihost.toml"
+    stack = load_stack(path)
+    shares = RunCredentials.make_for_stack(stack, tmp_path / "c").directory / HOSTS_DIR
+    uav1 = RunCredentials.load(shares / "uav1")
+    with pytest.raises(MissingCredentials, match=r"holds no credentials for user 'sim'"):
+        uav1.client_file("sim")
+    with pytest.raises(ValueError, match=re.escape(str(shares / "uav1"))):
+        uav1.client_file("sim")
+    # the router needs its share: an agent's has neither its certificate nor the dictionary
+    with pytest.raises(ValueError, match=r"no user 'router-hub'"):
+        host_router_config_dict(stack, uav1, "hub")
+    hub = RunCredentials.load(shares / "hub")
+    assert host_router_config_dict(stack, hub, "hub")["transport"]["auth"]["usrpwd"][
+        "user"] == "router-hub"
+
+    def pdmp(*arguments):
+        return subprocess.run([sys.executable, "-m", "stack", *arguments], capture_output=True,
+                              text=True, timeout=60, check=False)
+
+    result = pdmp("up", str(path), "--host", "uav2", "--credentials", str(shares / "uav1"),
+                  "--headless")
+    assert result.returncode == 2 and "is the share of host 'uav1'" in result.stderr
+    # a share without its process's credentials (the manifest says what it holds)
+    manifest = shares / "uav1" / "credentials.json"
+    tree = json.loads(manifest.read_text())
+    manifest.write_text(json.dumps({**tree, "users": ["launcher"]}))
+    result = pdmp("up", str(path), "--host", "uav1", "--credentials", str(shares / "uav1"),
+                  "--headless")
+    assert result.returncode == 2, result.stderr
+    assert (f"{shares / 'uav1'} (the share of host 'uav1') holds no credentials for user "
+            "'agent-hexacopter_1'") in result.stderr and "Traceback" not in result.stderr
+    result = pdmp("router", "--stack", str(path), "--credentials", str(shares / "uav2"),
+                  "--host", "hub", "--print-config")
+    assert result.returncode == 2 and "no user 'router-hub'" in result.stderr

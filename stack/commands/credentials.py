@@ -6,9 +6,13 @@ random passwords (``users.txt``, the routers' dictionary), a client configuratio
 and for the launcher (``<user>.json5``: every router's endpoint) and, for a ``tls`` stack, a
 certificate authority of this run with one certificate and key per user (``tls/``; a router's
 certificate names its host's address, and ``--hosts`` adds addresses). Every file mode 0600 in
-0700 folders. Copy the folder to every host (same path or not: ``pdmp up --credentials`` and
-``pdmp router --credentials`` rewrite the client files for where it is). JSON: ``credentials``,
-``users``, ``routers``, ``tls``, ``files``.
+0700 folders. Each host's share is written too, ``hosts/<host>/`` (:meth:`bus.security.
+RunCredentials.write_host_subsets`): the credentials of the processes placed on it and
+``launcher``, its router's if it runs one (then with every user's password: the router's
+dictionary), the CA's certificate; copy to each host only its share (same path or not:
+``pdmp up --credentials`` and ``pdmp router --credentials`` rewrite the client files for where
+it is). JSON: ``credentials``, ``users``, ``routers``, ``tls``, ``files``, ``hosts`` (host ->
+its share's ``folder``, ``users`` and ``passwords``, how many passwords it holds).
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from pathlib import Path
 from typing import Any
 
 NAME = "credentials"
-HELP = "make per-run users, passwords and (TLS) certificates for a stack placed on several hosts"
+HELP = ("make per-run users, passwords and (TLS) certificates for a stack placed on several "
+        "hosts, and each host's share (DIR/hosts/HOST)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +55,7 @@ def parse_hosts(value: str | None) -> dict[str, list[str]]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bus.security import RunCredentials
+    from bus.security import HOSTS_DIR, RunCredentials
     from bus.stackfile import load_stack
 
     stack = load_stack(args.stack)
@@ -62,6 +67,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     credentials = RunCredentials.make_for_stack(stack, args.out, args.tls, extra, args.days)
     files = sorted(str(path.relative_to(credentials.directory))
                    for path in credentials.directory.rglob("*") if path.is_file())
+    hosts = {}
+    for host in stack.hosts:
+        share = RunCredentials.load(credentials.directory / HOSTS_DIR / host)
+        hosts[host] = {"folder": str(share.directory), "users": list(share.own_users),
+                       "passwords": len(share.passwords)}
     return {"credentials": str(credentials.directory), "stack": stack.name,
             "users": sorted(credentials.passwords), "routers": dict(credentials.routers),
-            "tls": credentials.tls is not None, "files": files}
+            "tls": credentials.tls is not None, "files": files, "hosts": hosts}

@@ -166,6 +166,30 @@ def summary_path(value: str | None, rerun_output: Path | None, stem: Path) -> Pa
     return path
 
 
+def host_credentials(stack: Any, host: str | None, credentials: Path | None) -> Any:
+    """``--credentials DIR`` of ``--host NAME``: the whole run's folder or the host's share
+    (``DIR/hosts/NAME`` of ``pdmp credentials``), loaded and checked for the users this host
+    needs (its processes and ``launcher``); None unless the stack is placed on hosts and both
+    are given (the launcher then says what is missing).
+
+    Raises
+    ------
+    ValueError
+        A user without credentials in the folder, naming the user and the folder.
+    """
+    if not stack.multihost or host is None or credentials is None:
+        return None
+    from bus.security import LAUNCHER_USER, RunCredentials
+
+    placed = [process.id for process in stack.processes_on(host)]  # raises naming the hosts
+    loaded = RunCredentials.load(credentials)
+    if loaded.host is not None and loaded.host != host:
+        raise ValueError(f"--credentials: {credentials} is the share of host {loaded.host!r}, "
+                         f"not of --host {host!r}")
+    loaded.require([LAUNCHER_USER, *placed], f" (needed on host {host!r})")
+    return loaded
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from stack.launch import Launcher, LaunchOptions, load_stack, parse_speed
 
@@ -174,6 +198,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(f"--timeout: must be > 0, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ValueError(f"--zenoh-config: no such file {args.zenoh_config}")
+    shared = host_credentials(stack, args.host, args.credentials)
     stem = default_stem(args.out, stack.name)
     viz, rerun_output = viz_from_args(args.rerun, args.headless, stem.with_suffix(".rrd"))
     summary_png = summary_path(args.summary, rerun_output, stem)
@@ -193,6 +218,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                             credentials=args.credentials)
     try:
         launcher = Launcher(stack, options)
+        if shared is not None:
+            launcher.credentials = shared  # checked for this host's processes only
         for robot, command in launcher.external_agents().items():
             print(f"pdmp up: the agent of {robot} is yours to run:\n  {command}", file=sys.stderr,
                   flush=True)
