@@ -1,12 +1,15 @@
 """Fuzz every parser a user's file or a peer's message reaches: at least 10,000 cases each.
 
 Targets (:mod:`tests.fuzz_targets`): the wire decoder, env JSON, config TOML, stack files, model
-files, ARIA frames and MAVLink datagrams into the PX4 endpoint. A case is a valid seed mutated
-(byte flips, a splice, a cut) or random bytes; it must be accepted or refused with the parser's
-own error. Counted per target: ``cases``, ``crashes`` (any other exception), ``hangs`` (a case
-slower than ``--hang-s``), ``refused``; the JSON last line holds them and the totals.
+files, ARIA frames, MAVLink datagrams into the PX4 endpoint, the multi-host fields of a stack file
+(``stack-hosts``) and ``pdmp router``'s configuration checker on JSON trees and on any text read
+as a ``--config`` file (``router-config-tree``, ``router-config-file``). A case is a valid seed
+mutated (byte flips, a splice, a cut) or random bytes; it must be accepted or refused with the
+parser's own error. Counted per target: ``cases``, ``crashes`` (any other exception), ``hangs``
+(a case slower than ``--hang-s``), ``refused``; the JSON last line holds them and the totals.
+``--targets`` runs only the named ones.
 
-    python bench/fuzz.py [--cases 10000] [--seed 0] [--hang-s 2]
+    python bench/fuzz.py [--cases 10000] [--seed 0] [--hang-s 2] [--targets NAME,...]
 """
 
 from __future__ import annotations
@@ -59,10 +62,20 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hang-s", type=float, default=2.0)
+    parser.add_argument("--targets", default=None, metavar="NAME,...",
+                        help="only these targets (default: every one)")
     args = parser.parse_args()
     rng = random.Random(args.seed)
+    chosen = targets()
+    if args.targets is not None:
+        names = [name.strip() for name in args.targets.split(",") if name.strip()]
+        unknown = sorted(set(names) - {target.name for target in chosen})
+        if unknown:
+            parser.error(f"--targets: unknown {unknown}; known: "
+                         f"{[target.name for target in chosen]}")
+        chosen = [target for target in chosen if target.name in names]
     report = {}
-    for target in targets():
+    for target in chosen:
         started = time.perf_counter()
         report[target.name] = fuzz_one(target, args.cases, rng, args.hang_s)
         report[target.name]["seconds"] = round(time.perf_counter() - started, 1)
