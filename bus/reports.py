@@ -265,6 +265,9 @@ class MissionReport(_Typed):
         The adapter's evaluation of the flown path at the mission's end (``evaluate_path``:
         clearances and deviations [m], flags); its optional ``success`` (bool or None) says
         whether the flown motion passed; empty (and left out) until the end.
+    fallbacks : int or None
+        Fallback plans flown (the adapter's fallback from where the robots held, after a plan
+        failed the planner's own check); None (left out) when the mission has no fallback.
     extra : dict
         Keys the reader does not know (e.g. ``dropped`` of the planner's own report).
     """
@@ -289,6 +292,7 @@ class MissionReport(_Typed):
     goal_error_m: float | None = _spec(_optional(_float), None)
     plan_info: dict[str, Any] | None = _spec(_optional(_dict_of(_json)), None, omit=(None,))
     evaluation: dict[str, float | bool | None] = _spec(_evaluation, factory=dict, omit=({},))
+    fallbacks: int | None = _spec(_optional(_int), None, omit=(None,))
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -18,6 +18,11 @@ once every robot's trajectory key has a subscriber (or ``subscriber_timeout_s`` 
 agent misses the first plan; the simulator does not step before the mission has started, so the
 mission starts at sim time 0 whenever the planner happens to come up. Malformed messages on any
 input are logged, dropped and counted (heartbeat detail and summary); they never stop the node.
+
+A fallback the executive asks for (:meth:`MissionExecutive.take_fallback_request`: a plan that
+failed its own check, with an adapter that can plan online from where the robots hold) runs on
+a worker thread, one at a time: ticks go on being answered (heartbeat ``holding``, on which the
+agents hold), and the answer reaches the executive on the node's own thread at the next tick.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from typing import Any
 from bus import keys, schema
 from bus.node import Bus
 from bus.reports import MissionReport
-from planner.missions.executive import MissionExecutive
+from planner.missions.executive import FallbackRequest, MissionExecutive
 from viz import Viz
 
 __all__ = ["PlannerNode"]
@@ -71,6 +76,8 @@ class PlannerNode:
         self.published = 0
         self.dropped = 0
         self._ready = threading.Event()
+        self._answers: queue.SimpleQueue[tuple[int, Any, str]] = queue.SimpleQueue()
+        self.fallback_threads: list[threading.Thread] = []
         trajectory_keys = [keys.robot_trajectory(robot_id, namespace)
                            for robot_id in executive.robot_ids]
         threading.Thread(target=self._wait_for_agents, args=(trajectory_keys,
@@ -135,7 +142,18 @@ class PlannerNode:
             self._tick(message)
 
     def _tick(self, clock: schema.Clock) -> None:
+        while True:  # fallback answers: taken by the executive on this thread, at a tick
+            try:
+                self.executive.on_fallback(*self._answers.get_nowait())
+            except queue.Empty:
+                break
         outputs = self.executive.on_clock(clock)
+        request = self.executive.take_fallback_request()
+        if request is not None:
+            thread = threading.Thread(target=self._run_fallback, args=(request,),
+                                      name=f"fallback-{request.request_id}", daemon=True)
+            self.fallback_threads.append(thread)
+            thread.start()
         detail = ""
         if any(isinstance(message, schema.MissionStatus) for _, message in outputs):
             detail = json.dumps({"dropped": self.dropped,
@@ -146,6 +164,20 @@ class PlannerNode:
         self.bus.publish(self.heartbeat_key, self.executive.heartbeat(detail), block=True)
         self._ticked = True
         self._log(outputs)
+
+    def _run_fallback(self, request: FallbackRequest) -> None:
+        """The adapter's fallback plan, off the node's thread; the answer goes to the queue."""
+        started = time.monotonic()
+        try:
+            plan = self.executive.adapter.fallback_plan(request.observations, request.states)
+            error = "" if plan is not None else "none found"
+        except Exception as failure:  # the answer must come, or the robots hold to the timeout
+            logger.exception("planner: the fallback plan failed")
+            plan, error = None, f"{type(failure).__name__}: {failure}"
+        logger.info("planner: fallback %d answered in %.2f s of wall time (%s)",
+                    request.request_id, time.monotonic() - started,
+                    "safe" if plan is not None and plan.safe else error or "unsafe")
+        self._answers.put((request.request_id, plan, error))
 
     def _log(self, outputs: list[tuple[str, schema.Message]]) -> None:
         viz = self.viz

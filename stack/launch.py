@@ -674,6 +674,7 @@ class Launcher:
             "replans": m.replans if m is not None else None,
             "resumed": m.resumed if m is not None else None,
             "recoveries": m.recoveries if m is not None else None,
+            "fallbacks": m.fallbacks if m is not None else None,
             "goal_error_m": m.goal_error_m if m is not None else None,
             "evaluation": dict(m.evaluation) if m is not None and m.evaluation else None,
             "payloads": ({name: payload.to_dict() for name, payload in p.payloads.items()}

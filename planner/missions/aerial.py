@@ -236,6 +236,7 @@ class AerialMission(MissionAdapter):
             self.geometry.grasp_separation_m,
             self.settings.get("vehicle_arm_joints_rad", [0.0, 0.0]))
         self.primitive: Any = None
+        self._demos: Any = None
         self._observed_specs: list[dict[str, Any]] = []
         self.configuration: tuple[np.ndarray, np.ndarray] | None = None
         """The last plan's ``q`` (T, 7) and ``q_dot`` (T, 7), for diagnostics."""
@@ -267,8 +268,9 @@ class AerialMission(MissionAdapter):
                                  "set made with the settings of the scenario config")
         else:
             demos = self.scenario.demonstration_set(default_cache_dir(), progress=False)
-        self.primitive = self.scenario.learn_planner(DemoSet(
-            list(demos.env), list(demos.times), list(demos.states), list(demos.labels)))
+        self._demos = DemoSet(list(demos.env), list(demos.times), list(demos.states),
+                              list(demos.labels))
+        self.primitive = self.scenario.learn_planner(self._demos)
         return {"demonstrations": len(demos), "settings_hash": demos.settings_hash,
                 "classes": list(self.primitive.labels)}
 
@@ -291,8 +293,9 @@ class AerialMission(MissionAdapter):
 
     def _first_phase(self, spec: dict | None) -> Any:
         """The scenario's plan for one obstacle (or the plain transfer without one)."""
-        if spec is not None:
-            return self.scenario.plan_with(self.primitive, self._environment([spec]))
+        if spec is not None:  # the online OMPL plan runs off the tick: fallback_plan
+            return self.scenario.plan_with(self.primitive, self._environment([spec]),
+                                           online=False)
         from pdmp._classified import ClassifiedPlanResult
 
         # No obstacle: the primitive's spring-damper transfer (zero style, no forcing).
@@ -315,6 +318,9 @@ class AerialMission(MissionAdapter):
 
         if self.primitive is None:
             self.prepare()
+        learner = self.scenario._online_learner
+        if learner is not None:  # a fallback's demonstration refitted the model: use it
+            self.primitive = learner.latest(self.primitive)
         ordered = [obs for _, obs in sorted(enumerate(observations),
                                             key=lambda item: (item[1].time_s, item[0]))]
         self._observed_specs = [dict(obs.spec) for obs in ordered]
@@ -379,6 +385,43 @@ class AerialMission(MissionAdapter):
                                      float(second.margin), second.method))
             current = target
         return self._nominal(positions, velocities, dt, segments, specs)
+
+    @property
+    def supports_fallback(self) -> bool:
+        """With the scenario config's ``[online]`` enabled: an online OMPL plan from where the
+        robots hold (:meth:`fallback_plan`)."""
+        online = self.scenario.config.online
+        return online is not None and online.enabled
+
+    def fallback_plan(self, observations: Sequence[ObstacleObservation],
+                      states: Mapping[str, schema.RobotState]) -> NominalPlan | None:
+        """An online OMPL plan (``[online] planner`` and ``budget_s``) of the bar from where
+        the robots hold to the goal through every known obstacle (inflated), timed, verified
+        on the envelope like every plan (``method = "online"``); None when OMPL finds none.
+        A plan from the mission's start also becomes a demonstration (``[online] learn``:
+        the model is refitted in the background and used by later plans); one from
+        mid-course does not (its start is not one of the family's)."""
+        if not self.supports_fallback:
+            return None
+        if self.primitive is None:
+            self.prepare()
+        pose = np.asarray(self.progress(states), dtype=float)[:4]
+        specs = [inflate_obstacle(obs.spec, self.obstacle_margin_m) for obs in observations]
+        env = {"start": pose.tolist(), "goal": self.goal.tolist(), "obstacles": specs}
+        learner = self.scenario.online_learner(self.primitive, self._demos)
+        at_start = bool(np.allclose(pose, self.start, atol=1e-3))
+        result = learner.plan(env, learn=None if at_start else False)
+        if result is None:
+            return None
+        times = np.asarray(result.times, dtype=float)
+        dt = float(times[1] - times[0])
+        if not np.allclose(np.diff(times), dt, rtol=0.0, atol=1e-9):
+            raise ValueError("the online plan is not on a uniform time grid")
+        ahead = self._ahead(specs, list(range(len(specs))))
+        segment = _Segment(0, ahead, result.class_label, bool(result.accepted),
+                           float(result.margin), "online")
+        return self._nominal(np.asarray(result.positions, dtype=float),
+                             np.asarray(result.velocities, dtype=float), dt, [segment], specs)
 
     def _nominal(self, positions: np.ndarray, velocities: np.ndarray, dt: float,
                  segments: list[_Segment], specs: Sequence[dict]) -> NominalPlan:

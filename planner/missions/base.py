@@ -214,6 +214,22 @@ class MissionAdapter(abc.ABC):
     def plan(self, observations: Sequence[ObstacleObservation]) -> NominalPlan:
         """The nominal plan for these obstacle observations (see the causality contract)."""
 
+    @property
+    def supports_fallback(self) -> bool:
+        """Whether :meth:`fallback_plan` can plan (default: no adapter fallback)."""
+        return False
+
+    def fallback_plan(self, observations: Sequence[ObstacleObservation],
+                      states: Mapping[str, schema.RobotState]) -> NominalPlan | None:
+        """A plan from where the robots are (at rest, holding) to the goal through every known
+        obstacle, for when :meth:`plan` fails its own check; None when none is found.
+
+        It may take seconds (an online sampling-based search): the planner node runs it on a
+        worker thread while the robots hold (:class:`planner.missions.executive.
+        MissionExecutive`). Its mission time starts at 0 where the robots are.
+        """
+        return None
+
     # ------------------------------------------------------------ measuring
     @abc.abstractmethod
     def progress(self, states: Mapping[str, schema.RobotState]) -> np.ndarray:

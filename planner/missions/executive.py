@@ -34,6 +34,22 @@ agents held while the planner's heartbeat was late, the mission resumes from the
 sample not ahead of now, with the same speed ramp as a restart. After the plan's end
 the mission *settles*: it succeeds when the object is within the adapter's goal tolerance and the
 robots are slower than its settle speed, and fails after ``settle_timeout_s``.
+
+Fallback while holding
+----------------------
+A plan that fails the planner's own check is never flown. When the adapter has a fallback
+(:attr:`MissionAdapter.supports_fallback`, e.g. an online OMPL plan), the executive does not end
+the mission: it turns ``holding`` (state ``holding``, mission state ``paused``, heartbeat
+``holding``, on which every agent holds where it is), and offers a :class:`FallbackRequest`
+(:meth:`MissionExecutive.take_fallback_request`) that the planner node runs on a worker thread
+while ticks go on. The result comes back through :meth:`MissionExecutive.on_fallback` and is
+taken at the next tick: a safe plan starts from where the robots held (a fresh start on its
+own mission time) and is flown; none, an unsafe one, or no answer within
+``fallback_timeout_s`` of sim time ends the mission ``unsafe`` with the reason. While a fallback
+plan flies, a change of the obstacles asks for a new fallback plan from where the robots are
+(the adapter's :meth:`MissionAdapter.plan` plans from the mission's start). The tick at which a
+fallback plan arrives depends on the worker's wall time, so a replay reproduces a run's outputs
+up to its first fallback request only.
 """
 
 from __future__ import annotations
@@ -52,11 +68,13 @@ from bus.reports import MissionReport
 from pdmp._ties import stable_argmin
 from planner.missions.base import MissionAdapter, NominalPlan, ObstacleObservation
 
-__all__ = ["ExecutiveSettings", "TimeMap", "MissionExecutive", "EXECUTIVE_STATES"]
+__all__ = ["ExecutiveSettings", "TimeMap", "MissionExecutive", "EXECUTIVE_STATES",
+           "FallbackRequest"]
 
-EXECUTIVE_STATES = ("waiting", "running", "settling", "succeeded", "failed", "unsafe")
-_MISSION_STATE = {"waiting": "idle", "running": "running", "settling": "running",
-                  "succeeded": "succeeded", "failed": "failed", "unsafe": "unsafe"}
+EXECUTIVE_STATES = ("waiting", "running", "holding", "settling", "succeeded", "failed", "unsafe")
+_MISSION_STATE = {"waiting": "idle", "running": "running", "holding": "paused",
+                  "settling": "running", "succeeded": "succeeded", "failed": "failed",
+                  "unsafe": "unsafe"}
 
 
 @dataclass(frozen=True)
@@ -86,6 +104,9 @@ class ExecutiveSettings:
     divergence_m : float
         Progress distance between the robots and the plan's current sample beyond which the
         mission resumes from where the robots are (see the module docstring).
+    fallback_timeout_s : float
+        Longest hold for the adapter's fallback plan before the mission ends ``unsafe``
+        [s, sim time]; 0 turns the fallback off (a plan that fails its check ends the mission).
     """
 
     planner_id: str = "main"
@@ -98,16 +119,39 @@ class ExecutiveSettings:
     status_period_s: float = 1.0
     path_period_s: float = 0.05
     divergence_m: float = 0.5
+    fallback_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:
         keys.validate_part(self.planner_id, "planner_id")
         keys.validate_part(self.mission_id, "mission_id")
-        for name in ("start_tolerance_m", "resume_ramp_s"):
+        for name in ("start_tolerance_m", "resume_ramp_s", "fallback_timeout_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ExecutiveSettings.{name} must be >= 0")
         for name in ("settle_timeout_s", "status_period_s", "path_period_s", "divergence_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"ExecutiveSettings.{name} must be > 0")
+
+
+@dataclass(frozen=True)
+class FallbackRequest:
+    """What the adapter's fallback is asked to plan (:meth:`MissionAdapter.fallback_plan`).
+
+    Attributes
+    ----------
+    request_id : int
+        Counts the requests of one executive (a late answer to an older one is ignored).
+    observations : list of ObstacleObservation
+        Every obstacle known at the request.
+    states : dict of str to RobotState
+        Each robot's state at the request (where it holds).
+    requested_s : float
+        Sim time of the request [s].
+    """
+
+    request_id: int
+    observations: list[ObstacleObservation]
+    states: dict[str, schema.RobotState]
+    requested_s: float
 
 
 class TimeMap:
@@ -202,6 +246,15 @@ class MissionExecutive:
         self._end_sim_s = math.inf
         self._paths: dict[str, list[np.ndarray]] = {robot_id: [] for robot_id in self.robot_ids}
         self._goal_error_m: float | None = None
+        self.fallbacks = 0
+        """Fallback plans flown."""
+        self._fallback_id = 0
+        self._offered: FallbackRequest | None = None  # not yet taken by the node
+        self._awaited: FallbackRequest | None = None  # the request whose answer counts
+        self._answer: tuple[int, NominalPlan | None, str] | None = None
+        self._fallback_deadline_s = math.inf
+        self._on_fallback_plan = False  # the flying plan starts where the robots held
+        self._changed_while_holding = False
 
     # ------------------------------------------------------------ inputs
     def on_state(self, state: schema.RobotState) -> None:
@@ -266,14 +319,17 @@ class MissionExecutive:
             states = self._current_states()
             if states is not None and self._obstacles is not None:
                 self._start(states, outputs)
+        elif self.state == "holding":
+            self._changed_while_holding |= changed
+            self._take_fallback_answer(outputs)
         elif self.state == "running":
             if changed:
-                self._replan("the obstacles changed", outputs)
+                self._replan("the obstacles changed", outputs, obstacles_changed=True)
             elif self._switch_due():
                 self._replan("phase switch", outputs)
             else:
                 self._recover_if_behind(outputs)
-            if self.now_s >= self._end_sim_s - 1e-9:
+            if self.state == "running" and self.now_s >= self._end_sim_s - 1e-9:
                 self.state = "settling"
                 self._settle_deadline_s = self.now_s + self.settings.settle_timeout_s
                 self.reason = "plan finished; settling at the goal"
@@ -282,7 +338,7 @@ class MissionExecutive:
         elif self.state == "settling":
             if not self._recover_if_behind(outputs):
                 self._settle(outputs)
-        if self.state in ("running", "settling") and self.now_s >= self._next_path_s:
+        if self.state in ("running", "holding", "settling") and self.now_s >= self._next_path_s:
             self._record_paths()
             self._next_path_s = self.now_s + self.settings.path_period_s
         if self.now_s >= self._next_status_s:
@@ -349,7 +405,18 @@ class MissionExecutive:
         self._status(outputs)
         return True
 
-    def _replan(self, reason: str, outputs: list[tuple[str, schema.Message]]) -> None:
+    def _replan(self, reason: str, outputs: list[tuple[str, schema.Message]],
+                obstacles_changed: bool = False) -> None:
+        if self._on_fallback_plan:
+            # the adapter's own plan starts at the mission's start: from where the robots are,
+            # only the fallback plans; a phase switch or a recovery keeps the plan flying
+            self.replans += 1
+            self.reason = reason
+            if obstacles_changed:
+                self._request_fallback(f"{reason} while a fallback plan flies", outputs)
+            else:
+                self._emit(self.plan, outputs)  # type: ignore[arg-type]
+            return
         plan = self._plan_or_refuse(reason, outputs)
         if plan is None:
             return
@@ -370,11 +437,90 @@ class MissionExecutive:
         self._finish("unsafe", f"{self.reason}: the plan fails the planner's own check "
                                f"({details or 'no detail'}); the robots hold", outputs)
 
+    # ------------------------------------------------------------ fallback
+    def _fallback_enabled(self) -> bool:
+        return self.settings.fallback_timeout_s > 0.0 and bool(
+            getattr(self.adapter, "supports_fallback", False))
+
+    def _request_fallback(self, reason: str, outputs: list[tuple[str, schema.Message]]) -> None:
+        """Hold and ask for the adapter's fallback plan from where the robots are."""
+        states = self._current_states()
+        if states is None:  # cannot say where the robots are: nothing to plan from
+            self._finish("unsafe", f"{reason}; no robot state to plan a fallback from; the "
+                                   "robots hold", outputs)
+            return
+        self._fallback_id += 1
+        request = FallbackRequest(self._fallback_id, self._observations(), dict(states),
+                                  self.now_s)
+        self._offered = self._awaited = request
+        self._answer = None
+        self._changed_while_holding = False
+        self._fallback_deadline_s = self.now_s + self.settings.fallback_timeout_s
+        self.state = "holding"
+        self.reason = f"{reason}; the robots hold while the fallback plans from where they are"
+        self._status(outputs)
+
+    def take_fallback_request(self) -> FallbackRequest | None:
+        """The fallback request to run now (once), or None: the planner node calls this after
+        every tick and runs what it gets on a worker thread."""
+        request, self._offered = self._offered, None
+        return request
+
+    def on_fallback(self, request_id: int, plan: NominalPlan | None, error: str = "") -> None:
+        """The answer to a :class:`FallbackRequest` (None and the reason when none was found);
+        taken at the next tick. An answer to an older request is ignored."""
+        if self._awaited is not None and request_id == self._awaited.request_id:
+            self._answer = (request_id, plan, error)
+
+    def _take_fallback_answer(self, outputs: list[tuple[str, schema.Message]]) -> None:
+        answer = self._answer
+        if answer is None:
+            if self.now_s >= self._fallback_deadline_s - 1e-9:
+                self._awaited = None
+                self._finish("unsafe", f"{self.reason}; no fallback plan within "
+                                       f"{self.settings.fallback_timeout_s:g} s", outputs)
+            return
+        self._answer = self._awaited = None
+        _, plan, error = answer
+        if self._changed_while_holding:  # planned for obstacles that changed since: again
+            self._request_fallback("the obstacles changed while the fallback planned", outputs)
+            return
+        if plan is None or not plan.safe:
+            why = error or ("it fails the planner's own check" if plan is not None
+                            else "none found")
+            if plan is not None:
+                self.plan = plan
+            self._finish("unsafe", f"{self.reason}; the fallback plan: {why}", outputs)
+            return
+        states = self._current_states()
+        measured = None if states is None else self.adapter.progress(states)
+        nearest = 0
+        if measured is not None:
+            distance = self.adapter.progress_distance(plan.progress, measured)
+            if distance[0] > self.settings.start_tolerance_m:
+                nearest = stable_argmin(distance)
+        self.time_map = TimeMap(self.now_s, nearest * plan.dt_s,
+                                self.settings.resume_ramp_s if nearest else 0.0)
+        self.state = "running"
+        self.fallbacks += 1
+        self._on_fallback_plan = True
+        self.reason = "flying the fallback plan from where the robots held"
+        self._emit(plan, outputs)
+        self._status(outputs)
+
     def _emit(self, plan: NominalPlan, outputs: list[tuple[str, schema.Message]]) -> None:
         """Publish every robot's trajectory from now on, and the phase (or, for a plan the
-        planner's own check rejected, nothing: :meth:`_refuse_unsafe`)."""
+        planner's own check rejected, nothing: :meth:`_refuse_unsafe`, or a hold while the
+        adapter's fallback plans: :meth:`_request_fallback`)."""
         assert self.time_map is not None
         if not plan.safe:
+            if self._fallback_enabled():
+                self.plan = plan
+                details = {key: value for key, value in (plan.info or {}).items()
+                           if isinstance(value, int | float | str | bool)}
+                self._request_fallback(f"{self.reason}: the plan fails the planner's own "
+                                       f"check ({details or 'no detail'})", outputs)
+                return
             self._refuse_unsafe(plan, outputs)
             return
         self.plan = plan
@@ -462,6 +608,7 @@ class MissionExecutive:
             goal_error_m=self._goal_error_m,
             plan_info=None if plan is None else plan.info,
             evaluation=dict(self.evaluation),
+            fallbacks=self.fallbacks if self._fallback_enabled() else None,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -476,5 +623,5 @@ class MissionExecutive:
     def heartbeat(self, detail: str = "") -> schema.Heartbeat:
         """The planner's heartbeat at the current tick: ``starting`` until the mission runs."""
         status = ("starting" if self.state == "waiting"
-                  else "holding" if self.state == "unsafe" else "ok")
+                  else "holding" if self.state in ("unsafe", "holding") else "ok")
         return schema.Heartbeat(self.now_s, self.settings.planner_id, status, detail)

@@ -121,10 +121,12 @@ class OnlineLearner:
             thread.join(timeout_s)
 
     # ---------------------------------------------------------------- planning
-    def plan(self, env: Mapping[str, Any]) -> ClassifiedPlanResult | None:
+    def plan(self, env: Mapping[str, Any], learn: bool | None = None
+             ) -> ClassifiedPlanResult | None:
         """An OMPL plan of ``env`` from its start, timed and verified (``method = "online"``);
         None when OMPL finds no valid path within the budget. A verified plan is queued as a
-        demonstration (with ``[online] learn``)."""
+        demonstration when ``learn`` (default ``[online] learn``); a plan from where robots
+        held mid-course is not one of the family's environments: pass False."""
         started = time.perf_counter()
         scenario = self.scenario
         base = scenario.settings
@@ -156,7 +158,7 @@ class OnlineLearner:
             class_label=scenario.class_of(avoidance_label(
                 states, env, base.demonstrations.yaw_threshold_rad)),
             accepted=value >= 0.0, margin=value, n_checked=1, method="online")
-        if result.accepted and self.settings.learn:
+        if result.accepted and (self.settings.learn if learn is None else learn):
             self._learn(dict(env), times, states)
         return result
 

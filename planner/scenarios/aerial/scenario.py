@@ -645,11 +645,15 @@ class AerialTransport(Scenario):
         return bool(result.accepted and not result.gp_variance > self.max_gp_variance)
 
     def plan_with(self, primitive: ClassifiedPrimitive | GeneralizedPrimitive,
-             env: Mapping[str, Any]) -> ClassifiedPlanResult | PlanResult:
+                  env: Mapping[str, Any], online: bool = True
+                  ) -> ClassifiedPlanResult | PlanResult:
         """Plan ``env``: with ``[classes] learned`` the learned plan when it is verified and in
         range (``method = "learned"``); else the shortest accepted motion of the scaled search
         (module docstring, ``"search"``), else (with ``reversed_fallback``) the reversed motion
-        of the mirrored environment (``"reversed"``). Nothing accepted: ``method = "none"``."""
+        of the mirrored environment (``"reversed"``), else (with ``[online]`` and ``online``)
+        an online OMPL plan (``"online"``). Nothing accepted: ``method = "none"``. The planner
+        node passes ``online=False`` and runs the online plan off its thread instead
+        (:meth:`planner.missions.aerial.AerialMission.fallback_plan`)."""
         started = time.perf_counter()
         q0, goal = self.start_goal(env)
         if not isinstance(primitive, ClassifiedPrimitive):
@@ -670,8 +674,8 @@ class AerialTransport(Scenario):
             result = reverse if reverse.accepted or reverse.margin > result.margin else result
         if not result.accepted and learned is not None and learned.accepted:
             result = learned  # verified but out of the variance gate, nothing better found
-        online = self.config.online
-        if not result.accepted and online is not None and online.enabled:
+        settings = self.config.online
+        if not result.accepted and online and settings is not None and settings.enabled:
             planned = self.online_learner(primitive).plan(env)
             if planned is not None and (planned.accepted or planned.margin > result.margin):
                 result = planned
