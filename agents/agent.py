@@ -330,10 +330,10 @@ class Agent:
                          heartbeat)
 
     def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
-        desired = self.buffer.sample(now)
+        positions, velocities = self.buffer.rows(now)  # sample()'s values, as floats
         count = 3 if self.kind == "aerial" else 2
         self.tracking_error_m = math.hypot(*(
-            wanted - actual for wanted, actual in zip(desired.positions[:count].tolist(),
+            wanted - actual for wanted, actual in zip(positions[:count],
                                                       state.position_m[:count].tolist(),
                                                       strict=True)))
         self.max_tracking_error_m = max(self.max_tracking_error_m, self.tracking_error_m)
@@ -348,11 +348,12 @@ class Agent:
             command = aerial_command(now, self.settings.robot_id, self.aerial.update(self.buffer,
                                                                                     now))
         else:
-            command = ground_command(now, self.settings.robot_id,
-                                     self.ground.update(desired, state.position_m, yaw, dt))
-            if desired.positions.shape[0] > len(GROUND_STATE_NAMES):
+            x, y = state.position_m[:2].tolist()
+            command = ground_command(now, self.settings.robot_id, self.ground.update_values(
+                positions, velocities, x, y, yaw, dt))
+            if len(positions) > len(GROUND_STATE_NAMES):
                 self._arm_command = arm_command(now, self.settings.robot_id,
-                                                desired.positions[len(GROUND_STATE_NAMES):])
+                                                positions[len(GROUND_STATE_NAMES):])
         self._setpoint_command = command
         return command
 

@@ -98,6 +98,25 @@ class TrajectoryBuffer:
         return self.trajectory.t0_s + self.trajectory.dt_s * (self.trajectory.positions.shape[0]
                                                               - 1)
 
+    def _bracket(self, time_s: float) -> tuple[schema.Trajectory, int, float] | None:
+        """The trajectory, the sample before ``time_s`` and the weight of the one after; None
+        past the end, or for a plan of one sample (a point).
+
+        Raises
+        ------
+        ValueError
+            Without a trajectory.
+        """
+        trajectory = self.trajectory
+        if trajectory is None:
+            raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
+        last = trajectory.positions.shape[0] - 1
+        offset = (time_s - trajectory.t0_s) / trajectory.dt_s
+        if offset >= last or last == 0:
+            return None
+        index = 0 if offset <= 0.0 else int(math.floor(offset))
+        return trajectory, index, 0.0 if offset <= 0.0 else offset - index
+
     def sample(self, time_s: float) -> DesiredState:
         """The reference at ``time_s``, linearly interpolated between samples.
 
@@ -109,31 +128,42 @@ class TrajectoryBuffer:
         ValueError
             Without a trajectory.
         """
-        trajectory = self.trajectory
-        if trajectory is None:
-            raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
-        positions, velocities = trajectory.positions, trajectory.velocities
-        last = positions.shape[0] - 1
-        offset = (time_s - trajectory.t0_s) / trajectory.dt_s
-        if offset >= last or last == 0:  # past the end, or a plan of one sample (a point)
+        bracket = self._bracket(time_s)
+        if bracket is None:
+            positions = self.trajectory.positions
             zeros = np.zeros(positions.shape[1])
-            return DesiredState(time_s, positions[last].copy(), zeros, zeros.copy(),
+            return DesiredState(time_s, positions[-1].copy(), zeros, zeros.copy(),
                                 time_s > self.end_time_s + 1e-9)
-        index = 0 if offset <= 0.0 else int(math.floor(offset))
-        weight = 0.0 if offset <= 0.0 else offset - index
-        # scalar arithmetic on the two samples around time_s: the same IEEE operations, in the
-        # same order, as the row arithmetic of numpy, at a fraction of its call overhead
-        rest = 1.0 - weight
+        trajectory, index, weight = bracket
+        positions, velocities = _mix(trajectory, index, weight)
         dt_s = trajectory.dt_s
-        p0, p1 = positions[index].tolist(), positions[index + 1].tolist()
-        v0, v1 = velocities[index].tolist(), velocities[index + 1].tolist()
-        return DesiredState(
-            time_s,
-            np.array([rest * a + weight * b for a, b in zip(p0, p1, strict=True)]),
-            np.array([rest * a + weight * b for a, b in zip(v0, v1, strict=True)]),
-            np.array([(b - a) / dt_s for a, b in zip(v0, v1, strict=True)]),
-            False,
-        )
+        v0, v1 = trajectory.velocities[index].tolist(), trajectory.velocities[index + 1].tolist()
+        return DesiredState(time_s, np.array(positions), np.array(velocities),
+                            np.array([(b - a) / dt_s for a, b in zip(v0, v1, strict=True)]),
+                            False)
+
+    def rows(self, time_s: float) -> tuple[list[float], list[float]]:
+        """Positions and velocities at ``time_s`` as plain floats: those of :meth:`sample`, bit
+        for bit, without its arrays (the agent's control cycle needs no more); raises as it
+        does."""
+        bracket = self._bracket(time_s)
+        if bracket is None:  # past the end: the last position, at rest
+            last = self.trajectory.positions[-1]
+            return last.tolist(), [0.0] * last.shape[0]
+        return _mix(*bracket)
+
+
+def _mix(trajectory: schema.Trajectory, index: int, weight: float
+         ) -> tuple[list[float], list[float]]:
+    """Positions and velocities between samples ``index`` and ``index + 1`` (``weight`` of the
+    second), in scalar arithmetic: the same IEEE operations, in the same order, as the row
+    arithmetic of numpy, at a fraction of its call overhead."""
+    rest = 1.0 - weight
+    positions, velocities = trajectory.positions, trajectory.velocities
+    p0, p1 = positions[index].tolist(), positions[index + 1].tolist()
+    v0, v1 = velocities[index].tolist(), velocities[index + 1].tolist()
+    return ([rest * a + weight * b for a, b in zip(p0, p1, strict=True)],
+            [rest * a + weight * b for a, b in zip(v0, v1, strict=True)])
 
 
 @dataclass(frozen=True)
@@ -196,11 +226,16 @@ class GroundPIController:
 
     def __init__(self, gains: GroundPIGains | None = None) -> None:
         self.gains = gains if gains is not None else GroundPIGains()
-        self._integral = np.zeros(2)
+        self._integral_xy = (0.0, 0.0)
+
+    @property
+    def _integral(self) -> np.ndarray:
+        """The error integral [m s], as a 2-vector."""
+        return np.array(self._integral_xy)
 
     def reset(self) -> None:
         """Forget the integral (on a new start after holding)."""
-        self._integral = np.zeros(2)
+        self._integral_xy = (0.0, 0.0)
 
     def update(
         self,
@@ -226,23 +261,31 @@ class GroundPIController:
         -------
         GroundSetpoint
         """
+        x, y = (position_m[:2].tolist() if isinstance(position_m, np.ndarray)
+                else [float(value) for value in position_m[:2]])
+        return self.update_values(desired.positions[:3].tolist(),
+                                  desired.velocities[:3].tolist(), x, y, heading_rad, dt_s)
+
+    def update_values(self, reference: list[float], rates: list[float], x: float, y: float,
+                      heading_rad: float, dt_s: float) -> GroundSetpoint:
+        """:meth:`update` on plain floats: ``reference`` ``[x, y, heading]`` and ``rates``
+        (their rates, as :meth:`TrajectoryBuffer.rows` gives them), the measured ``x``,
+        ``y`` [m] and heading."""
         gains = self.gains
         d = gains.lookahead_m
         limit = gains.integral_limit_m_s
         # scalar arithmetic, operation for operation what the 2-vector form in the class
         # docstring computes (np.clip(x, lo, hi) is min(max(x, lo), hi) for finite x)
-        x_r, y_r, heading_r = desired.positions[:3].tolist()
-        vx_r, vy_r, rate_r = desired.velocities[:3].tolist()
+        x_r, y_r, heading_r = reference[:3]
+        vx_r, vy_r, rate_r = rates[:3]
         cos_r, sin_r = math.cos(heading_r), math.sin(heading_r)
         point_r_x, point_r_y = x_r + d * cos_r, y_r + d * sin_r
         rate_r_x, rate_r_y = vx_r - d * rate_r * sin_r, vy_r + d * rate_r * cos_r
         cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
-        x, y = (position_m[:2].tolist() if isinstance(position_m, np.ndarray)
-                else [float(value) for value in position_m[:2]])
         error_x = point_r_x - (x + d * cos_h)
         error_y = point_r_y - (y + d * sin_h)
         step = max(dt_s, 0.0)
-        integral_x, integral_y = self._integral.tolist()
+        integral_x, integral_y = self._integral_xy
         candidate_x = min(max(integral_x + error_x * step, -limit), limit)
         candidate_y = min(max(integral_y + error_y * step, -limit), limit)
         u_x = rate_r_x + gains.kp_1_s * error_x + gains.ki_1_s2 * candidate_x
@@ -251,7 +294,7 @@ class GroundPIController:
         angular = (-sin_h * u_x + cos_h * u_y) / d
         saturated = abs(linear) > gains.max_linear_m_s or abs(angular) > gains.max_angular_rad_s
         if not saturated:
-            self._integral = np.array([candidate_x, candidate_y])
+            self._integral_xy = (candidate_x, candidate_y)
         return GroundSetpoint(
             min(max(linear, -gains.max_linear_m_s), gains.max_linear_m_s),
             min(max(angular, -gains.max_angular_rad_s), gains.max_angular_rad_s),

@@ -9,10 +9,13 @@ simulator in lockstep waits one bus round trip per step. Everything the node pub
 through one lock: zenoh-python publishers must not be used by two threads at once (the
 callback thread and the node's own loop both publish heartbeats and holds).
 
-Planner heartbeats and states arrive on different subscriptions, hence different threads: in
-fast lockstep ``planner_timeout_s`` of sim time is only milliseconds of wall time, so before a
-tracking agent declares the planner stale the node waits up to ``stale_grace_wall_s`` of wall
-time for a late heartbeat callback (once per transition; holding is then immediate).
+Planner heartbeats have no thread of their own: they wait in a ring (the newest 256,
+:meth:`bus.node.Bus.subscribe_polled`) and are read, oldest first, when a state is answered,
+right before the decision (so one thread wakes per cycle, not two; the decision sees the same
+heartbeats a callback would have delivered by then). In fast lockstep ``planner_timeout_s`` of
+sim time is only milliseconds of wall time, so before a tracking agent declares the planner
+stale the node keeps reading for up to ``stale_grace_wall_s`` of wall time for a late heartbeat
+(once per transition; holding is then immediate).
 
 A malformed message on any input is logged and dropped by :class:`bus.node.Bus`; a well-formed
 one that does not fit (another robot's trajectory, unknown variables) is refused by the agent;
@@ -39,6 +42,9 @@ from viz import Viz
 __all__ = ["AgentNode", "offer_trajectory"]
 
 logger = logging.getLogger(__name__)
+
+_PLANNER_POLL_WALL_S = 0.0005
+"""How often a node waiting for a late planner heartbeat looks again [s, wall time]."""
 
 
 def offer_trajectory(agent: Agent, lock: threading.Lock, viz: Viz,
@@ -97,7 +103,7 @@ class AgentNode:
         self.state_timeout_wall_s = float(state_timeout_wall_s)
         self.stale_grace_wall_s = float(stale_grace_wall_s)
         self._lock = threading.Lock()
-        self._planner_changed = threading.Condition(self._lock)
+        self._waiting = threading.Condition(self._lock)  # sleeps without the lock
         self._publish_lock = threading.Lock()
         self._closing = False
         self._last_state_wall = time.monotonic()
@@ -110,8 +116,8 @@ class AgentNode:
         bus.subscribe(keys.robot_state(robot_id, namespace), self._on_state, schema.RobotState)
         bus.subscribe(keys.robot_trajectory(robot_id, namespace), self._on_trajectory,
                       schema.Trajectory)
-        bus.subscribe(keys.wildcard("planner", "heartbeat", namespace), self._on_planner,
-                      schema.Heartbeat)
+        self._planner = bus.subscribe_polled(keys.wildcard("planner", "heartbeat", namespace),
+                                             schema.Heartbeat)
 
     # ------------------------------------------------------------ publishing
     def _publish_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
@@ -135,18 +141,27 @@ class AgentNode:
     def _on_trajectory(self, trajectory: schema.Trajectory) -> None:
         offer_trajectory(self.agent, self._lock, self.viz, trajectory)
 
-    def _on_planner(self, heartbeat: schema.Heartbeat) -> None:
-        with self._lock:
-            self.agent.on_planner_heartbeat(heartbeat)
-            self._planner_changed.notify_all()
+    def _read_planner(self) -> None:
+        """The planner heartbeats that arrived, to the agent (holding ``_lock``)."""
+        self._planner.poll(self.agent.on_planner_heartbeat)
+
+    def _wait_for_planner(self, stamp: float) -> None:
+        """Read heartbeats until the planner is fresh at ``stamp`` or the grace is over."""
+        deadline = time.monotonic() + self.stale_grace_wall_s
+        while not self.agent.planner_fresh(stamp):
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            self._waiting.wait(min(left, _PLANNER_POLL_WALL_S))
+            self._read_planner()
 
     def _on_state(self, state: schema.RobotState) -> None:
         if state.robot_id != self.robot_id:
             return
         with self._lock:
+            self._read_planner()
             if self.agent.status == "ok" and not self.agent.planner_fresh(state.stamp):
-                self._planner_changed.wait_for(lambda: self.agent.planner_fresh(state.stamp),
-                                               timeout=self.stale_grace_wall_s)
+                self._wait_for_planner(state.stamp)
             step = self.agent.on_state(state, self.bus.dropped)
             self._last_state_wall = time.monotonic()
             self._last_stamp = state.stamp

@@ -53,6 +53,55 @@ class Subscription:
         self._subscriber.undeclare()
 
 
+class PolledSubscription(Subscription):
+    """A subscription without a callback thread: samples wait in a ring of the newest
+    ``capacity`` (the oldest dropped when full; Zenoh never blocks on it) until :meth:`poll`.
+
+    For an input read only when another one arrives (an agent reads the planner's heartbeats
+    when it answers a state): one thread wakes per cycle instead of two.
+    """
+
+    def __init__(self, subscriber: Any, key_expr: str, bus: Bus,
+                 msg_type: type[Message] | None) -> None:
+        super().__init__(subscriber, key_expr)
+        self._bus = bus
+        self._msg_type = msg_type
+        self._polling = threading.Lock()  # one thread at a time on the Zenoh object
+
+    def poll(self, callback: MessageCallback) -> int:
+        """Call ``callback(message)`` for every valid message waiting, oldest first, in this
+        thread; returns how many. Malformed or mistyped payloads are logged, counted in
+        :attr:`Bus.dropped` and skipped, as for :meth:`Bus.subscribe`; exceptions of
+        ``callback`` propagate."""
+        count = 0
+        put, decode, msg_type = zenoh.SampleKind.PUT, schema.decode, self._msg_type
+        with self._polling:
+            if self._closed:  # none after close
+                return 0
+            receive = self._subscriber.try_recv
+            while (sample := receive()) is not None:
+                if sample.kind != put:
+                    continue
+                try:
+                    message = decode(sample.payload.to_bytes())
+                except MessageError as error:
+                    self._bus._count_drop(str(sample.key_expr), str(error))
+                    continue
+                if msg_type is not None and type(message) is not msg_type:
+                    self._bus._count_drop(
+                        str(sample.key_expr),
+                        f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}")
+                    continue
+                callback(message)
+                count += 1
+        return count
+
+    def close(self) -> None:
+        """Stop receiving (idempotent; waits for a :meth:`poll` under way)."""
+        with self._polling:
+            super().close()
+
+
 class Bus:
     """A Zenoh session with typed publishers and subscribers.
 
@@ -327,6 +376,28 @@ class Bus:
                 logger.exception("subscriber callback for %s raised", str(sample.key_expr))
 
         return self._declare(key_expr, on_sample)
+
+    def subscribe_polled(self, key_expr: str, msg_type: type[Message] | None = None,
+                         capacity: int = 256) -> PolledSubscription:
+        """Subscribe without a callback: messages wait (the newest ``capacity``) until
+        :meth:`PolledSubscription.poll` (see there; otherwise as :meth:`subscribe`)."""
+        if msg_type is not None and msg_type not in schema.MESSAGE_TYPES.values():
+            raise ValueError(f"msg_type must be a bus.schema message type, got {msg_type!r}")
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+        try:
+            key = zenoh.KeyExpr(key_expr)
+        except zenoh.ZError as error:
+            raise ValueError(f"invalid key expression {key_expr!r}: {error}") from None
+        self._check_input(key_expr)
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("bus is closed")
+            subscription = PolledSubscription(
+                self._session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity)),
+                key_expr, self, msg_type)
+            self._subscriptions.append(subscription)
+        return subscription
 
     def tap(self, key_expr: str, callback: TapCallback) -> Subscription:
         """Call ``callback(key, payload, receive_time_ns)`` for every raw sample, valid or not.

@@ -22,6 +22,7 @@ import pytest
 
 from agents.controllers import DesiredState, GroundPIController, GroundPIGains, TrajectoryBuffer
 from bus import schema
+from bus.frames import yaw_from_quaternion_xyzw
 from bus.schema import MessageError
 from drivers.base import Driver, GroundSetpoint
 
@@ -205,17 +206,23 @@ def _same(first: np.ndarray, second: np.ndarray) -> bool:
     return first.shape == second.shape and first.tobytes() == second.tobytes()
 
 
-def test_sampling_is_bit_identical_to_the_row_arithmetic():
-    rng = np.random.default_rng(15)
+def _random_buffers(seed: int, min_samples: int):
+    """50 buffers of random trajectories, each with 40 random times around it."""
+    rng = np.random.default_rng(seed)
     for _ in range(50):
-        samples, width = int(rng.integers(2, 40)), int(rng.integers(1, 8))
+        samples, width = int(rng.integers(min_samples, 40)), int(rng.integers(1, 8))
         trajectory = schema.Trajectory(
             0.0, "r1", 0, "p", float(rng.normal()), float(rng.uniform(0.01, 0.3)),
             [f"v{i}" for i in range(width)], rng.normal(size=(samples, width)) * 10,
             rng.normal(size=(samples, width)))
         buffer = TrajectoryBuffer("r1")
         buffer.offer(trajectory)
-        for time_s in rng.uniform(trajectory.t0_s - 1, buffer.end_time_s + 1, 40):
+        yield buffer, rng.uniform(trajectory.t0_s - 1, buffer.end_time_s + 1, 40)
+
+
+def test_sampling_is_bit_identical_to_the_row_arithmetic():
+    for buffer, times in _random_buffers(15, 2):
+        for time_s in times:
             new, old = buffer.sample(float(time_s)), reference_sample(buffer, float(time_s))
             assert new.time_s == old.time_s and new.finished == old.finished
             for name in ("positions", "velocities", "accelerations"):
@@ -232,6 +239,73 @@ def test_a_plan_of_one_sample_is_a_point_at_any_time():
         assert desired.positions.tolist() == [1.0, 2.0]
         assert desired.velocities.tolist() == [0.0, 0.0]
         assert desired.finished == (time_s > 1.0)
+
+
+def test_rows_are_the_samples_values_bit_for_bit():
+    for buffer, times in _random_buffers(16, 1):
+        for time_s in times:
+            positions, velocities = buffer.rows(float(time_s))
+            desired = buffer.sample(float(time_s))
+            assert _same(np.array(positions), desired.positions)
+            assert _same(np.array(velocities), desired.velocities)
+            assert all(type(value) is float for value in positions + velocities)
+    with pytest.raises(ValueError, match="no trajectory"):
+        TrajectoryBuffer("r1").rows(0.0)
+
+
+@pytest.mark.parametrize("names", [("x", "y", "heading"),
+                                   ("x", "y", "heading", "q1", "q2", "q3", "q4"),
+                                   ("x", "y", "z", "yaw", "q1", "q2")])
+def test_the_agents_commands_are_those_of_the_reference_arithmetic(names):
+    """Agent._track on rows() and update_values(): every command, arm target and tracking
+    error is, bit for bit, that of the numpy reference sampling and PI above."""
+    from agents.agent import Agent, AgentSettings
+    from bus.robots import AERIAL_STATE_NAMES
+
+    aerial = len(names) == 6
+    if aerial:
+        names = AERIAL_STATE_NAMES
+    rng = np.random.default_rng(len(names))
+    samples = 60
+    trajectory = schema.Trajectory(
+        0.0, "r1", 0, "p", 0.0, 0.05, list(names),
+        np.cumsum(rng.normal(size=(samples, len(names))) * 0.05, axis=0),
+        rng.normal(size=(samples, len(names))) * 0.3)
+    agent = Agent(AgentSettings("r1"))
+    agent.on_trajectory(trajectory)
+    reference = ReferencePI(agent.settings.ground_gains)
+    buffer = agent.buffer
+    tracked, last = 0, 0.0
+    for step in range(400):  # 100 Hz states at the control rate, then past the end
+        t = round(0.01 * step, 2)
+        position = rng.normal(size=3) * 0.2
+        yaw = float(rng.normal())
+        agent.on_planner_heartbeat(schema.Heartbeat(t, "main", "ok"))
+        answer = agent.on_state(schema.RobotState(
+            t, "r1", position, [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], [0, 0, 0],
+            [0, 0, 0]))
+        if agent.status != "ok":
+            continue
+        tracked += 1
+        desired = reference_sample(buffer, t)
+        count = 3 if aerial else 2
+        assert agent.tracking_error_m == math.hypot(*(desired.positions[:count]
+                                                      - position[:count]).tolist())
+        if aerial:
+            continue
+        heading = yaw_from_quaternion_xyzw(answer_quaternion(yaw))
+        setpoint = reference.update(desired, position, heading, 0.0 if step == 0 else t - last)
+        last = t
+        assert _same(answer.command.values,
+                     np.array([setpoint.linear_m_s, setpoint.angular_rad_s])), t
+        assert (answer.arm is None) == (len(names) == 3)
+        if answer.arm is not None:
+            assert _same(answer.arm.values, desired.positions[3:])
+    assert tracked > 250
+
+
+def answer_quaternion(yaw: float) -> list[float]:
+    return [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
 
 
 @pytest.mark.parametrize("limit", [0.2, 0.0])
@@ -301,3 +375,65 @@ def test_soak_smoke_through_a_real_router():
     assert isinstance(report["target_met"], bool)
     assert {"total", "per_agent", "router"} <= set(report["cpu_percent"])
     assert report["agents_exited"] == []
+
+
+# ---------------------------------------------------------------- the node on a real bus
+
+
+def test_the_agent_node_reads_planner_heartbeats_when_it_answers_a_state():
+    """One callback thread per cycle: the planner's heartbeats wait in a ring and are read
+    before each decision. The node answers each state as the bare agent does, and a malformed
+    heartbeat is counted and skipped."""
+    import threading
+    import time
+
+    from agents.agent import Agent, AgentSettings
+    from agents.node import AgentNode
+    from bus import keys
+    from bus.node import Bus
+    from bus.session import free_loopback_port, session_config
+    from tests.test_stack_agent import ground_trajectory, heartbeat, state
+
+    class Answers(_Recorder):
+        def __init__(self) -> None:
+            super().__init__()
+            self.arrived = threading.Condition()
+
+        def _send(self, command: schema.Command) -> None:
+            with self.arrived:
+                super()._send(command)
+                self.arrived.notify_all()
+
+    port = free_loopback_port()
+    driver = Answers()
+    twin = Agent(AgentSettings("r1"))
+    with (
+        Bus(session_config(peer_port=port, environ={})) as agent_bus,
+        Bus(session_config(peer_port=port, environ={})) as sim_bus,
+    ):
+        node = AgentNode(agent_bus, Agent(AgentSettings("r1")), driver)
+        state_key = keys.robot_state("r1")
+        planner_key = keys.planner_heartbeat("main")
+        assert sim_bus.wait_for_subscribers(state_key, 10.0)
+        assert sim_bus.wait_for_subscribers(planner_key, 10.0)
+        assert sim_bus.wait_for_subscribers(keys.robot_trajectory("r1"), 10.0)
+        plan = ground_trajectory(0.0, 0)
+        sim_bus.publish(keys.robot_trajectory("r1"), plan, block=True)
+        deadline = time.monotonic() + 10.0
+        while node.agent.buffer.trajectory is None:
+            assert time.monotonic() < deadline, "the plan never arrived"
+            time.sleep(0.01)
+        twin.on_trajectory(plan)
+        sim_bus.publish_raw(planner_key, b"not a message", block=True)
+        for step in range(60):
+            t = round(0.01 * step, 2)
+            sim_bus.publish(planner_key, heartbeat(t), block=True)
+            sim_bus.publish(state_key, state(t, position=(0.45 * t, 0.01, 0.0)), block=True)
+            with driver.arrived:
+                assert driver.arrived.wait_for(lambda n=step + 1: len(driver.sent) >= n, 10.0)
+            twin.on_planner_heartbeat(heartbeat(t))
+            expected = twin.on_state(state(t, position=(0.45 * t, 0.01, 0.0))).command
+            assert driver.sent[-1] == expected, t
+        assert driver.sent[-1].kind == "velocity" and node.agent.status == "ok"
+        assert agent_bus.dropped == 1
+        assert node.agent.planner_stamp == 0.59
