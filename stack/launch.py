@@ -260,14 +260,13 @@ class Launcher:
         """The run's credentials (made once; the router starts in :meth:`start`), or those of
         ``--credentials`` on several hosts."""
         if self.credentials is None and self.multihost:
-            from bus.security import RunCredentials
+            from bus.security import LAUNCHER_USER, RunCredentials
 
-            self.credentials = RunCredentials.load(Path(str(self.options.credentials)))
-            missing = [process.id for process in self.stack.processes
-                       if process.id not in self.credentials.passwords]
-            if missing:
-                raise ValueError(f"--credentials: no credentials for {missing} (made for "
-                                 "another stack?)")
+            # the whole run's folder or this host's share: only this host's users are needed
+            credentials = RunCredentials.load(Path(str(self.options.credentials)))
+            credentials.require([LAUNCHER_USER, *(p.id for p in self.local_processes())],
+                                f" (needed on host {self.options.host!r})")
+            self.credentials = credentials
         if self.credentials is None:
             from bus.security import RunCredentials
 

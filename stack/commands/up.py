@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(f"--timeout: must be > 0, got {args.timeout}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise ValueError(f"--zenoh-config: no such file {args.zenoh_config}")
-    shared = host_credentials(stack, args.host, args.credentials)
+    host_credentials(stack, args.host, args.credentials)  # checked before anything starts
     stem = default_stem(args.out, stack.name)
     viz, rerun_output = viz_from_args(args.rerun, args.headless, stem.with_suffix(".rrd"))
     summary_png = summary_path(args.summary, rerun_output, stem)
@@ -218,8 +218,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                             credentials=args.credentials)
     try:
         launcher = Launcher(stack, options)
-        if shared is not None:
-            launcher.credentials = shared  # checked for this host's processes only
         for robot, command in launcher.external_agents().items():
             print(f"pdmp up: the agent of {robot} is yours to run:\n  {command}", file=sys.stderr,
                   flush=True)
