@@ -624,8 +624,8 @@ class AerialTransport(Scenario):
             # the floor); the bounds are convex, so samples inside mean the whole motion is
             centre = positions[:, :3]
             inside = float(min(np.min(centre - low), np.min(high - centre)))
-            if inside < 0.0:
-                return inside
+            if inside < 0.0:  # rejected either way; the worse of the two ranks failed motions
+                return min(inside, verifier.margin(positions))
             return verifier.margin(positions)
 
         return margin
