@@ -318,9 +318,8 @@ class AerialMission(MissionAdapter):
 
         if self.primitive is None:
             self.prepare()
-        learner = self.scenario._online_learner
-        if learner is not None:  # a fallback's demonstration refitted the model: use it
-            self.primitive = learner.latest(self.primitive)
+        # a fallback's demonstration may have refitted the model: plan with the newest
+        self.primitive = self.scenario.latest_planner(self.primitive)
         ordered = [obs for _, obs in sorted(enumerate(observations),
                                             key=lambda item: (item[1].time_s, item[0]))]
         self._observed_specs = [dict(obs.spec) for obs in ordered]

@@ -250,8 +250,8 @@ class MissionExecutive:
         """Fallback plans flown."""
         self._fallback_id = 0
         self._offered: FallbackRequest | None = None  # not yet taken by the node
-        self._awaited: FallbackRequest | None = None  # the request whose answer counts
-        self._answer: tuple[int, NominalPlan | None, str] | None = None
+        self._awaited_id: int | None = None  # the request whose answer counts
+        self._answer: tuple[NominalPlan | None, str] | None = None
         self._fallback_deadline_s = math.inf
         self._on_fallback_plan = False  # the flying plan starts where the robots held
         self._changed_while_holding = False
@@ -363,20 +363,37 @@ class MissionExecutive:
         plan = self._plan_or_refuse("mission start", outputs)
         if plan is None:
             return
-        measured = self.adapter.progress(states)
-        distance = self.adapter.progress_distance(plan.progress, measured)
-        if distance[0] <= self.settings.start_tolerance_m:
-            self.time_map = TimeMap(self.now_s, 0.0, 0.0)
+        located = self._locate(plan, states)
+        self._start_time_map(plan, located)
+        if located is None:
             self.reason = "mission started"
         else:
-            nearest = stable_argmin(distance)
-            self.time_map = TimeMap(self.now_s, nearest * plan.dt_s, self.settings.resume_ramp_s)
+            nearest, distance_m = located
             self.resumed = True
             self.reason = (f"mission resumed at mission time {nearest * plan.dt_s:.2f} s "
-                           f"({float(distance[nearest]):.3f} m from the plan)")
+                           f"({distance_m:.3f} m from the plan)")
         self.state = "running"
         self._emit(plan, outputs)
         self._status(outputs)
+
+    def _locate(self, plan: NominalPlan, states: Mapping[str, schema.RobotState]
+                ) -> tuple[int, float] | None:
+        """Where the robots are along ``plan``: None within ``start_tolerance_m`` of its start,
+        else its nearest sample and their distance from it [m]."""
+        distance = self.adapter.progress_distance(plan.progress, self.adapter.progress(states))
+        if distance[0] <= self.settings.start_tolerance_m:
+            return None
+        nearest = stable_argmin(distance)
+        return nearest, float(distance[nearest])
+
+    def _start_time_map(self, plan: NominalPlan, located: tuple[int, float] | None) -> None:
+        """Fly ``plan`` from now: from its start, or (``located``) from the nearest sample with
+        the speed ramp of a resume."""
+        if located is None:
+            self.time_map = TimeMap(self.now_s, 0.0, 0.0)
+        else:
+            self.time_map = TimeMap(self.now_s, located[0] * plan.dt_s,
+                                    self.settings.resume_ramp_s)
 
     def _switch_due(self) -> bool:
         plan, time_map = self.plan, self.time_map
@@ -432,10 +449,15 @@ class MissionExecutive:
         which every agent holds at once (it does not wait for its old trajectory to end).
         """
         self.plan = plan
+        self._finish("unsafe", f"{self.reason}: {self._check_failed(plan)}; the robots hold",
+                     outputs)
+
+    @staticmethod
+    def _check_failed(plan: NominalPlan) -> str:
+        """Why a plan is not flown, with the plan's scalar facts (clearances, flags)."""
         details = {key: value for key, value in (plan.info or {}).items()
                    if isinstance(value, int | float | str | bool)}
-        self._finish("unsafe", f"{self.reason}: the plan fails the planner's own check "
-                               f"({details or 'no detail'}); the robots hold", outputs)
+        return f"the plan fails the planner's own check ({details or 'no detail'})"
 
     # ------------------------------------------------------------ fallback
     def _fallback_enabled(self) -> bool:
@@ -452,7 +474,7 @@ class MissionExecutive:
         self._fallback_id += 1
         request = FallbackRequest(self._fallback_id, self._observations(), dict(states),
                                   self.now_s)
-        self._offered = self._awaited = request
+        self._offered, self._awaited_id = request, request.request_id
         self._answer = None
         self._changed_while_holding = False
         self._fallback_deadline_s = self.now_s + self.settings.fallback_timeout_s
@@ -469,19 +491,19 @@ class MissionExecutive:
     def on_fallback(self, request_id: int, plan: NominalPlan | None, error: str = "") -> None:
         """The answer to a :class:`FallbackRequest` (None and the reason when none was found);
         taken at the next tick. An answer to an older request is ignored."""
-        if self._awaited is not None and request_id == self._awaited.request_id:
-            self._answer = (request_id, plan, error)
+        if request_id == self._awaited_id:
+            self._answer = (plan, error)
 
     def _take_fallback_answer(self, outputs: list[tuple[str, schema.Message]]) -> None:
         answer = self._answer
         if answer is None:
             if self.now_s >= self._fallback_deadline_s - 1e-9:
-                self._awaited = None
+                self._awaited_id = None
                 self._finish("unsafe", f"{self.reason}; no fallback plan within "
                                        f"{self.settings.fallback_timeout_s:g} s", outputs)
             return
-        self._answer = self._awaited = None
-        _, plan, error = answer
+        self._answer, self._awaited_id = None, None
+        plan, error = answer
         if self._changed_while_holding:  # planned for obstacles that changed since: again
             self._request_fallback("the obstacles changed while the fallback planned", outputs)
             return
@@ -493,14 +515,7 @@ class MissionExecutive:
             self._finish("unsafe", f"{self.reason}; the fallback plan: {why}", outputs)
             return
         states = self._current_states()
-        measured = None if states is None else self.adapter.progress(states)
-        nearest = 0
-        if measured is not None:
-            distance = self.adapter.progress_distance(plan.progress, measured)
-            if distance[0] > self.settings.start_tolerance_m:
-                nearest = stable_argmin(distance)
-        self.time_map = TimeMap(self.now_s, nearest * plan.dt_s,
-                                self.settings.resume_ramp_s if nearest else 0.0)
+        self._start_time_map(plan, None if states is None else self._locate(plan, states))
         self.state = "running"
         self.fallbacks += 1
         self._on_fallback_plan = True
@@ -516,10 +531,7 @@ class MissionExecutive:
         if not plan.safe:
             if self._fallback_enabled():
                 self.plan = plan
-                details = {key: value for key, value in (plan.info or {}).items()
-                           if isinstance(value, int | float | str | bool)}
-                self._request_fallback(f"{self.reason}: the plan fails the planner's own "
-                                       f"check ({details or 'no detail'})", outputs)
+                self._request_fallback(f"{self.reason}: {self._check_failed(plan)}", outputs)
                 return
             self._refuse_unsafe(plan, outputs)
             return

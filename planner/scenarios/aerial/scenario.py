@@ -658,9 +658,7 @@ class AerialTransport(Scenario):
         q0, goal = self.start_goal(env)
         if not isinstance(primitive, ClassifiedPrimitive):
             return primitive.plan(self.features(env), q0, goal)
-        learner = self._online_learner
-        if learner is not None:
-            primitive = learner.latest(primitive)
+        primitive = self.latest_planner(primitive)
         learned = None
         if self.config.classes.learned:
             learned = self.plan_learned(primitive, env)
@@ -684,6 +682,12 @@ class AerialTransport(Scenario):
         return dataclasses.replace(result, plan_time_ms=(time.perf_counter() - started) * 1e3)
 
     _online_learner: OnlineLearner | None = None
+
+    def latest_planner(self, primitive: ClassifiedPrimitive) -> ClassifiedPrimitive:
+        """``primitive``, or the newer model an online demonstration refitted from it
+        (:meth:`.online.OnlineLearner.latest`)."""
+        learner = self._online_learner
+        return primitive if learner is None else learner.latest(primitive)
 
     def online_learner(self, primitive: ClassifiedPrimitive,
                        demos: DemoSet | None = None,
