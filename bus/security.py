@@ -296,6 +296,26 @@ class RunCredentials:
         return shares
 
     @classmethod
+    def load_for_host(cls, directory: str | Path, stack: StackSpec, host: str
+                      ) -> RunCredentials:
+        """:meth:`load` the whole run's folder or ``host``'s share, checked for what the
+        processes placed on ``host`` and its ``launcher`` need.
+
+        Raises
+        ------
+        ValueError
+            The share of another host, or (:class:`MissingCredentials`) a user the folder holds
+            no credentials for, naming the user and the folder.
+        """
+        placed = [process.id for process in stack.processes_on(host)]  # raises naming hosts
+        loaded = cls.load(directory)
+        if loaded.host is not None and loaded.host != host:
+            raise ValueError(f"--credentials: {directory} is the share of host "
+                             f"{loaded.host!r}, not of --host {host!r}")
+        loaded.require([LAUNCHER_USER, *placed], f" (needed on host {host!r})")
+        return loaded
+
+    @classmethod
     def load(cls, directory: str | Path) -> RunCredentials:
         """Read credentials made by :meth:`make_for_stack` (copied to this host), and write the
         client configurations again for where the folder is now.

@@ -260,13 +260,11 @@ class Launcher:
         """The run's credentials (made once; the router starts in :meth:`start`), or those of
         ``--credentials`` on several hosts."""
         if self.credentials is None and self.multihost:
-            from bus.security import LAUNCHER_USER, RunCredentials
+            from bus.security import RunCredentials
 
             # the whole run's folder or this host's share: only this host's users are needed
-            credentials = RunCredentials.load(Path(str(self.options.credentials)))
-            credentials.require([LAUNCHER_USER, *(p.id for p in self.local_processes())],
-                                f" (needed on host {self.options.host!r})")
-            self.credentials = credentials
+            self.credentials = RunCredentials.load_for_host(
+                Path(str(self.options.credentials)), self.stack, str(self.options.host))
         if self.credentials is None:
             from bus.security import RunCredentials
 

@@ -179,15 +179,9 @@ def host_credentials(stack: Any, host: str | None, credentials: Path | None) -> 
     """
     if not stack.multihost or host is None or credentials is None:
         return None
-    from bus.security import LAUNCHER_USER, RunCredentials
+    from bus.security import RunCredentials
 
-    placed = [process.id for process in stack.processes_on(host)]  # raises naming the hosts
-    loaded = RunCredentials.load(credentials)
-    if loaded.host is not None and loaded.host != host:
-        raise ValueError(f"--credentials: {credentials} is the share of host {loaded.host!r}, "
-                         f"not of --host {host!r}")
-    loaded.require([LAUNCHER_USER, *placed], f" (needed on host {host!r})")
-    return loaded
+    return RunCredentials.load_for_host(credentials, stack, host)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
