@@ -246,7 +246,8 @@ class Agent:
         return True, "tracking"
 
     def on_state(self, state: schema.RobotState, dropped: int = 0,
-                 check_stamp: bool = True) -> AgentStep:
+                 check_stamp: bool = True,
+                 measured: tuple[float, list[float]] | None = None) -> AgentStep:
         """Answer one ground-truth state with a set-point (and maybe a heartbeat).
 
         Parameters
@@ -259,6 +260,12 @@ class Agent:
             Refuse a state whose stamp jumps (see ``AgentSettings.max_stamp_jump_s``): it is
             answered with a hold and moves nothing. False for a node that stamps the states
             itself, with a clock it checks (:meth:`accept_clock`).
+        measured : tuple of (float, list of float), optional
+            ``(time [s], position [m, world frame W])`` of the telemetry that ``state`` was
+            predicted from (a driven agent dead-reckons its telemetry over its age). The
+            tracking error is taken there, against the reference at that time: the robot's
+            deviation, not the prediction's error, which scheduling jitter inflates. Without
+            it, ``state`` is the measurement.
         """
         if state.robot_id != self.settings.robot_id:
             raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
@@ -290,7 +297,7 @@ class Agent:
                 self.hold = None
                 self.ground.reset()
                 self._last_control_s = -math.inf
-            command = self._track(state, yaw, now)
+            command = self._track(state, yaw, now, measured)
             self.status = "ok"
         self.reason = reason
         heartbeat = None
@@ -329,13 +336,17 @@ class Agent:
         return AgentStep(hold_command(state.stamp, self.settings.robot_id, self.hold),
                          heartbeat)
 
-    def _track(self, state: schema.RobotState, yaw: float, now: float) -> schema.Command:
+    def _track(self, state: schema.RobotState, yaw: float, now: float,
+               measured: tuple[float, list[float]] | None = None) -> schema.Command:
         positions, velocities = self.buffer.rows(now)  # sample()'s values, as floats
         count = 3 if self.kind == "aerial" else 2
+        if measured is None:
+            wanted_positions, actual_positions = positions, state.position_m.tolist()
+        else:
+            wanted_positions, actual_positions = self.buffer.rows(measured[0])[0], measured[1]
         self.tracking_error_m = math.hypot(*(
-            wanted - actual for wanted, actual in zip(positions[:count],
-                                                      state.position_m[:count].tolist(),
-                                                      strict=True)))
+            wanted - actual for wanted, actual in zip(wanted_positions[:count],
+                                                      actual_positions[:count], strict=True)))
         self.max_tracking_error_m = max(self.max_tracking_error_m, self.tracking_error_m)
         period = 1.0 / self.settings.control_hz
         due = now - self._last_control_s >= period - 1e-9

@@ -489,8 +489,10 @@ class DrivenAgentNode:
         age = self.telemetry_lag()
         with self._lock:
             twist = ground_twist(state, self._twist) if self.agent.kind == "ground" else None
+            measured = (state.stamp - age, state.position_m.tolist())
             state = predict_state(state, age, twist)
-            step = self.agent.on_state(state, check_stamp=False)  # stamped by its clock
+            # stamped by its clock; the tracking error taken at the telemetry's own time
+            step = self.agent.on_state(state, check_stamp=False, measured=measured)
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
         silent = self.clock_silent()

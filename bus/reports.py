@@ -268,6 +268,12 @@ class MissionReport(_Typed):
     fallbacks : int or None
         Fallback plans flown (the adapter's fallback from where the robots held, after a plan
         failed the planner's own check); None (left out) when the mission has no fallback.
+    tracking_error_m : dict of str to float or None
+        Per robot, the largest distance [m, world frame W; x, y and z if the robot has z] of
+        its position, as the world reports it, from its flying trajectory's reference at the
+        state's stamp, while the mission runs: the world's view of how closely each robot
+        followed its plan, whatever its own estimate said. None (left out) before the first
+        measurement and in older recordings.
     extra : dict
         Keys the reader does not know (e.g. ``dropped`` of the planner's own report).
     """
@@ -293,6 +299,8 @@ class MissionReport(_Typed):
     plan_info: dict[str, Any] | None = _spec(_optional(_dict_of(_json)), None, omit=(None,))
     evaluation: dict[str, float | bool | None] = _spec(_evaluation, factory=dict, omit=({},))
     fallbacks: int | None = _spec(_optional(_int), None, omit=(None,))
+    tracking_error_m: dict[str, float] | None = _spec(_optional(_dict_of(_float)), None,
+                                                      omit=(None,))
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -688,6 +688,8 @@ class Launcher:
             "real_time_factor": p.real_time_factor if p is not None else None,
             "lockstep": p.lockstep if p is not None else None,
             "max_tracking_error_m": tracking,
+            "world_tracking_error_m": (dict(m.tracking_error_m) if m is not None
+                                       and m.tracking_error_m else None),
             "absences": dict(p.absences) if p is not None else None,
             "watchdog_holds": dict(p.watchdog_holds) if p is not None else None,
             "malformed_reports": malformed,

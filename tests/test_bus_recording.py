@@ -26,7 +26,6 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from bus import keys, schema
 from bus.node import Bus
-from bus.reports import PayloadReport, PhysicsReport
 from bus.recording import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
@@ -37,6 +36,7 @@ from bus.recording import (
     main,
     read_recording,
 )
+from bus.reports import PayloadReport, PhysicsReport
 from bus.session import free_loopback_port, session_config
 
 WAIT_S = 20.0  # upper bound for traffic to show up; never reached when things work

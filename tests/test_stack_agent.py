@@ -293,6 +293,29 @@ def test_agent_computes_set_points_at_its_control_rate():
     assert not np.array_equal(values[1], values[2])
 
 
+def test_the_tracking_error_is_taken_at_the_measurements_time_not_the_predictions():
+    """A driven agent dead-reckons its telemetry over its age; a prediction that scheduling
+    jitter put 0.2 m off is not the robot's deviation: with ``measured``, the error is the
+    telemetry's against the reference at the telemetry's time."""
+    line = ground_trajectory(0.0, 0)  # +x at 0.5 m/s
+    measured_agent, predicted_agent = Agent(AgentSettings("r1")), Agent(AgentSettings("r1"))
+    for agent in (measured_agent, predicted_agent):
+        agent.on_trajectory(line)
+        agent.on_planner_heartbeat(heartbeat(1.0))
+    # On the reference at 0.9 s (x = 0.45 m); predicted to 1.0 s, but 0.2 m beyond it.
+    predicted = state(1.0, position=(0.7, 0.0, 0.0), velocity=(0.5, 0.0, 0.0))
+    measured_agent.on_state(predicted, measured=(0.9, [0.45, 0.0, 0.0]))
+    predicted_agent.on_state(predicted)
+    assert measured_agent.status == predicted_agent.status == "ok"
+    assert measured_agent.tracking_error_m == pytest.approx(0.0, abs=1e-12)
+    assert predicted_agent.tracking_error_m == pytest.approx(0.2, abs=1e-12)
+    # A measurement off the reference counts in full, and the maximum keeps it.
+    measured_agent.on_state(state(1.01, position=(0.5, 0.0, 0.0)),
+                            measured=(0.91, [0.455, 0.1, 0.0]))
+    assert measured_agent.tracking_error_m == pytest.approx(0.1, abs=1e-12)
+    assert measured_agent.max_tracking_error_m == pytest.approx(0.1, abs=1e-12)
+
+
 def test_agent_settings_are_checked():
     with pytest.raises(ValueError, match="kind"):
         AgentSettings("r1", kind="boat")

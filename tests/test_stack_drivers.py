@@ -83,7 +83,13 @@ def test_aerial_transport_flies_both_vehicles_through_px4_and_lands_them(tmp_pat
     assert report["replans"] >= 2
     assert report["collision_free"] is True and report["min_clearance_m"] > 0.05
     for robot in robots:
-        assert report["max_tracking_error_m"][robot] < AERIAL_TRACKING_BOUND_M
+        # The world's deviation from the reference is held to the aerial bound. The agent's
+        # own figure is measured against its estimate from MAVLink telemetry on a wall-clock
+        # loop: clock ticks and MAVSDK callbacks queue under load, which it cannot see, so
+        # it is reported beside it, not bounded by it (0.06 m on an idle machine, spikes to
+        # 0.27 m with a busy core beside the run, when the world saw 0.06 m).
+        assert report["world_tracking_error_m"][robot] < AERIAL_TRACKING_BOUND_M
+        assert 0.0 < report["max_tracking_error_m"][robot] < 1.0
     bar = report["payloads"]["bar"]
     assert bar["held_by"] == robots and bar["max_grasp_gap_m"] < 0.01
     np.testing.assert_allclose(bar["position_m"], [3.0, 0.0, 1.0], atol=0.15)

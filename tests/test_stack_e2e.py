@@ -124,6 +124,8 @@ def test_aerial_transport_with_twin_obstacles_carries_the_bar(tmp_path):
     assert report["min_clearance_m"] > 0.05  # physical clearance to the obstacles
     for robot in ("hexacopter_1", "hexacopter_2"):
         assert report["max_tracking_error_m"][robot] < AERIAL_TRACKING_BOUND_M
+        # in lockstep the agent's state is the world's: both figures measure the same thing
+        assert report["world_tracking_error_m"][robot] < AERIAL_TRACKING_BOUND_M
     bar = report["payloads"]["bar"]
     assert bar["held_by"] == ["hexacopter_1", "hexacopter_2"]
     assert bar["max_grasp_gap_m"] < 0.01  # both grippers held it all the way

@@ -108,7 +108,24 @@ def test_executive_starts_switches_phases_replans_and_succeeds():
     assert final.state == "succeeded" and final.stamp == pytest.approx(4.0)
     assert final.summary["sequence"] == ["a", "b", "detour"]
     assert final.summary["goal_error_m"] == pytest.approx(0.0, abs=1e-9)
+    assert final.summary["tracking_error_m"]["g1"] == pytest.approx(0.0, abs=1e-9)
     assert executive.heartbeat().status == "ok"
+
+
+def test_the_executive_measures_each_robots_deviation_from_its_reference():
+    """The world-reported deviation, at the state's stamp, while running: 0.1 m to the side of
+    a perfect x is 0.1 m; states before the first plan do not count."""
+    executive = MissionExecutive(SyntheticMission(), ExecutiveSettings(settle_timeout_s=1.0))
+    stamps = [round(0.01 * k, 2) for k in range(0, 300)]
+    outputs = run_mission(executive, stamps, position=lambda t: (0.5 * t, 0.1))
+    assert executive.tracking_error_m["g1"] == pytest.approx(0.1, abs=1e-9)
+    assert executive.report().tracking_error_m == {"g1": pytest.approx(0.1, abs=1e-6)}
+    assert outputs_of(schema.MissionStatus, outputs)[-1].summary["tracking_error_m"] == {
+        "g1": pytest.approx(0.1, abs=1e-6)}
+    # Lagging 0.2 s behind the reference at 0.5 m/s: 0.1 m along it.
+    lagging = MissionExecutive(SyntheticMission(), ExecutiveSettings(settle_timeout_s=1.0))
+    run_mission(lagging, stamps, position=lambda t: (max(0.5 * (t - 0.2), 0.0), 0.0))
+    assert lagging.tracking_error_m["g1"] == pytest.approx(0.1, abs=1e-9)
 
 
 def test_executive_fails_when_the_robot_does_not_arrive():

@@ -246,6 +246,11 @@ class MissionExecutive:
         self._end_sim_s = math.inf
         self._paths: dict[str, list[np.ndarray]] = {robot_id: [] for robot_id in self.robot_ids}
         self._goal_error_m: float | None = None
+        self._flying: dict[str, tuple[float, float, np.ndarray]] = {}
+        """Per robot: (t0 [s], dt [s], positions (T, 2 or 3)) of the trajectory it flies."""
+        self._measured_s: dict[str, float] = {}
+        self.tracking_error_m: dict[str, float] = {}
+        """Per robot: the largest world-reported deviation from its reference [m]."""
         self.fallbacks = 0
         """Fallback plans flown."""
         self._fallback_id = 0
@@ -338,6 +343,8 @@ class MissionExecutive:
         elif self.state == "settling":
             if not self._recover_if_behind(outputs):
                 self._settle(outputs)
+        if self.state == "running":
+            self._measure_tracking()
         if self.state in ("running", "holding", "settling") and self.now_s >= self._next_path_s:
             self._record_paths()
             self._next_path_s = self.now_s + self.settings.path_period_s
@@ -559,6 +566,8 @@ class MissionExecutive:
             outputs.append((self._key("trajectory", robot_id), schema.Trajectory(
                 self.now_s, robot_id, self.plan_id, phase, self.now_s, dt,
                 self._state_names[robot_id], sampled_q, sampled_v)))
+            spatial = 3 if "z" in self._state_names[robot_id][:3] else 2
+            self._flying[robot_id] = (self.now_s, dt, sampled_q[:, :spatial].copy())
         if index != self.phase_index or sequence != self.phase_sequence:
             self.phase_index, self.phase_sequence = index, list(sequence)
             outputs.append((self._key("phase", self.settings.planner_id), schema.Phase(
@@ -587,6 +596,24 @@ class MissionExecutive:
         self.state = state
         self.reason = reason
         self._status(outputs)
+
+    def _measure_tracking(self) -> None:
+        """Each robot's newest state against its flying trajectory at the state's stamp (the
+        world's positions; states from before that trajectory's start are not its to judge)."""
+        for robot_id, (t0, dt, positions) in self._flying.items():
+            state = self._states.get(robot_id)
+            if state is None or state.stamp < t0 or state.stamp <= self._measured_s.get(
+                    robot_id, -math.inf):
+                continue
+            self._measured_s[robot_id] = state.stamp
+            position = min((state.stamp - t0) / dt, positions.shape[0] - 1.0)
+            lower = min(int(position), positions.shape[0] - 2) if positions.shape[0] > 1 else 0
+            weight = position - lower
+            reference = positions[lower] if weight == 0.0 else (
+                (1.0 - weight) * positions[lower] + weight * positions[lower + 1])
+            error = float(np.linalg.norm(state.position_m[:positions.shape[1]] - reference))
+            self.tracking_error_m[robot_id] = max(self.tracking_error_m.get(robot_id, 0.0),
+                                                  error)
 
     def _record_paths(self) -> None:
         for robot_id in self.robot_ids:
@@ -621,6 +648,8 @@ class MissionExecutive:
             plan_info=None if plan is None else plan.info,
             evaluation=dict(self.evaluation),
             fallbacks=self.fallbacks if self._fallback_enabled() else None,
+            tracking_error_m={robot_id: round(error, 6) for robot_id, error
+                              in self.tracking_error_m.items()} or None,
         )
 
     def summary(self) -> dict[str, Any]:
