@@ -328,17 +328,16 @@ class DrivenAgentNode:
     def _on_clock(self, clock: schema.Clock) -> None:
         wall = time.monotonic()
         with self._lock:
-            if clock.sim_time_s < self._clock_stamp or not self.agent.accept_clock(
-                    clock.sim_time_s):  # back, or too far ahead: refused (a stamp jump)
-                if clock.sim_time_s < self._clock_stamp:
-                    self.agent.stamp_jumps += 1
+            # back, or too far ahead: refused and counted (a stamp jump), by the agent's own
+            # check, which is the one a sim-driven agent applies to its states
+            if not self.agent.accept_clock(clock.sim_time_s):
                 jumps = self.agent.stamp_jumps
                 if jumps == 1 or jumps % 1000 == 0:
                     logger.warning("%s: clock tick stamped %.3f s refused (%d so far): the "
                                    "last accepted one is %.3f s", self.robot_id,
                                    clock.sim_time_s, jumps, self._clock_stamp)
                 return
-            self._clock_stamp = clock.sim_time_s
+            self._clock_stamp = max(self._clock_stamp, clock.sim_time_s)  # (within 1e-9)
             self._clock_wall = wall
             samples = self._clock_samples
             samples.append((wall, clock.sim_time_s))

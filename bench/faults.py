@@ -77,9 +77,12 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from stack.netns import HostNamespaces
 
 # This script is bench/faults.py: keep its own folder off the import path (bench/ is no package).
 sys.path[:] = [entry for entry in sys.path
@@ -865,71 +868,7 @@ def _after(run: dict[str, Any], record: Path, sim_logs: dict[str, Path], stack: 
 # ---------------------------------------------------------------- several hosts, namespaces
 
 
-def namespaces_unavailable() -> str | None:
-    """Why network namespaces cannot be made here, or None."""
-    if shutil.which("ip") is None:
-        return "no `ip` command (iproute2) on this machine"
-    if os.geteuid() != 0:
-        return "network namespaces need root (ip netns add)"
-    probe = f"pdmpfp{secrets.token_hex(2)}"
-    made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True,
-                          check=False)
-    if made.returncode != 0:
-        return f"ip netns add is not allowed here: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "del", probe], capture_output=True, check=False)
-    return None
-
-
-class HostNetwork:
-    """One namespace per host, each on a bridge (in a namespace of its own) by a veth pair."""
-
-    def __init__(self, hosts: dict[str, str], prefix_length: int = 24) -> None:
-        self.tag = secrets.token_hex(2)
-        self.bridge_ns = f"pdmpfb{self.tag}"
-        self.namespace = {host: f"pdmpf{self.tag}{host}" for host in hosts}
-        self.device: dict[str, str] = {}
-        self.created: list[str] = []
-        try:
-            self._ip("netns", "add", self.bridge_ns)
-            self.created.append(self.bridge_ns)
-            self._ip("-n", self.bridge_ns, "link", "add", "br0", "type", "bridge")
-            self._ip("-n", self.bridge_ns, "link", "set", "br0", "up")
-            for number, (host, address) in enumerate(hosts.items()):
-                name = self.namespace[host]
-                self._ip("netns", "add", name)
-                self.created.append(name)
-                here, there = f"fh{self.tag}{number}", f"fs{self.tag}{number}"
-                self._ip("link", "add", here, "type", "veth", "peer", "name", there)
-                self._ip("link", "set", here, "netns", name)
-                self._ip("link", "set", there, "netns", self.bridge_ns)
-                self._ip("-n", self.bridge_ns, "link", "set", there, "master", "br0", "up")
-                self._ip("-n", name, "addr", "add", f"{address}/{prefix_length}", "dev", here)
-                for device in ("lo", here):
-                    self._ip("-n", name, "link", "set", device, "up")
-                self.device[host] = here
-        except BaseException:
-            self.close()
-            raise
-
-    @staticmethod
-    def _ip(*arguments: str) -> None:
-        subprocess.run(["ip", *arguments], capture_output=True, text=True, check=True,
-                       timeout=30)
-
-    def prefix(self, host: str) -> list[str]:
-        return ["ip", "netns", "exec", self.namespace[host]]
-
-    def link(self, host: str, up: bool) -> None:
-        self._ip("-n", self.namespace[host], "link", "set", self.device[host],
-                 "up" if up else "down")
-
-    def close(self) -> None:
-        for name in reversed(self.created):
-            subprocess.run(["ip", "netns", "del", name], capture_output=True, check=False)
-        self.created.clear()
-
-
-def _start_router(network: HostNetwork, credentials: Path, log_file: Path) -> subprocess.Popen:
+def _start_router(network: HostNamespaces, credentials: Path, log_file: Path) -> subprocess.Popen:
     stream = open(log_file, "a")  # noqa: SIM115
     child = subprocess.Popen([*network.prefix("hub"), sys.executable, "-m", "stack", "router",
                               "--stack", str(MULTIHOST_STACK), "--credentials", str(credentials),
@@ -949,6 +888,7 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
                   timeout_s: float) -> dict[str, Any]:
     from bus.security import RunCredentials
     from bus.stackfile import load_stack
+    from stack.netns import HostNamespaces
 
     stack = load_stack(MULTIHOST_STACK)
     tag = f"{index}-{secrets.token_hex(4)}"
@@ -956,7 +896,7 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
     fault: dict[str, Any] = {"kind": kind, "planned_sim_time_s": round(rng.uniform(low, high), 3)}
     run: dict[str, Any] = {"index": index, "kind": kind, "stack": stack.name, "fault": fault}
     credentials = RunCredentials.make_for_stack(stack, run_dir / "credentials")
-    network = HostNetwork(stack.hosts)
+    network = HostNamespaces(stack.hosts)
     routers: list[subprocess.Popen] = []
     launchers: dict[str, subprocess.Popen] = {}
     watcher = None
@@ -981,9 +921,9 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
         if reached:
             fault["wall_ns"] = time.time_ns()
             if kind == "link-cut":
-                network.link("uav1", up=False)
+                network.set_link("uav1", up=False)
                 time.sleep(2.0)
-                network.link("uav1", up=True)
+                network.set_link("uav1", up=True)
                 fault["cut_s"] = 2.0
             elif kind == "kill9-router":
                 signal_group(routers[0].pid, signal.SIGKILL)
@@ -1088,6 +1028,8 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
     if unknown:
         raise SystemExit(f"--kinds: unknown {unknown}; known: {list(KINDS)}")
     skipped: dict[str, str] = {}
+    from stack.netns import namespaces_unavailable
+
     reason = namespaces_unavailable() if any(k in NAMESPACE_KINDS for k in kinds) else None
     if reason is not None:
         skipped = {kind: reason for kind in kinds if kind in NAMESPACE_KINDS}

@@ -12,10 +12,8 @@ Skipped, saying why, where namespaces cannot be made (not root, no ``ip``).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import secrets
 import shutil
 import signal
 import subprocess
@@ -28,104 +26,23 @@ import pytest
 
 from bus.security import HOSTS_DIR, RunCredentials, access_control, host_router_config_dict
 from bus.stackfile import load_stack, stack_dir
+from stack.netns import HostNamespaces, namespaces_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 STACK = stack_dir() / "multihost" / "aerial-transport-multihost.toml"
-PREFIX = 24
 
 
-def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30,
-                          check=check)
+class Namespaces(HostNamespaces):
+    """:class:`stack.netns.HostNamespaces` whose processes run from the repository root."""
 
-
-class Namespaces:
-    """One namespace per host on a bridge; ``run`` starts a process inside one of them."""
-
-    def __init__(self, hosts: dict[str, str]) -> None:
-        self.tag = secrets.token_hex(2)
-        self.switch = f"pdmpsw{self.tag}"
-        self.names = {host: f"pdmp{self.tag}{host}" for host in hosts}
-        self.links: dict[str, str] = {}
-        self.children: list[subprocess.Popen] = []
-        self.made: list[str] = []
-        try:
-            self._make(hosts)
-        except BaseException:
-            self.close()
-            raise
-
-    def _make(self, hosts: dict[str, str]) -> None:
-        _ip("netns", "add", self.switch)
-        self.made.append(self.switch)
-        _ip("-n", self.switch, "link", "set", "lo", "up")
-        _ip("-n", self.switch, "link", "add", "br0", "type", "bridge")
-        _ip("-n", self.switch, "link", "set", "br0", "up")
-        for index, (host, address) in enumerate(hosts.items()):
-            namespace = self.names[host]
-            _ip("netns", "add", namespace)
-            self.made.append(namespace)
-            inside, outside = f"h{self.tag}{index}", f"s{self.tag}{index}"
-            _ip("link", "add", inside, "type", "veth", "peer", "name", outside)
-            _ip("link", "set", inside, "netns", namespace)
-            _ip("link", "set", outside, "netns", self.switch)
-            _ip("-n", self.switch, "link", "set", outside, "master", "br0")
-            _ip("-n", self.switch, "link", "set", outside, "up")
-            _ip("-n", namespace, "addr", "add", f"{address}/{PREFIX}", "dev", inside)
-            _ip("-n", namespace, "link", "set", inside, "up")
-            _ip("-n", namespace, "link", "set", "lo", "up")
-            self.links[host] = inside
-
-    def run(self, host: str, arguments: list[str], log: Path, **kwargs) -> subprocess.Popen:
-        """``ip netns exec <host's namespace> python ...`` (the pid is the command's own)."""
-        stream = open(log, "w")  # noqa: SIM115 - closed when the child is reaped
-        child = subprocess.Popen(["ip", "netns", "exec", self.names[host], sys.executable,
-                                  *arguments], stdout=subprocess.PIPE, stderr=stream,
-                                 stdin=subprocess.DEVNULL, text=True, cwd=ROOT,
-                                 start_new_session=True, **kwargs)
-        stream.close()
-        self.children.append(child)
-        return child
-
-    def set_link(self, host: str, up: bool) -> None:
-        _ip("-n", self.names[host], "link", "set", self.links[host], "up" if up else "down")
-
-    def close(self) -> None:
-        for child in self.children:
-            if child.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(child.pid, signal.SIGTERM)
-        for child in self.children:
-            try:
-                child.wait(15)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(child.pid, signal.SIGKILL)
-                child.wait(5)
-            if child.stdout is not None:
-                child.stdout.close()
-        for namespace in reversed(self.made):  # deleting a namespace deletes its veth ends
-            _ip("netns", "del", namespace, check=False)
-        self.made.clear()
-
-
-def _can_make_namespaces() -> str | None:
-    if shutil.which("ip") is None:
-        return "no `ip` command (iproute2) on this machine"
-    if os.geteuid() != 0:
-        return "network namespaces need root (ip netns add)"
-    probe = f"pdmpprobe{secrets.token_hex(2)}"
-    result = _ip("netns", "add", probe, check=False)
-    if result.returncode != 0:
-        return f"ip netns add is not allowed here: {result.stderr.strip()}"
-    _ip("netns", "del", probe, check=False)
-    return None
+    def run(self, host: str, arguments: list[str], log: Path, **popen) -> subprocess.Popen:
+        return super().run(host, arguments, log, cwd=ROOT, **popen)
 
 
 @pytest.fixture
 def hosts(tmp_path):
     """The stack's hosts as namespaces, its credentials (TLS), and the router running on hub."""
-    reason = _can_make_namespaces()
+    reason = namespaces_unavailable()
     if reason is not None:
         pytest.skip(reason)
     stack = load_stack(STACK)
@@ -558,7 +475,7 @@ bus.close()
 def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
     """Routers on hub and ground connect to each other; the agent (uav1) keeps hearing the
     planner (control) while hub is stopped and restarted, then while ground is stopped."""
-    reason = _can_make_namespaces()
+    reason = namespaces_unavailable()
     if reason is not None:
         pytest.skip(reason)
     path = tmp_path / "mesh.toml"
@@ -622,3 +539,37 @@ def test_a_mesh_of_two_routers_loses_no_node_when_either_restarts(tmp_path):
         assert high - low > 0.5, (name, marks)
         count = sum(low <= t <= high for t in heard)
         assert count >= 3, (name, marks, count, heard)
+
+
+def test_host_namespaces_are_made_linked_and_deleted(tmp_path):
+    """stack.netns on its own: a host reaches another's TCP port, a pulled link stops it, and
+    close() ends the children and deletes every namespace it made."""
+    reason = namespaces_unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    with pytest.raises(ValueError, match="hosts: at least one host"):
+        HostNamespaces({})
+    network = HostNamespaces({"a": "10.231.9.1", "b": "10.231.9.2"})
+    serve = ("import socket\nserver = socket.create_server(('10.231.9.2', 7000))\n"
+             "print('up', flush=True)\nwhile True:\n    server.accept()[0].close()\n")
+    connect = ("import socket, sys\ntry:\n    socket.create_connection(('10.231.9.2', 7000), "
+               "timeout=1.0).close()\nexcept OSError:\n    sys.exit(1)\n")
+    try:
+        server = network.run("b", ["-c", serve], tmp_path / "server.log")
+        assert server.stdout.readline().strip() == "up"
+
+        def reaches() -> bool:
+            return subprocess.run([*network.prefix("a"), sys.executable, "-c", connect],
+                                  capture_output=True, check=False, timeout=30).returncode == 0
+
+        assert reaches()
+        network.set_link("b", up=False)
+        assert not reaches()
+        network.set_link("b", up=True)
+        assert any(reaches() for _ in range(5))  # (a link coming up may take a moment)
+    finally:
+        network.close()
+    assert server.poll() is not None
+    listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert not any(name in listed for name in (*network.names.values(), network.switch))
+    network.close()  # twice is fine
