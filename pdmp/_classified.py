@@ -145,9 +145,14 @@ class _FastClass:
     The GPR mean and variance (:class:`pdmp._mapping.GPRMapping`, same equations, its arrays
     read once), the duration, and the closed form of a fresh start at rest packed per state
     variable: ``P[k, j] = Phi[k, n(j), j]`` with ``n(j)`` the variable style ``j`` drives, held
-    as one (K + 1, W) block per variable (zero-padded to the widest, W), so
-    ``q[k, n] = sum_{j in n} P[k, j] s_j + Psi[k] [q0, 0, q0, g]_n`` costs (K + 1) N W instead of
-    the dense (K + 1) N L.
+    as one (W + 2, K + 1) block per variable (zero-padded to the widest, W) whose last two rows
+    are ``Psi``'s columns of ``q0`` and ``goal``, so that
+    ``q[k, n] = sum_{j in n} P[k, j] s_j + Psi[k] [q0, 0, q0, g]_n`` is one stacked
+    (N, 1, W + 2) @ (N, W + 2, K + 1) product: (K + 1) N (W + 2) instead of the dense
+    (K + 1) N L, and sample-major rows make it a row-times-matrix product per variable (1.7x
+    faster than the (N, K + 1, W) @ (N, W, 1) layout measured side by side for N = 7,
+    K + 1 = 1001, W = 54). The same sums as ``ClosedForm.positions``, in another order: equal to
+    round-off.
     """
 
     def __init__(self, primitive: GeneralizedPrimitive, closed: ClosedForm) -> None:
@@ -156,23 +161,22 @@ class _FastClass:
         slices = primitive.pdmp.style_slices()
         owner = np.concatenate([np.full(sl.stop - sl.start, n) for n, sl in enumerate(slices)])
         columns = np.arange(len(owner))
-        # each variable's block padded to the widest one, W: a stacked (N, K + 1, W) @ (N, W)
-        # product instead of an (K + 1, L) elementwise product and a reduceat (2.6x faster
-        # measured side by side for N = 7, K + 1 = 1001, L = 224)
+        # each variable's block padded to the widest one, W, then Psi's rows of q0 and goal
         width = max(sl.stop - sl.start for sl in slices)
         self.slot = columns - np.array([slices[n].start for n in owner])  # (L,) place in block
         self.owner = owner
         self.n_dims, self.width = len(slices), width
-        blocks_q = np.zeros((len(slices), closed.phi_positions.shape[0], width))
+        n_samples = closed.phi_positions.shape[0]
+        blocks_q = np.zeros((len(slices), width + 2, n_samples))
         blocks_v = np.zeros_like(blocks_q)
-        blocks_q[owner, :, self.slot] = closed.phi_positions[:, owner, columns].T
-        blocks_v[owner, :, self.slot] = closed.phi_velocities[:, owner, columns].T
-        self.blocks_q, self.blocks_v = blocks_q, blocks_v
+        blocks_q[owner, self.slot, :] = closed.phi_positions[:, owner, columns].T
+        blocks_v[owner, self.slot, :] = closed.phi_velocities[:, owner, columns].T
         # [q_init, qd_init, q0, goal] with q_init = q0 at rest: Psi acts on [q0, goal] only
-        self.psi_q = np.ascontiguousarray(closed.psi_positions[:, [0, 2]].sum(axis=1))
-        self.psi_qg = np.ascontiguousarray(closed.psi_positions[:, 3])
-        self.psi_v = np.ascontiguousarray(closed.psi_velocities[:, [0, 2]].sum(axis=1))
-        self.psi_vg = np.ascontiguousarray(closed.psi_velocities[:, 3])
+        blocks_q[:, width] = closed.psi_positions[:, [0, 2]].sum(axis=1)
+        blocks_q[:, width + 1] = closed.psi_positions[:, 3]
+        blocks_v[:, width] = closed.psi_velocities[:, [0, 2]].sum(axis=1)
+        blocks_v[:, width + 1] = closed.psi_velocities[:, 3]
+        self.blocks_q, self.blocks_v = blocks_q, blocks_v
         mapping = primitive.style_mapping
         self.gpr = hasattr(mapping, "alpha_") and hasattr(mapping, "cholesky_")
         if self.gpr:
@@ -211,21 +215,21 @@ class _FastClass:
         predicted = self.d_out + np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) @ self.d_alpha
         return max(float(predicted), 0.1 * self.primitive.duration_s)
 
-    def _blocked(self, style: np.ndarray) -> np.ndarray:
-        """(N, W, 1): the style (L,) as one zero-padded column per state variable."""
-        blocked = np.zeros((self.n_dims, self.width, 1))
-        blocked[self.owner, self.slot, 0] = style
+    def _blocked(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(N, 1, W + 2): per state variable its style slice (zero-padded), ``q0`` and goal."""
+        blocked = np.zeros((self.n_dims, 1, self.width + 2))
+        blocked[self.owner, 0, self.slot] = style
+        blocked[:, 0, self.width] = q0
+        blocked[:, 0, self.width + 1] = goal
         return blocked
 
     def positions(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(K + 1, N) positions of a fresh start at rest."""
-        shaped = np.matmul(self.blocks_q, self._blocked(style))[..., 0].T
-        return shaped + np.multiply.outer(self.psi_q, q0) + np.multiply.outer(self.psi_qg, goal)
+        return np.matmul(self._blocked(style, q0, goal), self.blocks_q)[:, 0, :].T
 
     def velocities(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(K + 1, N) velocities on the reference grid (divide by the time scale)."""
-        shaped = np.matmul(self.blocks_v, self._blocked(style))[..., 0].T
-        return shaped + np.multiply.outer(self.psi_v, q0) + np.multiply.outer(self.psi_vg, goal)
+        return np.matmul(self._blocked(style, q0, goal), self.blocks_v)[:, 0, :].T
 
 
 @dataclass(frozen=True)
@@ -558,8 +562,8 @@ class ClassifiedPrimitive:
         style, variance, duration, fast, time_scale = motion
         return ClassifiedPlanResult(
             times=fast.closed.times * time_scale,
-            positions=positions,
-            velocities=fast.velocities(style, q0, goal) / time_scale,
+            positions=np.ascontiguousarray(positions),
+            velocities=np.ascontiguousarray(fast.velocities(style, q0, goal) / time_scale),
             style=style,
             gp_variance=variance,
             duration_s=duration,

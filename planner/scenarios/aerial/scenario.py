@@ -616,14 +616,18 @@ class AerialTransport(Scenario):
         required = self.config.classes.accept_margin_m
         verifier = EnvelopeVerifier(obstacles, self.geometry, required)
         bounds = self.config.bounds
-        low = np.array([bounds.x_m[0], bounds.y_m[0], bounds.z_m[0]])
-        high = np.array([bounds.x_m[1], bounds.y_m[1], bounds.z_m[1]])
+        low = [float(bounds.x_m[0]), float(bounds.y_m[0]), float(bounds.z_m[0])]
+        high = [float(bounds.x_m[1]), float(bounds.y_m[1]), float(bounds.z_m[1])]
 
         def margin(positions: np.ndarray) -> float:
             # the object centre stays inside the planning bounds (z >= z_low keeps the bar above
-            # the floor); the bounds are convex, so samples inside mean the whole motion is
+            # the floor); the bounds are convex, so samples inside mean the whole motion is.
+            # min_k (c_k - low) = min_k c_k - low exactly (rounding is monotone): the column
+            # extremes decide
             centre = positions[:, :3]
-            inside = float(min(np.min(centre - low), np.min(high - centre)))
+            least, most = centre.min(axis=0).tolist(), centre.max(axis=0).tolist()
+            inside = min(min(c - b for c, b in zip(least, low, strict=True)),
+                         min(b - c for c, b in zip(most, high, strict=True)))
             if inside < 0.0:  # rejected either way; the worse of the two ranks failed motions
                 return min(inside, verifier.margin(positions))
             return verifier.margin(positions)

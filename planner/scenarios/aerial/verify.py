@@ -27,12 +27,19 @@ The same holds for a run of samples ``[i, j]`` with ``D = sum_{k=i}^{j-1} D_k``:
 hide between two checked samples.
 
 Coarse to fine. :class:`EnvelopeVerifier` first bounds runs of ``stride`` samples from their end
-samples only, with cheap bounds of ``c`` (five points along the bar below, the
-spheres' and centre's own clearances above, the exact capsule only where those do not decide,
-:meth:`EnvelopeVerifier._bounds`);
-only the runs this does not prove are refined sample by sample. The answer is exact in sign: a
-motion is accepted only when the bound proves ``min c >= required`` over the whole horizon, and
-a sample whose *exact* clearance is below ``required`` rejects it.
+samples only, with a cheap lower bound of ``c`` (five points along the bar,
+:meth:`EnvelopeVerifier._lower_bound`), the exact clearance only where that bound does not reach
+what the runs beside the sample need; only the runs this does not prove are refined sample by
+sample. The answer is exact in sign: a motion is accepted only when the bound proves
+``min c >= required`` over the whole horizon, and a sample whose *exact* clearance is below
+``required`` rejects it.
+
+Cost. A plan is checked once per class tried, online, on about 130 coarse poses of a 1001-sample
+motion among one or a few boxes: the time is the number of numpy calls, not their arithmetic.
+Boxes keep their centre and half sizes as floats, the bar's points are built per coordinate
+(no (5, P, 3) stack), the coarse sample indices are cached per motion length, and the planning
+bounds check of the scenario reads the column extremes (:meth:`EnvelopeVerifier.margin` computes
+the same values in the same order as before, to round-off of sums of three squares).
 """
 
 from __future__ import annotations
@@ -100,6 +107,19 @@ def horizontal_segment_box_distance(start: np.ndarray, end: np.ndarray, box: Box
                     np.where(axial > 0.0, axial, np.maximum(planar, axial)))
 
 
+def _box_distance(x: np.ndarray, y: np.ndarray, z: np.ndarray,
+                  box: tuple[float, float, float, float, float, float]) -> np.ndarray:
+    """Signed distance to a box ``(c_x, c_y, c_z, h_x, h_y, h_z)`` of points given by their
+    coordinates (broadcast together): :func:`_point_distance`'s formula per coordinate."""
+    c_x, c_y, c_z, h_x, h_y, h_z = box
+    e_x = np.abs(x - c_x) - h_x
+    e_y = np.abs(y - c_y) - h_y
+    e_z = np.abs(z - c_z) - h_z
+    p_x, p_y, p_z = np.maximum(e_x, 0.0), np.maximum(e_y, 0.0), np.maximum(e_z, 0.0)
+    outside = np.sqrt(p_x * p_x + p_y * p_y + p_z * p_z)
+    return outside + np.minimum(np.maximum(np.maximum(e_x, e_y), e_z), 0.0)
+
+
 def _point_distance(points: np.ndarray, obstacle: Obstacle) -> np.ndarray:
     """Signed distance of points (..., 3): :func:`.geometry.point_box_signed_distance` (the
     same formula without ``np.linalg.norm``'s overhead) or the cylinder's."""
@@ -148,13 +168,19 @@ class EnvelopeVerifier:
         self.stride = int(stride)
         self._half = geometry.half_length_m
         self._fractions = geometry.half_length_m * np.linspace(-1.0, 1.0, 5)
+        self._fraction_column = self._fractions[:, None]
         self._capsule_slack = geometry.half_length_m / 4.0 + geometry.capsule_radius_m
+        # boxes as six floats (centre, half sizes): no conversion per call
+        self._boxes = [None if not isinstance(o, Box) else
+                       (*(float(v) for v in o.center), *(float(v) for v in o.half_size))
+                       for o in self.obstacles]
+        self._coarse: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def steps(self, positions: np.ndarray) -> np.ndarray:
         """(K,) ``D_k = |p_{k+1} - p_k| + (L/2) |psi_{k+1} - psi_k|`` of (K + 1, >= 4) poses."""
         delta = np.diff(positions[:, :4], axis=0)
-        return np.sqrt(np.einsum("ij,ij->i", delta[:, :3], delta[:, :3])) \
-            + self._half * np.abs(delta[:, 3])
+        d_x, d_y, d_z = delta[:, 0], delta[:, 1], delta[:, 2]
+        return np.sqrt(d_x * d_x + d_y * d_y + d_z * d_z) + self._half * np.abs(delta[:, 3])
 
     def exact(self, poses: np.ndarray) -> np.ndarray:
         """(P,) exact envelope clearance of poses (P, >= 4) to the nearest obstacle."""
@@ -182,36 +208,62 @@ class EnvelopeVerifier:
         Five points along the bar, ``u = 0, 1/4, ..., 1``: the two ends are the sphere centres
         (their clearances are exact parts of ``c``, so also upper bounds), and every segment
         point lies within ``L/8`` of one of the five, so ``min_j sd(p_j) - L/8 - r_c`` bounds the
-        capsule part from below.
+        capsule part from below; ``sd`` of the middle point minus ``r_c`` bounds it from above.
         """
-        geometry = self.geometry
-        count = poses.shape[0]
-        lower = np.full(count, np.inf)
-        upper = np.full(count, np.inf)
-        direction = np.stack([np.cos(poses[:, 3]), np.sin(poses[:, 3]), np.zeros(count)], axis=1)
-        points = poses[None, :, :3] + self._fractions[:, None, None] * direction[None]  # (5, P, 3)
-        for obstacle in self.obstacles:
-            distance = _point_distance(points, obstacle)  # (5, P)
-            spheres = np.minimum(distance[0], distance[-1]) - geometry.sphere_radius_m
-            capsule = distance.min(axis=0) - self._capsule_slack
-            lower = np.minimum(lower, np.minimum(spheres, capsule))
+        lower, distances = self._lower_bound(poses, keep=True)
+        upper = np.full(poses.shape[0], np.inf)
+        for distance in distances:
+            spheres = np.minimum(distance[0], distance[-1]) - self.geometry.sphere_radius_m
             upper = np.minimum(upper, np.minimum(spheres,
-                                                 distance[2] - geometry.capsule_radius_m))
+                                                 distance[2] - self.geometry.capsule_radius_m))
         return lower, upper
+
+    def _lower_bound(self, poses: np.ndarray, keep: bool = False
+                     ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The lower bound of :meth:`_bounds` (P,), and with ``keep`` the (5, P) signed
+        distances of the five bar points to each obstacle."""
+        cos, sin = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+        # the bar's points (5, P) per coordinate; z is the centre's (the bar is horizontal)
+        x = poses[:, 0] + self._fraction_column * cos
+        y = poses[:, 1] + self._fraction_column * sin
+        z = poses[:, 2]
+        lower = None
+        kept = []
+        for obstacle, box in zip(self.obstacles, self._boxes, strict=True):
+            if box is None:
+                points = np.stack([x, y, np.broadcast_to(z, x.shape)], axis=-1)
+                distance = _point_distance(points, obstacle)  # (5, P)
+            else:
+                distance = _box_distance(x, y, z, box)
+            if keep:
+                kept.append(distance)
+            spheres = np.minimum(distance[0], distance[-1]) - self.geometry.sphere_radius_m
+            part = np.minimum(spheres, distance.min(axis=0) - self._capsule_slack)
+            lower = part if lower is None else np.minimum(lower, part)
+        return lower, kept
 
     def _clearance(self, poses: np.ndarray, need: np.ndarray) -> np.ndarray:
         """Lower bounds of the clearance of poses (P, >= 4): the cheap lower bound where it
-        reaches ``need`` (P,), the exact clearance elsewhere."""
-        lower, upper = self._bounds(poses)
-        result = lower.copy()
-        open_ = lower < need
-        if np.any(upper < need):
-            # a sample whose upper bound fails either rejects the motion (exact below required)
-            # or is refined below: its exact value is needed, and no other
-            open_ |= upper < need
-        if np.any(open_):
+        reaches ``need`` (P,), the exact clearance elsewhere.
+
+        The exact value is needed exactly where the lower bound fails: a sample whose exact
+        clearance is below ``required`` rejects the motion, one between is refined. (The
+        upper bound of :meth:`_bounds` never opens another sample: per obstacle
+        ``min_j sd(p_j) - L/8 - r_c <= sd(p_2) - r_c``, so lower <= upper.)
+        """
+        result, _ = self._lower_bound(poses)
+        open_ = np.flatnonzero(result < need)
+        if open_.size:
             result[open_] = self.exact(poses[open_])
         return result
+
+    def _coarse_samples(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """The coarse sample indices of a motion of ``count`` samples and the starts of their
+        runs (cached per ``count``)."""
+        if count not in self._coarse:
+            coarse = np.unique(np.append(np.arange(0, count, self.stride), count - 1))
+            self._coarse[count] = (coarse, coarse[:-1])
+        return self._coarse[count]
 
     def margin(self, positions: np.ndarray) -> float:
         """A value with the sign of ``(proven min clearance) - required_m``.
@@ -229,28 +281,30 @@ class EnvelopeVerifier:
         if not self.obstacles:
             return math.inf
         positions = np.asarray(positions, dtype=float)
-        steps = self.steps(positions)
         count = positions.shape[0]
-        coarse = np.unique(np.append(np.arange(0, count, self.stride), count - 1))
-        run_steps = np.add.reduceat(steps, coarse[:-1]) if len(coarse) > 1 else np.zeros(0)
+        coarse, starts = self._coarse_samples(count)
         required = self.required_m
+        if len(coarse) == 1:
+            return float(self._clearance(positions[coarse], np.full(1, required))[0]
+                         - required)
+        steps = self.steps(positions)
+        run_steps = np.add.reduceat(steps, starts)
         # a coarse sample needs at least `required + D / 2` of the runs on either side
-        halo = np.zeros(len(coarse))
-        if len(run_steps):
-            halo[:-1] = np.maximum(halo[:-1], run_steps)
-            halo[1:] = np.maximum(halo[1:], run_steps)
+        halo = np.empty(len(coarse))
+        halo[:-1] = run_steps
+        halo[-1] = 0.0
+        np.maximum(halo[1:], run_steps, out=halo[1:])
         need = required + 0.5 * halo
         coarse_clearance = self._clearance(positions[coarse], need)
-        if np.min(coarse_clearance) < required:  # exact there: the cheap bound never is
-            return float(np.min(coarse_clearance) - required)
-        if len(run_steps) == 0:
-            return float(coarse_clearance[0] - required)
+        lowest = float(coarse_clearance.min())
+        if lowest < required:  # exact there: the cheap bound never is
+            return lowest - required
         run_bound = segment_bound(coarse_clearance, run_steps) - required
-        value = float(np.min(run_bound[run_bound >= 0.0])) if np.any(run_bound >= 0.0) \
-            else math.inf
-        failing = np.flatnonzero(run_bound < 0.0)
-        if failing.size == 0:
-            return value
+        proven = run_bound >= 0.0
+        if proven.all():
+            return float(run_bound.min())
+        value = float(np.min(run_bound[proven])) if proven.any() else math.inf
+        failing = np.flatnonzero(~proven)
         # refine the runs left unproven, all at once: every sample in them, with its own need
         marks = np.zeros(count, dtype=int)
         np.add.at(marks, coarse[failing], 1)
