@@ -75,7 +75,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import get_lapack_funcs
 
 from pdmp._checks import as_vector, check_positive
 from pdmp._primitive import GeneralizedPrimitive, PlanResult
@@ -185,6 +185,12 @@ class _FastClass:
             self.lengthscales = mapping.lengthscales_
             self.alpha, self.out_mean = mapping.alpha_, mapping.output_mean_
             self.cholesky = mapping.cholesky_
+            # scipy's solve_triangular(lower=True) without its wrapper: the same LAPACK trtrs
+            # call (on the transpose for a C-ordered factor), hence the same numbers
+            self._trtrs = get_lapack_funcs(("trtrs",), (self.cholesky,))[0]
+            fortran = bool(self.cholesky.flags.f_contiguous)
+            self._trtrs_matrix = self.cholesky if fortran else self.cholesky.T
+            self._trtrs_lower, self._trtrs_trans = (1, 0) if fortran else (0, 1)
         timing = primitive.duration_mapping
         self.duration_gpr = timing is not None and hasattr(timing, "alpha_")
         if self.duration_gpr:
@@ -203,7 +209,10 @@ class _FastClass:
         point = (env_params - self.in_mean) / self.in_scale / self.lengthscales
         diff = self.train - point
         cross = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff))
-        half = solve_triangular(self.cholesky, cross, lower=True, check_finite=False)
+        half, info = self._trtrs(self._trtrs_matrix, cross, lower=self._trtrs_lower,
+                                 trans=self._trtrs_trans)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"GPR Cholesky factor: trtrs info {info}")
         return self.out_mean + cross @ self.alpha, float(min(max(1.0 - half @ half, 0.0), 1.0))
 
     def duration(self, env_params: np.ndarray) -> float:
@@ -365,8 +374,11 @@ class ClassifiedPrimitive:
         self._pooled_class = np.concatenate([
             np.full(len(p.env_params_train), index)
             for index, p in enumerate(self.primitives.values())])  # (M,)
-        self._members = [np.flatnonzero(self._pooled_class == index)
-                         for index in range(len(self.primitives))]
+        # the classes' members are contiguous in the pool: each class's nearest member is one
+        # minimum.reduceat over these starts
+        self._member_starts = np.cumsum([0] + [len(p.env_params_train)
+                                               for p in self.primitives.values()][:-1])
+        self._class_index = np.arange(len(self.primitives))
 
     # ---------------------------------------------------------------- properties
     @property
@@ -425,12 +437,12 @@ class ClassifiedPrimitive:
         offset = self._pooled - point
         distances = np.sqrt(np.einsum("ij,ij->i", offset, offset))
         nearest = np.argsort(distances, kind="stable")[:self.neighbours]
-        n_classes = len(self.primitives)
         scores = np.bincount(self._pooled_class[nearest], 1.0 / (distances[nearest] + 1e-9),
-                             minlength=n_classes)
-        closest = np.array([distances[members].min() for members in self._members])
-        ranked = np.lexsort((np.arange(n_classes), tie_groups(closest), tie_groups(-scores)))
-        return [self.labels[int(i)] for i in ranked]
+                             minlength=len(self._class_index))
+        closest = np.minimum.reduceat(distances, self._member_starts)
+        ranked = np.lexsort((self._class_index, tie_groups(closest), tie_groups(-scores)))
+        labels = self.labels
+        return [labels[i] for i in ranked.tolist()]
 
     # ---------------------------------------------------------------- planning
     def plan_learned(
@@ -560,10 +572,11 @@ class ClassifiedPrimitive:
                         margin: float, n_checked: int, rank: int,
                         started: float) -> ClassifiedPlanResult:
         style, variance, duration, fast, time_scale = motion
+        velocities = fast.velocities(style, q0, goal)  # a transposed view: C order below
         return ClassifiedPlanResult(
             times=fast.closed.times * time_scale,
             positions=np.ascontiguousarray(positions),
-            velocities=np.ascontiguousarray(fast.velocities(style, q0, goal) / time_scale),
+            velocities=np.divide(velocities, time_scale, out=np.empty(velocities.shape)),
             style=style,
             gp_variance=variance,
             duration_s=duration,

@@ -63,13 +63,6 @@ __all__ = ["EnvelopeVerifier", "segment_bound", "horizontal_segment_box_distance
 _CROSSINGS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
 
 
-def _rectangle_distance(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """2-D signed distance of points (..., 2) to an axis-aligned rectangle."""
-    excess = np.abs(points - centre) - half
-    outside = np.sqrt(np.sum(np.maximum(excess, 0.0) ** 2, axis=-1))
-    return outside + np.minimum(np.max(excess, axis=-1), 0.0)
-
-
 def horizontal_segment_box_distance(start: np.ndarray, end: np.ndarray, box: Box) -> np.ndarray:
     """Exact ``min_u sd_box((1 - u) start + u end)`` for horizontal segments, (T,).
 
@@ -85,24 +78,45 @@ def horizontal_segment_box_distance(start: np.ndarray, end: np.ndarray, box: Box
     ----------
     start, end : (T, 3) segment ends with equal z (world frame), metres.
     """
-    centre, half = np.asarray(box.center), np.asarray(box.half_size)
-    a, delta = start[:, :2] - centre[:2], end[:, :2] - start[:, :2]
-    length_sq = np.einsum("ij,ij->i", delta, delta)
+    box_floats = (*(float(v) for v in box.center), *(float(v) for v in box.half_size))
+    return _segment_box_distance(start[:, 0], start[:, 1], end[:, 0], end[:, 1], start[:, 2],
+                                 box_floats)
+
+
+_CORNERS_X = np.array([1.0, 1.0, -1.0, -1.0])
+_CORNERS_Y = np.array([1.0, -1.0, 1.0, -1.0])
+_SIGNS_X = np.array([sign_x for sign_x, _ in _CROSSINGS])
+_SIGNS_Y = np.array([sign_y for _, sign_y in _CROSSINGS])
+
+
+def _segment_box_distance(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
+                          z: np.ndarray, box: tuple[float, float, float, float, float, float]
+                          ) -> np.ndarray:
+    """:func:`horizontal_segment_box_distance` of segments given by their ends' coordinates
+    (T,) each, the box as ``(c_x, c_y, c_z, h_x, h_y, h_z)``: the twelve candidates as one
+    (T, 12) array."""
+    c_x, c_y, c_z, h_x, h_y, h_z = box
+    a_x, a_y = (x1 - c_x)[:, None], (y1 - c_y)[:, None]
+    d_x, d_y = (x2 - x1)[:, None], (y2 - y1)[:, None]
+    length_sq = d_x * d_x + d_y * d_y
     safe = np.where(length_sq > 0.0, length_sq, 1.0)
-    corners = np.array([[half[0], half[1]], [half[0], -half[1]], [-half[0], half[1]],
-                        [-half[0], -half[1]]])
-    candidates = [np.zeros(len(a)), np.ones(len(a))]
-    candidates += [np.einsum("ij,ij->i", corner - a, delta) / safe for corner in corners]
+    u = np.empty((len(x1), 12))
+    u[:, 0] = 0.0
+    u[:, 1] = 1.0
+    # the projections of the four corners, then the kinks (zeros and crossings)
+    u[:, 2:6] = ((h_x * _CORNERS_X - a_x) * d_x + (h_y * _CORNERS_Y - a_y) * d_y) / safe
     with np.errstate(divide="ignore", invalid="ignore"):
-        candidates += [-a[:, 0] / delta[:, 0], -a[:, 1] / delta[:, 1]]
-        for sign_x, sign_y in _CROSSINGS:
-            candidates.append((half[0] - half[1] - sign_x * a[:, 0] + sign_y * a[:, 1])
-                              / (sign_x * delta[:, 0] - sign_y * delta[:, 1]))
-    u = np.stack(candidates, axis=1)
+        u[:, 6:7] = -a_x / d_x
+        u[:, 7:8] = -a_y / d_y
+        u[:, 8:] = (h_x - h_y - _SIGNS_X * a_x + _SIGNS_Y * a_y) / (_SIGNS_X * d_x
+                                                                     - _SIGNS_Y * d_y)
     u = np.where(np.isfinite(u), np.clip(u, 0.0, 1.0), 0.0)  # (T, 12)
-    points = a[:, None, :] + u[..., None] * delta[:, None, :]
-    planar = np.min(_rectangle_distance(points, 0.0, half[:2]), axis=1)
-    axial = np.abs(start[:, 2] - centre[2]) - half[2]
+    e_x = np.abs(a_x + u * d_x) - h_x
+    e_y = np.abs(a_y + u * d_y) - h_y
+    p_x, p_y = np.maximum(e_x, 0.0), np.maximum(e_y, 0.0)
+    planar = np.min(np.sqrt(p_x * p_x + p_y * p_y) + np.minimum(np.maximum(e_x, e_y), 0.0),
+                    axis=1)
+    axial = np.abs(z - c_z) - h_z
     return np.where(planar > 0.0, np.hypot(planar, np.maximum(axial, 0.0)),
                     np.where(axial > 0.0, axial, np.maximum(planar, axial)))
 
@@ -186,14 +200,15 @@ class EnvelopeVerifier:
         """(P,) exact envelope clearance of poses (P, >= 4) to the nearest obstacle."""
         result = np.full(poses.shape[0], np.inf)
         geometry = self.geometry
-        for obstacle in self.obstacles:
-            if isinstance(obstacle, Box):
-                offset = self._half * np.stack([np.cos(poses[:, 3]), np.sin(poses[:, 3]),
-                                                np.zeros(poses.shape[0])], axis=1)
-                first, second = poses[:, :3] - offset, poses[:, :3] + offset
-                spheres = np.minimum(_point_distance(first, obstacle),
-                                     _point_distance(second, obstacle))
-                capsule = horizontal_segment_box_distance(first, second, obstacle)
+        # the grasp points (the bar's ends) per coordinate; z is the centre's
+        offset_x, offset_y = self._half * np.cos(poses[:, 3]), self._half * np.sin(poses[:, 3])
+        x1, y1 = poses[:, 0] - offset_x, poses[:, 1] - offset_y
+        x2, y2 = poses[:, 0] + offset_x, poses[:, 1] + offset_y
+        z = poses[:, 2]
+        for obstacle, box in zip(self.obstacles, self._boxes, strict=True):
+            if box is not None:
+                spheres = np.minimum(_box_distance(x1, y1, z, box), _box_distance(x2, y2, z, box))
+                capsule = _segment_box_distance(x1, y1, x2, y2, z, box)
                 parts = np.minimum(spheres - geometry.sphere_radius_m,
                                    capsule - geometry.capsule_radius_m)
             else:
@@ -257,12 +272,14 @@ class EnvelopeVerifier:
             result[open_] = self.exact(poses[open_])
         return result
 
-    def _coarse_samples(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """The coarse sample indices of a motion of ``count`` samples and the starts of their
-        runs (cached per ``count``)."""
+    def _coarse_samples(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The coarse sample indices of a motion of ``count`` samples, the starts of their
+        runs and the run of each step (cached per ``count``)."""
         if count not in self._coarse:
             coarse = np.unique(np.append(np.arange(0, count, self.stride), count - 1))
-            self._coarse[count] = (coarse, coarse[:-1])
+            # (K,) the run each step belongs to
+            run_of_step = np.repeat(np.arange(len(coarse) - 1), np.diff(coarse))
+            self._coarse[count] = (coarse, coarse[:-1], run_of_step)
         return self._coarse[count]
 
     def margin(self, positions: np.ndarray) -> float:
@@ -282,7 +299,7 @@ class EnvelopeVerifier:
             return math.inf
         positions = np.asarray(positions, dtype=float)
         count = positions.shape[0]
-        coarse, starts = self._coarse_samples(count)
+        coarse, starts, run_of_step = self._coarse_samples(count)
         required = self.required_m
         if len(coarse) == 1:
             return float(self._clearance(positions[coarse], np.full(1, required))[0]
@@ -304,14 +321,15 @@ class EnvelopeVerifier:
         if proven.all():
             return float(run_bound.min())
         value = float(np.min(run_bound[proven])) if proven.any() else math.inf
-        failing = np.flatnonzero(~proven)
         # refine the runs left unproven, all at once: every sample in them, with its own need
-        marks = np.zeros(count, dtype=int)
-        np.add.at(marks, coarse[failing], 1)
-        np.add.at(marks, coarse[failing + 1], -1)
-        in_run = np.cumsum(marks)[:-1] > 0  # (K,) steps inside an unproven run
-        samples = np.flatnonzero(np.append(in_run, False) | np.insert(in_run, 0, False))
-        halo = np.maximum(np.append(steps, 0.0)[samples], np.insert(steps, 0, 0.0)[samples])
+        in_run = ~proven[run_of_step]  # (K,) steps inside an unproven run
+        chosen = np.zeros(count, dtype=bool)
+        chosen[:-1] = in_run
+        chosen[1:] |= in_run
+        samples = np.flatnonzero(chosen)
+        padded = np.zeros(count + 1)  # steps with a zero before the first and after the last
+        padded[1:-1] = steps
+        halo = np.maximum(padded[samples + 1], padded[samples])
         fine = self._clearance(positions[samples], required + 0.5 * halo)
         if np.min(fine) < required:  # exact there
             return float(np.min(fine) - required)
