@@ -13,10 +13,12 @@ them (obstacles, states, then the clock of each step), which the decisions rely 
 callback never blocks (the node's own publications come back through it).
 
 Before its first tick the node sends a ``starting`` heartbeat (stamp 0) twice a second of wall
-time so that a simulator at its start gate knows it is up. Clock ticks reach the executive only
-once every robot's trajectory key has a subscriber (or ``subscriber_timeout_s`` passed), so no
-agent misses the first plan; the simulator does not step before the mission has started, so the
-mission starts at sim time 0 whenever the planner happens to come up. Malformed messages on any
+time so that a simulator at its start gate knows it is up; its detail is :data:`WAITING_FOR_AGENTS`
+until clock ticks reach the executive, then :data:`WAITING_FOR_CLOCK` (a replay plays only then).
+Clock ticks reach the executive only once every robot's trajectory key has a subscriber (or
+``subscriber_timeout_s`` passed), so no agent misses the first plan (earlier ticks are
+dropped); the simulator does not step before the mission has started, so the mission starts at
+sim time 0 whenever the planner happens to come up. Malformed messages on any
 input are logged, dropped and counted (heartbeat detail and summary); they never stop the node.
 
 A fallback the executive asks for (:meth:`MissionExecutive.take_fallback_request`: a plan that
@@ -44,6 +46,11 @@ __all__ = ["PlannerNode"]
 
 logger = logging.getLogger(__name__)
 
+
+WAITING_FOR_AGENTS = "waiting for the agents' trajectory subscriptions"
+"""Detail of a ``starting`` heartbeat while clock ticks would still be dropped."""
+WAITING_FOR_CLOCK = "waiting for the simulator clock"
+"""Detail of a ``starting`` heartbeat once the next clock tick reaches the executive."""
 
 class PlannerNode:
     """Wire a mission executive to a bus.
@@ -76,6 +83,7 @@ class PlannerNode:
         self.published = 0
         self.dropped = 0
         self._ready = threading.Event()
+        self._announce_now = False
         self._answers: queue.SimpleQueue[tuple[int, Any, str]] = queue.SimpleQueue()
         self.fallback_threads: list[threading.Thread] = []
         trajectory_keys = [keys.robot_trajectory(robot_id, namespace)
@@ -95,6 +103,7 @@ class PlannerNode:
                 logger.warning("no subscriber on %s after %.0f s; starting anyway", key,
                                timeout_s)
         self._ready.set()
+        self._announce_now = True  # say so at once, not half a second later
 
     # ------------------------------------------------------------ inputs
     def _input_type(self, key: str) -> type[schema.Message] | None:
@@ -210,10 +219,12 @@ class PlannerNode:
         """Work off the inputs until ``stop`` is set; returns the final mission summary."""
         next_announce = 0.0
         while not stop.is_set():
-            if not self._ticked and time.monotonic() >= next_announce:
+            if not self._ticked and (time.monotonic() >= next_announce or self._announce_now):
+                self._announce_now = False
+                detail = WAITING_FOR_CLOCK if self._ready.is_set() else WAITING_FOR_AGENTS
                 self.bus.publish(self.heartbeat_key,
                                  schema.Heartbeat(0.0, self.executive.settings.planner_id,
-                                                  "starting", "waiting for the simulator clock"))
+                                                  "starting", detail))
                 next_announce = time.monotonic() + 0.5
             try:
                 key, payload = self._inbox.get(timeout=0.1)

@@ -192,6 +192,16 @@ def check_host_options(stack: StackSpec, options: LaunchOptions) -> None:
                          "routers with the credentials of --credentials")
 
 
+
+def _plan_methods(mission: MissionReport | None) -> list[str] | None:
+    """How each part of the final plan was made (``learned``, ``search``, ``reversed``,
+    ``online``), where the mission's plan says (aerial transport: one per obstacle segment)."""
+    info = mission.plan_info if mission is not None else None
+    segments = info.get("segments") if isinstance(info, dict) else None
+    if not isinstance(segments, list):
+        return None
+    return [str(segment.get("method", "")) for segment in segments if isinstance(segment, dict)]
+
 class Launcher:
     """Start a stack's processes, watch the bus, stop everything, and summarize.
 
@@ -672,6 +682,7 @@ class Launcher:
             "resumed": m.resumed if m is not None else None,
             "recoveries": m.recoveries if m is not None else None,
             "fallbacks": m.fallbacks if m is not None else None,
+            "plan_methods": _plan_methods(m),
             "goal_error_m": m.goal_error_m if m is not None else None,
             "evaluation": dict(m.evaluation) if m is not None and m.evaluation else None,
             "payloads": ({name: payload.to_dict() for name, payload in p.payloads.items()}

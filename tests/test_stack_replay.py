@@ -51,10 +51,16 @@ def test_a_fresh_planner_reproduces_the_tracks_recording():
     assert report["counts"]["trajectory:pioneer"] == {"recorded": 3, "replayed": 3}
 
 
+AERIAL_ATOL = "1e-6"
+"""Absolute tolerance of the aerial replay [m, s]: the stack's 200-demonstration GP solve turns
+another BLAS kernel's round-off into up to 7e-7 m (OPENBLAS_CORETYPE=Prescott), where a changed
+decision moves a trajectory by centimetres (the next test fails at this tolerance too)."""
+
+
 @pytest.mark.slow
 @pytest.mark.numerics
 def test_a_fresh_planner_reproduces_the_aerial_recording():
-    code, report = replay(str(AERIAL))
+    code, report = replay(str(AERIAL), "--atol", AERIAL_ATOL)
     assert code == 0, (report.get("mismatch"), report.get("error"), report.get("counts"))
     assert report["match"] is True
     # start, the box seen (a new phase sequence), the switch
@@ -67,7 +73,7 @@ def test_a_fresh_planner_reproduces_the_aerial_recording():
 @pytest.mark.numerics
 def test_a_planner_that_behaves_differently_fails_the_replay(tmp_path):
     changed = derived_stack(tmp_path, "aerial-transport", obstacle_margin_m=0.15)
-    code, report = replay(str(AERIAL), "--stack", str(changed))
+    code, report = replay(str(AERIAL), "--stack", str(changed), "--atol", AERIAL_ATOL)
     assert code == 1
     assert report["match"] is False and report["mismatch"]
 

@@ -46,9 +46,9 @@ def test_a_box_seen_too_late_is_flown_around_by_the_online_fallback_from_the_hol
     late = text.replace('{ t_s = 2.0, spec = { name = "tall_box"',
                         '{ t_s = 5.8, spec = { name = "tall_box"')
     active = configs_dir() / "aerial-transport-active.toml"
-    late = late.replace("[mission_settings]\n",
-                        f"[mission_settings]\nscenario_config = {str(active)!r}\n")
-    assert late.count("t_s = 5.8") == 1 and "scenario_config" in late
+    late = late.replace('scenario_config = "aerial-transport-active-wider.toml"',
+                        f"scenario_config = {str(active)!r}")
+    assert late.count("t_s = 5.8") == 1 and late.count(f"scenario_config = {str(active)!r}") == 1
     stack = tmp_path / "aerial-transport.toml"
     stack.write_text(late)
     logs = tmp_path / "logs"

@@ -36,10 +36,11 @@ simulated gripper's passive roll bearing then lies along the bar, as the model i
 forearm horizontal that bearing would turn vertical and leave the bar free to yaw between the
 vehicles. The planner's own arm model (``q``'s joints) only shapes its collision envelope.
 
-``[mission_settings]`` keys: ``start``, ``goal`` (bar ``[x, y, z, yaw]``), ``scenario_config``,
-``obstacle_margin_m``, ``goal_tolerance_m``, ``settle_speed_m_s``, ``vehicle_arm_joints_rad``,
-``demonstrations_dir`` (load the demonstrations only from this cache folder; default: the
-scenario's own lookup).
+``[mission_settings]`` keys: ``start``, ``goal`` (bar ``[x, y, z, yaw]``), ``scenario_config``
+(the scenario's config file, a relative path under ``configs/``; default
+``aerial-transport.toml``, thesis Table 3.2's 24 demonstrations), ``obstacle_margin_m``,
+``goal_tolerance_m``, ``settle_speed_m_s``, ``vehicle_arm_joints_rad``, ``demonstrations_dir``
+(load the demonstrations only from this cache folder; default: the scenario's own lookup).
 """
 
 from __future__ import annotations
@@ -224,8 +225,9 @@ class AerialMission(MissionAdapter):
                 raise ValueError(f"mission.{key}: missing (bar pose [x, y, z, yaw])")
         self.start = _pose(self.settings["start"], "start")
         self.goal = _pose(self.settings["goal"], "goal")
-        config_path = Path(self.settings.get("scenario_config",
-                                             configs_dir() / "aerial-transport.toml"))
+        # relative to configs/, not to wherever the planner was started from
+        config_path = configs_dir() / Path(self.settings.get("scenario_config",
+                                                             "aerial-transport.toml"))
         self.scenario = load_scenario("aerial-transport", config_path)
         self.geometry = self.scenario.geometry
         self.obstacle_margin_m = non_negative_number(self.settings.get("obstacle_margin_m", 0.1),

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from bus.reports import MissionReport
+from planner.node import WAITING_FOR_CLOCK
 
 NAME = "replay"
 HELP = "feed a recording to a fresh planner and compare its decisions with the recorded ones"
@@ -293,7 +294,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             bus.subscribe(expression, lambda message, key=expression: on_output(message, key))
 
         def on_heartbeat(message: schema.Heartbeat) -> None:
-            started.set()
+            # play only once the planner passes clock ticks on (it drops them before)
+            if message.status != "starting" or message.detail == WAITING_FOR_CLOCK:
+                started.set()
             if message.status != "starting" or message.stamp > 0.0:
                 if message.stamp >= last_clock - 1e-9:
                     caught_up.set()
