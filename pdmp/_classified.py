@@ -432,7 +432,10 @@ class ClassifiedPrimitive:
         member. Scores within round-off count as tied
         (:func:`pdmp._ties.tie_groups`), so the order is the same on every machine.
         """
-        env_params = as_vector(env_params, "env_params", self.n_env_params)
+        return self._vote_order(as_vector(env_params, "env_params", self.n_env_params))
+
+    def _vote_order(self, env_params: np.ndarray) -> list[str]:
+        """:meth:`vote_order` of checked parameters (k,)."""
         point = (env_params - self._feature_mean) / self._vote_scale
         offset = self._pooled - point
         distances = np.sqrt(np.einsum("ij,ij->i", offset, offset))
@@ -494,7 +497,7 @@ class ClassifiedPrimitive:
             return motions[label]
 
         if order == "classifier":
-            ranked = self.vote_order(env_params)
+            ranked = self._vote_order(env_params)
         else:
             dims: Sequence[int] | slice = (slice(None) if cost_dims is None
                                            else [int(d) for d in cost_dims])

@@ -225,7 +225,7 @@ class EnvelopeVerifier:
         point lies within ``L/8`` of one of the five, so ``min_j sd(p_j) - L/8 - r_c`` bounds the
         capsule part from below; ``sd`` of the middle point minus ``r_c`` bounds it from above.
         """
-        lower, distances = self._lower_bound(poses, keep=True)
+        lower, distances, _ = self._lower_bound(poses)
         upper = np.full(poses.shape[0], np.inf)
         for distance in distances:
             spheres = np.minimum(distance[0], distance[-1]) - self.geometry.sphere_radius_m
@@ -233,10 +233,10 @@ class EnvelopeVerifier:
                                                  distance[2] - self.geometry.capsule_radius_m))
         return lower, upper
 
-    def _lower_bound(self, poses: np.ndarray, keep: bool = False
-                     ) -> tuple[np.ndarray, list[np.ndarray]]:
-        """The lower bound of :meth:`_bounds` (P,), and with ``keep`` the (5, P) signed
-        distances of the five bar points to each obstacle."""
+    def _lower_bound(self, poses: np.ndarray
+                     ) -> tuple[np.ndarray, list[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """The lower bound of :meth:`_bounds` (P,), the (5, P) signed distances of the five bar
+        points to each obstacle, and the points' x and y (5, P) (their z is the centre's)."""
         cos, sin = np.cos(poses[:, 3]), np.sin(poses[:, 3])
         # the bar's points (5, P) per coordinate; z is the centre's (the bar is horizontal)
         x = poses[:, 0] + self._fraction_column * cos
@@ -250,12 +250,11 @@ class EnvelopeVerifier:
                 distance = _point_distance(points, obstacle)  # (5, P)
             else:
                 distance = _box_distance(x, y, z, box)
-            if keep:
-                kept.append(distance)
+            kept.append(distance)
             spheres = np.minimum(distance[0], distance[-1]) - self.geometry.sphere_radius_m
             part = np.minimum(spheres, distance.min(axis=0) - self._capsule_slack)
             lower = part if lower is None else np.minimum(lower, part)
-        return lower, kept
+        return lower, kept, (x, y)
 
     def _clearance(self, poses: np.ndarray, need: np.ndarray) -> np.ndarray:
         """Lower bounds of the clearance of poses (P, >= 4): the cheap lower bound where it
@@ -266,10 +265,27 @@ class EnvelopeVerifier:
         upper bound of :meth:`_bounds` never opens another sample: per obstacle
         ``min_j sd(p_j) - L/8 - r_c <= sd(p_2) - r_c``, so lower <= upper.)
         """
-        result, _ = self._lower_bound(poses)
+        result, distances, (x, y) = self._lower_bound(poses)
         open_ = np.flatnonzero(result < need)
-        if open_.size:
+        if not open_.size:
+            return result
+        if any(box is None for box in self._boxes):
             result[open_] = self.exact(poses[open_])
+            return result
+        # boxes: the bar's end points of the lower bound are the grasp points of :meth:`exact`
+        # (``p + (-L/2) d`` and ``p + (L/2) d``, the same numbers), so their distances are the
+        # spheres' parts already; only the capsule's segment distance is left to compute
+        x1, y1, x2, y2 = x[0, open_], y[0, open_], x[-1, open_], y[-1, open_]
+        z = poses[open_, 2]
+        exact = None
+        geometry = self.geometry
+        for distance, box in zip(distances, self._boxes, strict=True):
+            spheres = np.minimum(distance[0, open_], distance[-1, open_])
+            capsule = _segment_box_distance(x1, y1, x2, y2, z, box)
+            part = np.minimum(spheres - geometry.sphere_radius_m,
+                              capsule - geometry.capsule_radius_m)
+            exact = part if exact is None else np.minimum(exact, part)
+        result[open_] = exact
         return result
 
     def _coarse_samples(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
