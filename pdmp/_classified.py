@@ -184,6 +184,8 @@ class _FastClass:
             self.train = mapping.train_inputs_ / mapping.lengthscales_
             self.lengthscales = mapping.lengthscales_
             self.alpha, self.out_mean = mapping.alpha_, mapping.output_mean_
+            trend = getattr(mapping, "trend_", None)  # the linear mean's (k, L), if any
+            self.trend = trend if trend is not None and np.any(trend) else None
             self.cholesky = mapping.cholesky_
             # scipy's solve_triangular(lower=True) without its wrapper: the same LAPACK trtrs
             # call (on the transpose for a C-ordered factor), hence the same numbers
@@ -198,6 +200,8 @@ class _FastClass:
             self.d_train = timing.train_inputs_ / timing.lengthscales_
             self.d_lengthscales = timing.lengthscales_
             self.d_alpha, self.d_out = timing.alpha_[:, 0], float(timing.output_mean_[0])
+            trend = getattr(timing, "trend_", None)
+            self.d_trend = trend[:, 0] if trend is not None and np.any(trend) else None
 
     def style(self, env_params: np.ndarray) -> tuple[np.ndarray, float]:
         """GPR mean style (L,) and normalized variance at ``env_params`` (k,)."""
@@ -206,22 +210,26 @@ class _FastClass:
             variance = float("nan") if prediction.variance is None else float(
                 prediction.variance)
             return np.asarray(prediction.mean, dtype=float), variance
-        point = (env_params - self.in_mean) / self.in_scale / self.lengthscales
+        normalized = (env_params - self.in_mean) / self.in_scale
+        point = normalized / self.lengthscales
         diff = self.train - point
         cross = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff))
         half, info = self._trtrs(self._trtrs_matrix, cross, lower=self._trtrs_lower,
                                  trans=self._trtrs_trans)
         if info != 0:
             raise np.linalg.LinAlgError(f"GPR Cholesky factor: trtrs info {info}")
-        return self.out_mean + cross @ self.alpha, float(min(max(1.0 - half @ half, 0.0), 1.0))
+        mean = self.out_mean if self.trend is None else self.out_mean + normalized @ self.trend
+        return mean + cross @ self.alpha, float(min(max(1.0 - half @ half, 0.0), 1.0))
 
     def duration(self, env_params: np.ndarray) -> float:
         """Execution time ``tau`` (:meth:`GeneralizedPrimitive.duration_for`), seconds."""
         if not self.duration_gpr:
             return float(self.primitive.duration_for(env_params))
-        point = (env_params - self.d_mean) / self.d_scale / self.d_lengthscales
-        diff = self.d_train - point
-        predicted = self.d_out + np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) @ self.d_alpha
+        normalized = (env_params - self.d_mean) / self.d_scale
+        diff = self.d_train - normalized / self.d_lengthscales
+        mean = self.d_out if self.d_trend is None else self.d_out + float(
+            normalized @ self.d_trend)
+        predicted = mean + np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) @ self.d_alpha
         return max(float(predicted), 0.1 * self.primitive.duration_s)
 
     def _blocked(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> np.ndarray:

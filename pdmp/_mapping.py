@@ -24,7 +24,8 @@ All mappings share ``fit(env_params (M, k), outputs (M, d))`` and
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
@@ -83,7 +84,21 @@ def _query(env_params: object, n_features: int) -> tuple[np.ndarray, bool]:
 
 
 class GPRMapping:
-    """Interpolating GP regression from environment parameters to outputs.
+    """GP regression from environment parameters to outputs.
+
+    With ``z = (x - mean_x) / scale_x`` the normalized environment parameters (k,), the
+    prediction is ``m(z) + k(z)^T (K + noise I)^-1 (Y - m(Z))`` with the squared-exponential
+    correlation ``k`` (ARD length scales) and the mean function ``m``:
+
+    - ``mean = "constant"``: ``m(z) = mean of Y`` (the thesis's GPR);
+    - ``mean = "linear"``: ``m(z) = mean of Y + z B``, ``B`` (k, d) the ridge regression of the
+      centred outputs on the (centred) ``z``, penalty ``trend_ridge * M`` (universal kriging in
+      spirit: far from the demonstrations the prediction follows their trend instead of falling
+      back to their mean; the GP interpolates what the trend leaves).
+
+    ``noise`` (relative to the signal variance) smooths the residual instead of interpolating
+    it: OMPL demonstrations are near-optimal, not optimal, and their styles carry that noise.
+    The variance is the latent function's, ``1 - k^T (K + noise I)^-1 k`` in [0, 1].
 
     Parameters
     ----------
@@ -93,11 +108,15 @@ class GPRMapping:
     lengthscale_bounds : bounds of the fitted length scales (normalized units).
     jitter : relative diagonal jitter; raised tenfold (up to 1e-4) if Cholesky fails.
     duplicate_tolerance : two environments closer than this (normalized units) are duplicates.
+    mean : ``"constant"`` (default) or ``"linear"``.
+    noise : relative noise variance on the diagonal, >= 0 (default 0: interpolating).
+    trend_ridge : ridge penalty of the linear mean per demonstration, > 0.
 
     Attributes (after fit)
     ----------------------
     lengthscales_ : (k,) in normalized units.
-    alpha_ : (M, d) ``K^-1 (Y - mean)``.
+    alpha_ : (M, d) ``(K + noise I)^-1 (Y - m(Z))``.
+    trend_ : (k, d) ``B`` (zeros for the constant mean).
     """
 
     def __init__(
@@ -107,9 +126,20 @@ class GPRMapping:
         lengthscale_bounds: tuple[float, float] = (0.05, 20.0),
         jitter: float = 1e-8,
         duplicate_tolerance: float = 1e-6,
+        mean: str = "constant",
+        noise: float = 0.0,
+        trend_ridge: float = 1e-2,
     ) -> None:
         check_positive(lengthscale, "lengthscale")
         check_positive(jitter, "jitter")
+        if mean not in ("constant", "linear"):
+            raise ValueError(f"mean: expected 'constant' or 'linear', got {mean!r}")
+        if not (isinstance(noise, int | float) and math.isfinite(noise) and noise >= 0.0):
+            raise ValueError(f"noise: must be a finite number >= 0, got {noise!r}")
+        check_positive(trend_ridge, "trend_ridge")
+        self.mean = mean
+        self.noise = float(noise)
+        self.trend_ridge = float(trend_ridge)
         low, high = lengthscale_bounds
         check_positive(low, "lengthscale_bounds[0]")
         if not high > low:
@@ -131,7 +161,8 @@ class GPRMapping:
         jitter = self.jitter
         while True:
             try:
-                return cho_factor(corr + jitter * np.eye(len(corr)), lower=True), jitter
+                return cho_factor(corr + (self.noise + jitter) * np.eye(len(corr)),
+                                  lower=True), jitter
             except np.linalg.LinAlgError:
                 jitter *= 10.0
                 if jitter > 1e-4:
@@ -172,6 +203,13 @@ class GPRMapping:
         # One signal variance for all outputs (profiled out below): outputs that barely vary
         # then barely influence the length scales, instead of being amplified to unit variance.
         centered = outputs - self.output_mean_
+        self.trend_ = np.zeros((inputs.shape[1], outputs.shape[1]))
+        if self.mean == "linear":
+            # z is centred (and constant columns are 0), so the unpenalized intercept is the
+            # output mean itself; the ridge keeps a trend over few demonstrations tame
+            gram = inputs.T @ inputs + self.trend_ridge * len(inputs) * np.eye(inputs.shape[1])
+            self.trend_ = np.linalg.solve(gram, inputs.T @ centered)
+            centered = centered - inputs @ self.trend_
         n_features = inputs.shape[1]
         lengthscales = np.full(n_features, self.lengthscale)
         if self.optimize:
@@ -202,7 +240,7 @@ class GPRMapping:
         (chol, lower), self.jitter_ = self._factor(inputs, lengthscales)
         self.cholesky_ = chol
         self.train_inputs_ = inputs
-        self.alpha_ = cho_solve((chol, lower), outputs - self.output_mean_)  # (M, d)
+        self.alpha_ = cho_solve((chol, lower), centered)  # (M, d)
         return self
 
     @property
@@ -214,7 +252,7 @@ class GPRMapping:
         query, single = _query(env_params, self.n_features)
         inputs = self.input_norm_(query)
         cross = self._correlation(inputs, self.train_inputs_, self.lengthscales_)  # (B, M)
-        mean = self.output_mean_ + cross @ self.alpha_
+        mean = self.output_mean_ + inputs @ self.trend_ + cross @ self.alpha_
         half = solve_triangular(self.cholesky_, cross.T, lower=True)  # (M, B)
         variance = np.clip(1.0 - np.sum(half**2, axis=0), 0.0, 1.0)
         return Prediction(mean[0], float(variance[0])) if single else Prediction(mean, variance)
@@ -224,10 +262,10 @@ class GPRMapping:
         inputs = (env_params - self.input_norm_.mean) / self.input_norm_.scale
         diff = (self.train_inputs_ - inputs) / self.lengthscales_
         cross = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff))
-        return self.output_mean_ + cross @ self.alpha_
+        return self.output_mean_ + inputs @ self.trend_ + cross @ self.alpha_
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {
+        arrays = {
             "input_mean": self.input_norm_.mean,
             "input_scale": self.input_norm_.scale,
             "output_mean": self.output_mean_,
@@ -236,6 +274,12 @@ class GPRMapping:
             "alpha": self.alpha_,
             "cholesky": self.cholesky_,
         }
+        # only when used: a constant-mean, interpolating GPR writes the files it always wrote
+        if self.mean == "linear":
+            arrays["trend"] = self.trend_
+        if self.noise > 0.0:
+            arrays["noise"] = np.array(self.noise)
+        return arrays
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> GPRMapping:
@@ -252,6 +296,14 @@ class GPRMapping:
         n_train = mapping.train_inputs_.shape[0]
         if mapping.alpha_.shape[0] != n_train or mapping.cholesky_.shape != (n_train, n_train):
             raise ValueError("GPR arrays: inconsistent shapes")
+        # model files from before the linear mean and the noise: constant mean, interpolating
+        shape = (mapping.train_inputs_.shape[1], mapping.alpha_.shape[1])
+        mapping.trend_ = np.asarray(arrays.get("trend", np.zeros(shape)), dtype=float)
+        if mapping.trend_.shape != shape:
+            raise ValueError(f"GPR arrays: trend has shape {mapping.trend_.shape}, expected "
+                             f"{shape}")
+        mapping.noise = float(arrays.get("noise", 0.0))
+        mapping.mean = "linear" if "trend" in arrays else "constant"
         return mapping
 
 
@@ -304,10 +356,13 @@ class LWRMapping:
         return Prediction(mean[0] if single else mean, None)
 
 
-def make_mapping(kind: str) -> GPRMapping | LinearMapping | LWRMapping:
-    """A mapping by name: ``"gpr"``, ``"linear"`` or ``"lwr"``."""
+def make_mapping(kind: str, **gpr_options: Any) -> GPRMapping | LinearMapping | LWRMapping:
+    """A mapping by name: ``"gpr"`` (``gpr_options``: :class:`GPRMapping`'s keywords, e.g.
+    ``mean="linear", noise=0.01``), ``"linear"`` or ``"lwr"``."""
     if kind == "gpr":
-        return GPRMapping()
+        return GPRMapping(**gpr_options)
+    if gpr_options:
+        raise ValueError(f"mapping: options {sorted(gpr_options)} are for 'gpr', not {kind!r}")
     if kind == "linear":
         return LinearMapping()
     if kind == "lwr":

@@ -67,3 +67,57 @@ def test_learned_success_on_a_seeded_sample(scenario, primitive):
     assert report["learned_success_rate"] >= 0.6
     flown = [p for p in planned if p.result.method != "none"]
     assert all(p.evaluation.success for p in flown)
+
+
+TREND = configs_dir() / "aerial-transport-active-wider-trend.toml"
+
+
+@pytest.fixture(scope="module")
+def trend():
+    scenario = load_scenario("aerial-transport", TREND)
+    return scenario, scenario.learn_planner(scenario.demonstrations(None, progress=False))
+
+
+def test_the_trend_config_differs_only_in_its_gpr_and_its_fast_path_is_the_gprs(trend):
+    """aerial-transport-active-wider-trend: the wider set's 200 demonstrations, the linear-mean
+    GPR with noise; the learned plan's fast path (_FastClass) predicts what the GPR predicts."""
+    scenario, primitive = trend
+    wider = load_scenario("aerial-transport", configs_dir() / "aerial-transport-active-wider.toml")
+    assert scenario.active_key() == wider.active_key()  # the same committed set
+    assert (scenario.config.primitive.gp_mean, scenario.config.primitive.gp_noise) == (
+        "linear", 0.01)
+    envs = scenario.sample_environments(20, np.random.default_rng(5150))
+    for label, member in primitive.primitives.items():
+        assert member.style_mapping.mean == "linear" and member.style_mapping.noise == 0.01
+        assert np.any(member.style_mapping.trend_)
+        fast = primitive._fast_class(label)
+        for env in envs:
+            features = scenario.features(env)
+            style, variance = fast.style(features)
+            expected = member.style_mapping.predict(features)
+            np.testing.assert_allclose(style, expected.mean, rtol=1e-9, atol=1e-9)
+            assert variance == pytest.approx(expected.variance, abs=1e-9)
+            if member.duration_mapping is not None:
+                assert fast.duration(features) == pytest.approx(
+                    max(float(member.duration_mapping.predict(features).mean[0]),
+                        0.1 * member.duration_s), rel=1e-9)
+
+
+@pytest.mark.slow
+def test_the_trend_gpr_flies_more_of_the_family_than_the_constant_mean(trend):
+    """Side by side on one seeded sample (neither a demonstration nor the tuning seed 31337):
+    the linear-mean GPR with noise flies at least as much as the interpolating one, on the
+    same 200 demonstrations (2,000 environments: 98.3 % against 96.55 %, README)."""
+    scenario, primitive = trend
+    wider = load_scenario("aerial-transport", configs_dir() / "aerial-transport-active-wider.toml")
+    constant = wider.learn_planner(wider.demonstrations(None, progress=False))
+    envs = scenario.sample_environments(150, np.random.default_rng(2718))
+
+    def flown(model, planner) -> int:
+        return sum(bool(model.learned_ok(r) and model.evaluate(env, r.positions).success)
+                   for env in envs for r in [model.plan_learned(planner, env)])
+
+    with_trend, without = flown(scenario, primitive), flown(wider, constant)
+    # measured 147 and 145 of 150; one environment's margin may round either way on another
+    # machine, so one is allowed
+    assert with_trend + 1 >= without and with_trend >= 0.96 * len(envs), (with_trend, without)

@@ -65,6 +65,11 @@ def test_config_loads_and_errors_name_the_field(scenario, tmp_path):
         from_dict(AerialConfig, {"scenario": "hurdle-2d"})
     with pytest.raises(ConfigError, match="cylinder.radius_m|radius: must be > 0"):
         from_dict(AerialConfig, {"scenario": "aerial-transport", "cylinder": {"radius_m": -1.0}})
+    with pytest.raises(ConfigError, match="primitive.gp_mean"):
+        from_dict(AerialConfig, {"scenario": "aerial-transport",
+                                 "primitive": {"gp_mean": "quadratic"}})
+    with pytest.raises(ConfigError, match="primitive.gp_noise: must be in \\[0, 1\\]"):
+        from_dict(AerialConfig, {"scenario": "aerial-transport", "primitive": {"gp_noise": 2.0}})
     broken = tmp_path / "broken.toml"
     broken.write_text((configs_dir() / "aerial-transport.toml").read_text()
                       .replace("accept_margin_m = 0.02", "accept_margin_m = -0.02"))

@@ -67,3 +67,65 @@ def test_make_mapping_by_name():
     assert isinstance(make_mapping("gpr"), GPRMapping)
     with pytest.raises(ValueError, match="mapping"):
         make_mapping("svm")
+
+
+def test_gpr_linear_mean_follows_the_trend_far_from_the_data(data):
+    """Away from the demonstrations the constant mean falls back to their mean; the linear mean
+    keeps their trend (a plane is extrapolated almost exactly)."""
+    env, _ = data
+    plane = env @ np.array([[1.5], [-2.0], [0.5]]) + 0.3
+    far = np.array([[3.0, -2.5, 2.0]])
+    truth = (far @ np.array([[1.5], [-2.0], [0.5]]) + 0.3)[0, 0]
+    constant = GPRMapping().fit(env, plane).predict(far).mean[0, 0]
+    linear_gp = GPRMapping(mean="linear", trend_ridge=1e-6).fit(env, plane)
+    assert abs(linear_gp.predict(far).mean[0, 0] - truth) < 0.01 * abs(truth)
+    assert abs(constant - truth) > 0.3 * abs(truth)  # 40 % short here
+    # near the data it still interpolates, and the fast path agrees with predict()
+    assert np.abs(linear_gp.predict(env).mean - plane).max() < 1e-5
+    np.testing.assert_allclose(linear_gp.predict_mean(far[0]), linear_gp.predict(far).mean[0],
+                               rtol=1e-12, atol=1e-12)
+    assert linear_gp.trend_.shape == (3, 1)
+
+
+def test_gpr_noise_smooths_instead_of_interpolating(data):
+    env, out = data
+    exact = GPRMapping().fit(env, out)
+    smooth = GPRMapping(noise=0.01).fit(env, out)
+    residual = np.abs(smooth.predict(env).mean - out).max()
+    assert residual > 1e-3 > np.abs(exact.predict(env).mean - out).max()
+    # the latent variance at a demonstration: no longer 0, still small
+    assert 1e-4 < smooth.predict(env[0]).variance < 0.05
+    # the constant-mean interpolating GPR is the default and its arrays are what they were
+    assert set(exact.to_arrays()) == {"input_mean", "input_scale", "output_mean", "lengthscales",
+                                      "train_inputs", "alpha", "cholesky"}
+    assert np.array_equal(exact.trend_, np.zeros((3, 2)))
+
+
+def test_gpr_arrays_round_trip_with_trend_and_noise_and_old_files_load(data):
+    env, out = data
+    fitted = GPRMapping(mean="linear", noise=0.01).fit(env, out)
+    arrays = fitted.to_arrays()
+    assert {"trend", "noise"} <= set(arrays)
+    loaded = GPRMapping.from_arrays(arrays)
+    query = env[:4] + 0.3
+    np.testing.assert_allclose(loaded.predict(query).mean, fitted.predict(query).mean,
+                               rtol=1e-12, atol=1e-12)
+    assert loaded.mean == "linear" and loaded.noise == 0.01
+    old = GPRMapping().fit(env, out).to_arrays()  # a file from before: no trend, no noise
+    assert GPRMapping.from_arrays(old).mean == "constant"
+    with pytest.raises(ValueError, match="trend has shape"):
+        GPRMapping.from_arrays({**arrays, "trend": np.zeros((2, 2))})
+
+
+def test_gpr_options_are_checked():
+    with pytest.raises(ValueError, match="mean: expected 'constant' or 'linear'"):
+        GPRMapping(mean="quadratic")
+    with pytest.raises(ValueError, match="noise: must be a finite number >= 0"):
+        GPRMapping(noise=-0.1)
+    with pytest.raises(ValueError, match="noise"):
+        GPRMapping(noise=float("nan"))
+    with pytest.raises(ValueError, match="trend_ridge"):
+        GPRMapping(trend_ridge=0.0)
+    assert make_mapping("gpr", mean="linear", noise=0.01).noise == 0.01
+    with pytest.raises(ValueError, match="options \\['noise'\\] are for 'gpr', not 'linear'"):
+        make_mapping("linear", noise=0.01)

@@ -48,6 +48,9 @@ class PrimitiveSettings(BasePrimitiveSettings):
     ``drop_constant_features``: an environment parameter that no demonstration of a class varies
     (Table 3.2's ``bottom_edge_m``) gets no weight in that class's GPRs, instead of a length scale
     in its raw units (a query 1 m off in it would lose the regression).
+    ``gp_mean`` and ``gp_noise``: the GPRs' mean function (``"constant"``, the thesis's, or
+    ``"linear"``, a ridge trend in the normalized features) and relative noise variance (0:
+    interpolating); see :class:`pdmp._mapping.GPRMapping`.
     """
 
     n_phase_points: int = 401
@@ -61,9 +64,16 @@ class PrimitiveSettings(BasePrimitiveSettings):
     targets: Literal["discrete", "spline"] = "discrete"
     rollout: Literal["euler", "exact"] = "euler"
     drop_constant_features: bool = False
+    gp_mean: Literal["constant", "linear"] = "constant"
+    gp_noise: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check(self.gp_mean in ("constant", "linear"),
+               f"gp_mean: expected 'constant' or 'linear', got {self.gp_mean!r}")
+        _check(math.isfinite(self.gp_noise) and 0.0 <= self.gp_noise <= 1.0,
+               f"gp_noise: must be in [0, 1], got {self.gp_noise!r}")
+        # (mapping is 'gpr' here: the base settings refuse another, model files keep only GPRs)
         _check(self.targets in ("discrete", "spline"),
                f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
         _check(self.rollout in ("euler", "exact"),

@@ -588,18 +588,21 @@ class AerialTransport(Scenario):
         """One class's PDMP and GPR (:func:`pdmp._primitive.learn_primitive` with the
         ``[primitive] targets`` and ``rollout`` options of :class:`pdmp._parametric.PDMP`)."""
         primitive = self.config.primitive
-        if (primitive.targets, primitive.rollout, primitive.drop_constant_features) == (
-                "discrete", "euler", False):
+        if (primitive.targets, primitive.rollout, primitive.drop_constant_features,
+                primitive.gp_mean, primitive.gp_noise) == ("discrete", "euler", False,
+                                                           "constant", 0.0):
             return learn_primitive(times, positions, env_params, **settings)
         pdmp = PDMP(len(STATE_NAMES), settings["n_phase_points"], settings["energy_threshold"],
                     settings["n_kernels"], settings["basis_fit"], targets=primitive.targets,
                     rollout=primitive.rollout).fit(times, positions)
-        style_mapping = make_mapping(settings["mapping"]).fit(env_params, pdmp.style_matrix_)
+        options = {"mean": primitive.gp_mean, "noise": primitive.gp_noise}  # ([primitive]: gpr)
+        style_mapping = make_mapping(settings["mapping"], **options).fit(env_params,
+                                                                         pdmp.style_matrix_)
         durations = pdmp.durations_
         duration_mapping = None
         if np.ptp(durations) > 1e-6 * np.max(durations):
-            duration_mapping = make_mapping(settings["mapping"]).fit(env_params,
-                                                                     durations[:, None])
+            duration_mapping = make_mapping(settings["mapping"], **options).fit(
+                env_params, durations[:, None])
         if primitive.drop_constant_features:
             _ignore_constant_inputs(style_mapping, env_params)
             if duration_mapping is not None:

@@ -161,6 +161,8 @@ class _ClassGP:
         if not (np.allclose(style.train_inputs_, duration.train_inputs_)
                 and np.allclose(style.input_norm_.mean, duration.input_norm_.mean)):
             raise ValueError("the style and time GPRs of a class must share their inputs")
+        if any(np.any(getattr(mapping, "trend_", 0.0)) for mapping in (style, duration)):
+            raise ValueError("this path has the constant-mean GPR only (no linear trend)")
         self.mean, self.scale = style.input_norm_.mean, style.input_norm_.scale
         self.train = style.train_inputs_
         self.style_weights = 0.5 / style.lengthscales_**2
