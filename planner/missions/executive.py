@@ -607,7 +607,7 @@ class MissionExecutive:
                 continue
             self._measured_s[robot_id] = state.stamp
             position = min((state.stamp - t0) / dt, positions.shape[0] - 1.0)
-            lower = min(int(position), positions.shape[0] - 2) if positions.shape[0] > 1 else 0
+            lower = min(int(position), positions.shape[0] - 2)  # _emit sends >= 2 samples
             weight = position - lower
             reference = positions[lower] if weight == 0.0 else (
                 (1.0 - weight) * positions[lower] + weight * positions[lower + 1])
