@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import collections
 import errno
+import logging
 import math
 import socket
 import threading
@@ -62,6 +63,8 @@ __all__ = [
 
 MOBILESIM_PORT = 8101
 """MobileSim's robot port (ARIA ``ArRobotConnector``); the default of :class:`PioneerEndpoint`."""
+
+logger = logging.getLogger(__name__)
 
 _RECV_CHUNK = 4096
 _TX_BUFFER_LIMIT = 8192  # bytes queued for a slow client before SIPs are dropped
@@ -164,11 +167,19 @@ class PioneerBody:
     """:class:`GroundBody` adapter of a PyBullet :class:`sim.pioneer.PioneerArm`.
 
     A wheel counts as stalled when its target speed has been at least ``min_target_radps`` for
-    the last ``stall_queries`` calls of :meth:`stalled` (the endpoint asks once per SIP, so 3
-    is 0.3 s) and the ground speed at that wheel (from the base's measured twist), averaged
-    over those calls, is below ``stall_ratio`` of the average target surface speed. A real
-    robot's firmware sees the motor current; in simulation a blocked wheel may just as well
-    spin in place.
+    the last ``stall_queries`` calls of :meth:`stalled` (the endpoint asks once per SIP, so 5
+    is 0.5 s) and the ground speed at that wheel in the driven direction (from the base's
+    measured twist, a reading against that direction counted as zero), averaged over those
+    calls, is below ``stall_ratio`` of the average target surface speed. A real robot's
+    firmware sees the motor current; in simulation a blocked wheel may just as well spin in
+    place.
+
+    Why a reading against the driven direction counts as zero, and why 0.5 s: after a hard stop
+    (the tracks plan ends at 1 m/s; :data:`sim.endpoints.SIMULATED_PIONEER_LIMITS` decelerate
+    at 20 m/s^2) the chassis pitches forward by up to 25 degrees and falls back about 0.6 s
+    later, the base's twist swinging by up to 0.5 m/s either way, while the host often commands
+    a small correction (17 to 100 mm/s). A signed average over 0.3 s let one such reading
+    outweigh the rest and reported a stall of a wheel turning freely.
 
     Parameters
     ----------
@@ -179,11 +190,11 @@ class PioneerBody:
     min_target_radps : float
         Smallest target wheel speed that can stall [rad/s].
     stall_queries : int
-        Consecutive blocked readings before a stall is reported.
+        Readings (SIPs) the average is taken over; the wheel must have been driven for all.
     """
 
     def __init__(self, robot: PioneerArm, stall_ratio: float = 0.25,
-                 min_target_radps: float = 0.5, stall_queries: int = 3) -> None:
+                 min_target_radps: float = 0.5, stall_queries: int = 5) -> None:
         if not 0.0 < stall_ratio < 1.0:
             raise ValueError(f"stall_ratio must be in (0, 1), got {stall_ratio}")
         if not min_target_radps > 0.0:
@@ -219,6 +230,11 @@ class PioneerBody:
         """Hand the twist to the robot's base controller (clipped to its URDF limits there)."""
         self.robot.set_velocity_command(v_m_s, omega_rad_s)
 
+    def stall_history(self, wheel: int) -> list[tuple[float, float]]:
+        """The readings behind wheel ``wheel``'s (0 left, 1 right) stall flag, oldest first:
+        ``(ground speed in the driven direction [m/s], signed; target surface speed [m/s])``."""
+        return list(self._history[wheel])
+
     def stalled(self) -> tuple[bool, bool]:
         """``(left, right)`` stall flags: wheels driven but their ground points not moving."""
         properties = self.robot.properties
@@ -237,10 +253,11 @@ class PioneerBody:
                 flags.append(False)
                 continue
             # Ground speed in the direction the wheel is driven, against the surface speed it
-            # is driven at. Averaged: a robot pushing a wall rocks back and forth.
+            # is driven at. Averaged: a robot pushing a wall rocks back and forth. A reading
+            # against the driven direction counts as standing still (see the class docstring).
             history.append((math.copysign(1.0, target) * ground_speeds[wheel],
                             abs(target) * properties.wheel_radius_m))
-            moved = sum(ground for ground, _ in history)
+            moved = sum(max(0.0, ground) for ground, _ in history)
             driven = sum(surface for _, surface in history)
             flags.append(len(history) == self.stall_queries and moved < self.stall_ratio * driven)
         return flags[0], flags[1]
@@ -351,6 +368,8 @@ class PioneerEndpoint:
         if not 0.0 <= finite_number(battery_v, "battery_v") <= 25.5:  # a uint8 of 0.1 V
             raise ValueError(f"battery_v must be in [0, 25.5] V, got {battery_v!r}")
         self._sync2_reply = aria.encode_sync2_reply(name, robot_class, subclass)
+        self.name = name
+        self._stall_flags = (False, False)
         self.body = body
         self.params = params
         self.limits = limits if limits is not None else MotionLimits()
@@ -453,7 +472,7 @@ class PioneerEndpoint:
             self._ramp(dt)
             self.body.set_velocity(self._v / 1000.0, math.radians(self._w))
             if self._session == "open" and now_s >= self._next_sip_s:
-                self._queue(self._sip(), sip=True)
+                self._queue(self._sip(now_s), sip=True)
                 self._next_sip_s += self.sip_period_s
                 if self._next_sip_s <= now_s:  # fell behind: no burst of stale SIPs
                     self._next_sip_s = now_s + self.sip_period_s
@@ -711,7 +730,23 @@ class PioneerEndpoint:
         self._v = _approach(self._v, target_v, *self._accel, dt_s)
         self._w = _approach(self._w, target_w, *self._rot_accel, dt_s)
 
-    def _sip(self) -> bytes:
+    def _log_stall_onset(self, now_s: float, flags: tuple[bool, bool]) -> None:
+        """Log a wheel whose stall flag has just become true, with the readings behind it."""
+        history = getattr(self.body, "stall_history", None)
+        for wheel, (flag, was) in enumerate(zip(flags, self._stall_flags, strict=True)):
+            if flag and not was:
+                readings = history(wheel) if history is not None else []
+                v, omega = self.commanded
+                logger.warning(
+                    "%s: %s wheel stalled at %.3f s (endpoint time); readings (ground, target "
+                    "surface speed) %s m/s; ramped command v %.3f m/s, omega %.3f rad/s; host "
+                    "targets v %.3f m/s, omega %.3f rad/s",
+                    self.name, ("left", "right")[wheel], now_s,
+                    [(round(ground, 3), round(surface, 3)) for ground, surface in readings],
+                    v, omega, *self.targets)
+        self._stall_flags = flags
+
+    def _sip(self, now_s: float) -> bytes:
         x, y, yaw = self.body.pose()
         origin_x, origin_y, origin_yaw = self._origin
         cos_o, sin_o = math.cos(origin_yaw), math.sin(origin_yaw)
@@ -720,6 +755,7 @@ class PioneerEndpoint:
         v, omega = self.body.velocities()
         left, right = self.params.wheel_speeds_raw(v, omega)
         left_stall, right_stall = self.body.stalled()
+        self._log_stall_onset(now_s, (left_stall, right_stall))
         theta = self.params.heading_raw(yaw - origin_yaw)
         battery = round(self.battery_v * 10.0)
         rot_vel = max(-0x8000, min(0x7FFF, round(math.degrees(omega) * 10.0)))

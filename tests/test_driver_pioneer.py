@@ -469,6 +469,63 @@ def test_pybullet_pioneer_behind_the_endpoint_drives_and_stalls_at_a_wall():
             endpoint.close()
 
 
+def drive_pioneer_body(segments, wall_x_m=None):
+    """Drive a :class:`PioneerBody` on a PyBullet Pioneer through ``segments`` of
+    ``(duration [s], v [m/s], omega [rad/s])`` targets, ramped as the simulated firmware ramps
+    them (:data:`sim.endpoints.SIMULATED_PIONEER_LIMITS`), asking for the stall flags once per
+    SIP (0.1 s) as the endpoint does; returns ``[(t, (left, right), x)]`` per SIP."""
+    from sim.endpoints import SIMULATED_PIONEER_LIMITS as limits
+    from sim.pioneer_endpoint import PioneerBody
+    from sim.world import World
+
+    def approach(current, target, accel, decel):
+        step = (accel if abs(target) > abs(current) and current * target >= 0 else decel) * 0.01
+        return min(target, current + step) if target > current else max(target, current - step)
+
+    with World(physics_hz=400, control_hz=100) as world:
+        robot = world.spawn_pioneer(ROBOT, [0.0, 0.0], yaw_rad=0.0)
+        if wall_x_m is not None:
+            world.add_obstacle({"box": {"center": [wall_x_m, 0.0, 0.3],
+                                        "half_size": [0.05, 1.0, 0.3]}})
+        world.run_for(0.3)
+        body = PioneerBody(robot)
+        v = omega = 0.0
+        readings, step = [], 0
+        for duration, target_v, target_omega in segments:
+            for _ in range(round(duration * 100)):
+                v = approach(v, target_v, limits.trans_accel_mm_s2 / 1000,
+                             limits.trans_decel_mm_s2 / 1000)
+                omega = approach(omega, target_omega, math.radians(limits.rot_accel_deg_s2),
+                                 math.radians(limits.rot_decel_deg_s2))
+                body.set_velocity(v, omega)
+                if step % 10 == 0:
+                    readings.append((step / 100, body.stalled(), body.pose()[0]))
+                world.step_control(1)
+                step += 1
+        return readings
+
+
+@pytest.mark.parametrize("correction_m_s", [-0.053, 0.053])
+def test_the_pitch_after_a_hard_stop_is_no_stall_but_a_wall_is(correction_m_s):
+    # The end of the tracks plan as the sim saw it: 1 m/s on an arc, the plan's stop (20 m/s^2),
+    # then the agent's small correction held while its finish is late. The chassis pitches
+    # forward about 25 degrees and falls back 0.6 s later; with a signed 0.3 s average the
+    # wheels turning freely at the correction's speed were reported stalled (0.2 s after it
+    # backwards, at the fall-back forwards).
+    cruise = [(1.5, 1.0, 0.0), (1.5, 1.0, -0.9)]
+    readings = drive_pioneer_body(cruise + [(1.5, correction_m_s, 0.0)])
+    assert [t for t, flags, _ in readings if any(flags)] == []
+    # A real block still is one: into a wall at 0.3 m/s (the robot's front reaches it at
+    # x = 0.7 m), a wheel (one or the other: the robot twists as it pushes) stalled within
+    # 0.5 s and for most of the time it pushes.
+    readings = drive_pioneer_body([(5.0, 0.3, 0.0)], wall_x_m=1.0)
+    contact = next(t for t, _, x in readings if x > 0.7)
+    pushing = [any(flags) for t, flags, _ in readings if t > contact + 0.5 - 1e-9]
+    assert len(pushing) > 15 and pushing[0]
+    assert sum(pushing) >= 0.8 * len(pushing)
+    assert max(x for _, _, x in readings) < 0.75
+
+
 def test_driving_backwards_across_the_odometry_origin_unwraps_the_counters(sim):
     endpoint, body, _ = sim
     with make_driver(endpoint).start() as driver:
