@@ -8,6 +8,8 @@ most of the family, that every plan names its method, and that the fallbacks cov
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from collections import Counter
 
 import numpy as np
@@ -16,6 +18,7 @@ import pytest
 from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.active import space_filling_environments
+from planner.scenarios.aerial.demos import committed_cache_dir
 from planner.workflow import validate
 
 CONFIG = configs_dir() / "aerial-transport-active.toml"
@@ -121,3 +124,57 @@ def test_the_trend_gpr_flies_more_of_the_family_than_the_constant_mean(trend):
     # measured 147 and 145 of 150; one environment's margin may round either way on another
     # machine, so one is allowed
     assert with_trend + 1 >= without and with_trend >= 0.96 * len(envs), (with_trend, without)
+
+
+CASES = configs_dir() / "aerial-transport-active-trend.toml"
+
+
+@pytest.fixture(scope="module")
+def cases():
+    scenario = load_scenario("aerial-transport", CASES)
+    return scenario, scenario.learn_planner(scenario.demonstrations(None, progress=False))
+
+
+def test_the_case_config_has_its_own_committed_set_and_one_model_per_case(cases):
+    """aerial-transport-active-trend: the trend config with its own active set ([active] seed
+    1, planned with the trend GPR in the loop) and one PDMP + GPR per avoidance case (direction
+    x yaw / no yaw) instead of per direction. Nothing else differs."""
+    scenario, primitive = cases
+    trend = load_scenario("aerial-transport", TREND)
+    assert scenario.config.active.seed == 1 and scenario.config.classes.by == "case"
+    assert dataclasses.replace(
+        scenario.config, active=dataclasses.replace(scenario.config.active, seed=0),
+        classes=dataclasses.replace(scenario.config.classes, by="direction"),
+    ) == trend.config
+    assert scenario.active_key() != trend.active_key()
+    result = scenario.load_active_set(None)  # the package's data/: never re-planned
+    assert result is not None and len(result.demos) == 200
+    # the loop planned with the trend GPR, by direction (recorded in the set, not keyed)
+    recorded = json.loads((committed_cache_dir()
+                           / f"aerial-transport-active-{scenario.active_key()[:16]}.json"
+                           ).read_text())["settings"]["model"]
+    assert recorded["primitive"]["gp_mean"] == "linear"
+    assert recorded["classes"]["by"] == "direction"
+    cases_met = Counter(result.demos.labels)
+    assert set(primitive.primitives) == {label for label, n in cases_met.items() if n >= 2}
+    assert {"over-yaw", "over-noyaw", "left-yaw", "left-noyaw", "right-yaw",
+            "right-noyaw"} <= set(primitive.primitives)
+    env = scenario.sample_environments(1, np.random.default_rng(77))[0]
+    plan = scenario.plan_learned(primitive, env)
+    assert plan.class_label in primitive.primitives and plan.method == "learned"
+
+
+@pytest.mark.slow
+def test_one_model_per_case_flies_at_least_as_much_as_one_per_direction(cases, trend):
+    """Side by side on the sample of the test above (seed 2718, neither a demonstration, a pool
+    nor the tuning seed 31337): one model per avoidance case on its own set against one per
+    direction on -wider's (2,000 environments: 99.0 % against 98.3 %, README)."""
+    by_case, by_direction = [], []
+    for (scenario, primitive), counts in ((cases, by_case), (trend, by_direction)):
+        for env in scenario.sample_environments(150, np.random.default_rng(2718)):
+            plan = scenario.plan_learned(primitive, env)
+            counts.append(bool(scenario.learned_ok(plan)
+                               and scenario.evaluate(env, plan.positions).success))
+    # measured 149 and 147 of 150; one margin may round either way on another machine
+    assert sum(by_case) + 1 >= sum(by_direction) and sum(by_case) >= 0.97 * 150, (
+        sum(by_case), sum(by_direction))
