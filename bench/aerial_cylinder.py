@@ -13,12 +13,12 @@ with the envelope verifier's certified bound over the whole flown horizon
 between two samples). Counts before management (the 24 original demonstrations) and after.
 
 Run: ``.venv/bin/python bench/aerial_cylinder.py [--envs 1000] [--seed 1000] [--unsafe FILE]
-[--plan]``; the last line of output is one JSON object: ``before`` and ``after`` (per class, the
-number of environments whose pure motion brings a body into the cylinder), ``after_min_clearance_m``
-(per class, the least certified clearance), the management ``report`` and ``criterion_unsafe``
-(per class, the environments the style-space criterion itself calls unsafe after management);
-when the management does not converge, ``error`` and the unsafe environments of the range per
-iteration (``history``) instead of the counts after.
+[--config FILE] [--plan]``; the last line of output is one JSON object: ``before`` and
+``after`` (per class, the number of environments whose pure motion brings a body into the
+cylinder), ``after_min_clearance_m`` (per class, the least certified clearance), the management
+``report`` and ``criterion_unsafe`` (per class, the environments the style-space criterion
+itself calls unsafe after management); when the management does not converge, ``error`` and
+the unsafe environments of the range per iteration (``history``) instead of the counts after.
 """
 
 from __future__ import annotations
@@ -76,10 +76,12 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--unsafe", type=Path, default=None, metavar="SPEC.json")
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="aerial-transport config (default configs/aerial-transport.toml)")
     parser.add_argument("--plan", action="store_true",
                         help="plan missing managed demonstrations with OMPL (into the cache)")
     args = parser.parse_args()
-    world = load_scenario("aerial-transport").with_cylinder()
+    world = load_scenario("aerial-transport", args.config).with_cylinder()
     if args.unsafe is None:
         unsafe_sets = world.unsafe_sets()
     else:
