@@ -17,7 +17,7 @@ import pytest
 
 from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
-from planner.scenarios.aerial.active import space_filling_environments
+from planner.scenarios.aerial.active import active_cache_paths, space_filling_environments
 from planner.scenarios.aerial.demos import committed_cache_dir
 from planner.workflow import validate
 
@@ -150,9 +150,8 @@ def test_the_case_config_has_its_own_committed_set_and_one_model_per_case(cases)
     result = scenario.load_active_set(None)  # the package's data/: never re-planned
     assert result is not None and len(result.demos) == 200
     # the loop planned with the trend GPR, by direction (recorded in the set, not keyed)
-    recorded = json.loads((committed_cache_dir()
-                           / f"aerial-transport-active-{scenario.active_key()[:16]}.json"
-                           ).read_text())["settings"]["model"]
+    _, set_json = active_cache_paths(committed_cache_dir(), scenario.active_key())
+    recorded = json.loads(set_json.read_text())["settings"]["model"]
     assert recorded["primitive"]["gp_mean"] == "linear"
     assert recorded["classes"]["by"] == "direction"
     cases_met = Counter(result.demos.labels)

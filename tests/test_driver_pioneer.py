@@ -475,12 +475,8 @@ def drive_pioneer_body(segments, wall_x_m=None):
     them (:data:`sim.endpoints.SIMULATED_PIONEER_LIMITS`), asking for the stall flags once per
     SIP (0.1 s) as the endpoint does; returns ``[(t, (left, right), x)]`` per SIP."""
     from sim.endpoints import SIMULATED_PIONEER_LIMITS as limits
-    from sim.pioneer_endpoint import PioneerBody
+    from sim.pioneer_endpoint import PioneerBody, _approach
     from sim.world import World
-
-    def approach(current, target, accel, decel):
-        step = (accel if abs(target) > abs(current) and current * target >= 0 else decel) * 0.01
-        return min(target, current + step) if target > current else max(target, current - step)
 
     with World(physics_hz=400, control_hz=100) as world:
         robot = world.spawn_pioneer(ROBOT, [0.0, 0.0], yaw_rad=0.0)
@@ -493,10 +489,10 @@ def drive_pioneer_body(segments, wall_x_m=None):
         readings, step = [], 0
         for duration, target_v, target_omega in segments:
             for _ in range(round(duration * 100)):
-                v = approach(v, target_v, limits.trans_accel_mm_s2 / 1000,
-                             limits.trans_decel_mm_s2 / 1000)
-                omega = approach(omega, target_omega, math.radians(limits.rot_accel_deg_s2),
-                                 math.radians(limits.rot_decel_deg_s2))
+                v = _approach(v, target_v, limits.trans_accel_mm_s2 / 1000,
+                              limits.trans_decel_mm_s2 / 1000, 0.01)
+                omega = _approach(omega, target_omega, math.radians(limits.rot_accel_deg_s2),
+                                  math.radians(limits.rot_decel_deg_s2), 0.01)
                 body.set_velocity(v, omega)
                 if step % 10 == 0:
                     readings.append((step / 100, body.stalled(), body.pose()[0]))
