@@ -9,6 +9,8 @@ the tolerance decides.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["TIE_RTOL", "TIE_ATOL", "tie_groups", "stable_order", "stable_argmin"]
@@ -24,7 +26,8 @@ def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATO
     """Rank (n,) of each value where near-equal values share a rank.
 
     Scanning the values in ascending order, a new group starts at the first value more than
-    ``atol + rtol * |first of the group|`` above the group's first value.
+    ``atol + rtol * |first of the group|`` above the group's first value; ``-inf`` and ``+inf``
+    are groups of their own.
 
     Parameters
     ----------
@@ -35,19 +38,24 @@ def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATO
     (n,) int: 0 for the smallest group, then 1, ...
     """
     values = np.asarray(values, dtype=float).ravel()
-    order = np.argsort(values, kind="stable")
-    ranks = np.empty(len(values), dtype=int)
+    order = np.argsort(values, kind="stable").tolist()
+    # Python floats: the same IEEE arithmetic as numpy's scalars, ten times faster per element
+    # (this runs twice in every learned plan's class vote)
+    items = values.tolist()
+    ranks = [0] * len(items)
     group = -1
-    head = np.nan
+    head = math.nan
     for index in order:
-        value = values[index]
-        same = (group >= 0 and not np.isnan(value) and not np.isnan(head)
-                and (value == head or value - head <= atol + rtol * abs(head)))
+        value = items[index]
+        # neither is NaN; an infinite head ties only with itself (its tolerance is infinite)
+        same = (group >= 0 and value == value and head == head
+                and (value == head or (abs(head) < math.inf
+                                       and value - head <= atol + rtol * abs(head))))
         if not same:
             group += 1
             head = value
         ranks[index] = group
-    return ranks
+    return np.array(ranks, dtype=int)
 
 
 def stable_order(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL

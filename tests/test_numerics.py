@@ -41,6 +41,10 @@ def test_near_ties_go_to_the_lowest_index_whatever_the_round_off():
     assert stable_argmin(values[::-1]) == 1  # reversed: index 1 holds 1.0, index 2 the other
     assert list(stable_order(values)) == [1, 2, 3, 0]
     assert list(tie_groups(values)) == [2, 0, 0, 1]
+    # infinities are groups of their own (an infinite head's tolerance would swallow every
+    # finite value), NaN sorts last
+    assert list(tie_groups(np.array([3.0, 1.0, 1.0 + 1e-10, np.nan, np.inf, -np.inf, np.inf,
+                                     2.0]))) == [3, 1, 1, 5, 4, 0, 4, 2]
     assert stable_argmin(np.array([1.0, 1.0 - 1e-6])) == 1  # a real difference still decides
     assert stable_argmin(np.array([np.inf, np.inf, 5.0])) == 2
     assert stable_argmin(np.array([np.nan, 2.0])) == 1
