@@ -690,8 +690,12 @@ def _fix(
                         for m, r in enumerate(records) if r.constrained and m not in to_remove]
     new_records: list[ManagedDemo] = []
     taken_points = [demo_points[m] for m in range(len(records)) if m not in to_remove]
-    for env, origin, fallback in requests:
-        point = normalized(scenario.features(env))
+    # a neighbour chosen for a request that failed must also keep away from the requests still
+    # to come: one of them may be that very environment (two demonstrations at one environment
+    # make the kernel matrix singular)
+    pending_points = [normalized(scenario.features(env)) for env, _, _ in requests]
+    for index, (env, origin, fallback) in enumerate(requests):
+        point = pending_points[index]
         guesses: list[tuple[str, np.ndarray | None]] = []
         if constrained_pool:
             order = np.argsort([float(np.linalg.norm(point - p)) for p, _ in constrained_pool],
@@ -709,7 +713,9 @@ def _fix(
         made, attempts = _generate(scenario, env, unsafe_sets, guesses, factor, base_clearance)
         if made is None and origin in ("unsafe-environment", "boundary"):
             # a neighbouring environment of the range, at least min_separation from the others
-            neighbour = _neighbour(range_points, point, taken_points, settings.min_separation)
+            neighbour = _neighbour(range_points, point,
+                                   taken_points + pending_points[index + 1:],
+                                   settings.min_separation)
             if neighbour is None:
                 attempts.append("neighbouring environment: none of the range keeps "
                                 "min_separation from the demonstrations")

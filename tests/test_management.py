@@ -183,6 +183,34 @@ def test_a_generator_that_cannot_produce_a_safe_demonstration_gives_a_clear_erro
     assert error.value.report["final_unsafe"] > 0
 
 
+class _StubbornHurdle(Hurdle2D):
+    """A generator that finds no path with the sets for heights in (0.5, 0.8)."""
+
+    def make_demonstration(self, env, unsafe_sets=(), initial_guess=None):
+        if unsafe_sets and 0.5 < env["height"] < 0.8:
+            raise RuntimeError("no path here")
+        return super().make_demonstration(env, unsafe_sets, initial_guess)
+
+
+def test_a_neighbour_taken_for_a_failed_request_is_never_a_request_still_to_come(demo_cache):
+    """On a coarse range, the nearest environment that keeps min_separation from the
+    demonstrations made so far is often the very environment of a later request of the same
+    iteration: it was then made twice, and the refit failed on a singular kernel matrix
+    ("environments 3 and 4 are identical")."""
+    base = load_scenario("hurdle-2d", UNSAFE)
+    scenario = _StubbornHurdle(base.config, base.config_path)
+    demos = scenario.demonstrations(demo_cache, progress=False)
+    settings = replace(base.config.safety.management, n_environments=10, min_separation=0.05,
+                       max_iterations=6)
+    result = manage_demonstrations(scenario, demos, scenario.unsafe_sets(), settings)
+    assert result.report["final_unsafe"] == 0
+    heights = [env["height"] for env in result.demos.envs]
+    assert len(set(heights)) == len(heights)
+    assert any("neighbouring environment" in added["strategy"]
+               for added in result.report["added_demos"])
+    assert not any(0.5 < h < 0.8 for h in heights)
+
+
 def test_the_real_optimizer_failing_everywhere_gives_a_clear_error(demo_cache):
     """An unsafe dock around the goal: no demonstration can end safely."""
     scenario = load_scenario("hurdle-2d", UNSAFE)
