@@ -108,3 +108,21 @@ def test_no_writer_targets_the_shipped_data(cache, world):
         save_demonstrations(demos, settings, committed_cache_dir())
     assert not cache.exists() or not any(cache.iterdir())
     assert_unchanged(before)
+
+
+def test_a_case_class_accepts_every_path_of_its_direction(tmp_path, monkeypatch, world):
+    """By case, the generator for ``over-yaw`` at an environment whose start and goal yaw barely
+    differ finds an ``over-noyaw`` path: the walls steer the direction, not the turn, so the
+    case class takes it (it was refused, and the cylinder case by case could not converge);
+    another direction is still refused."""
+    import planner.scenarios.aerial.scenario as module
+
+    demos = world.demonstrations(None, progress=False)
+    index = demos.labels.index("over-noyaw")
+    path = {"times": demos.times[index], "states": demos.positions[index]}
+    monkeypatch.setattr(module, "plan_demonstration", lambda world_json, settings: path)
+    env = demos.envs[index]
+    _, states = ClassDemonstrator(world, "over-yaw", [], tmp_path).make_demonstration(env)
+    assert states is path["states"]
+    with pytest.raises(RuntimeError, match="passes over-noyaw, not left-yaw"):
+        ClassDemonstrator(world, "left-yaw", [], tmp_path).make_demonstration(env)

@@ -947,7 +947,9 @@ class ClassDemonstrator:
     Parameters
     ----------
     scenario : the aerial scenario (its world: fixed obstacles, environment family).
-    label : the class (``over``, ``left``, ``right``; with ``[classes] by = "case"`` the case).
+    label : the class (``over``, ``left``, ``right``; with ``[classes] by = "case"`` the case,
+        e.g. ``over-yaw``, which accepts every path of its direction: whether a path turns the
+        bar follows from the environment's start and goal yaw, not from the walls).
     cache_dirs : folders searched for cached managed demonstrations.
     write_dir : where new ones are written (None: not kept).
     plan_missing : plan what no cache holds (else a missing entry raises ``RuntimeError``).
@@ -1103,6 +1105,8 @@ class ClassDemonstrator:
     def _key(self, world: Mapping[str, Any]) -> str:
         plain = {"demonstrations": demo_settings_hash(self.scenario.settings),
                  "world": json.loads(json.dumps(world)), "class": self.label}
+        if self.label != self.direction:  # a case class: accepts its direction (key of the rule)
+            plain["accepts"] = "direction"
         text = json.dumps(plain, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -1137,7 +1141,10 @@ class ClassDemonstrator:
             plan = plan_demonstration(world, self.scenario.settings)
             label = avoidance_label(plan["states"], env,
                                     self.scenario.config.demonstrations.yaw_threshold_rad)
-            if self.scenario.class_of(label) != self.label:
+            # the walls steer the direction only; whether a path turns the bar follows from the
+            # environment's start and goal yaw, so a case class accepts its direction's paths
+            # (its range holds environments of both halves)
+            if split_label(label)[0] != self.direction:
                 raise RuntimeError(f"the demonstration passes {label}, not {self.label}")
         except (RuntimeError, ValueError) as error:
             # a failure is a result too: cached, so a re-run does not plan it again
