@@ -40,7 +40,6 @@ from bus.reports import AgentDetail
 from bus.robots import GROUND_STATE_NAMES, robot_kind_of
 from drivers.base import (
     HoldSetpoint,
-    aerial_command,
     arm_command,
     ground_command,
     hold_command,
@@ -356,8 +355,8 @@ class Agent:
         dt = 0.0 if self._last_control_s == -math.inf else now - self._last_control_s
         self._last_control_s = now
         if self.kind == "aerial":
-            command = aerial_command(now, self.settings.robot_id, self.aerial.update(self.buffer,
-                                                                                    now))
+            command = schema.Command(now, self.settings.robot_id, "position", np.array(
+                self.aerial.update_values(self.buffer, now)))
         else:
             x, y = state.position_m[:2].tolist()
             command = ground_command(now, self.settings.robot_id, self.ground.update_values(

@@ -327,3 +327,23 @@ class AerialSetpointController:
         return AerialSetpoint(desired.positions[:3], desired.positions[3],
                               desired.velocities[:3], desired.accelerations[:3],
                               desired.positions[4:6])
+
+    def update_values(self, buffer: TrajectoryBuffer, time_s: float) -> list[float]:
+        """:meth:`update`'s set-point as the 12 values of an aerial ``"position"`` command
+        (``[x, y, z, yaw, vx, vy, vz, ax, ay, az, eta1, eta2]``, bus.commands), bit for bit, in
+        scalar arithmetic: the agent's control cycle without four array validations (the
+        command's own validation still refuses a value that is not finite)."""
+        sample_s = time_s + self.lookahead_s
+        bracket = buffer._bracket(sample_s)
+        if bracket is None:  # past the end (or a point): the last sample, at rest
+            positions = buffer.trajectory.positions[-1].tolist()
+            velocities = [0.0] * len(positions)
+            accelerations = velocities
+        else:
+            trajectory, index, _ = bracket
+            positions, velocities = _mix(*bracket)
+            dt_s = trajectory.dt_s
+            v0 = trajectory.velocities[index].tolist()
+            v1 = trajectory.velocities[index + 1].tolist()
+            accelerations = [(b - a) / dt_s for a, b in zip(v0[:3], v1[:3], strict=True)]
+        return [*positions[:4], *velocities[:3], *accelerations[:3], *positions[4:6]]

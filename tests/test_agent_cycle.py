@@ -260,6 +260,7 @@ def test_the_agents_commands_are_those_of_the_reference_arithmetic(names):
     """Agent._track on rows() and update_values(): every command, arm target and tracking
     error is, bit for bit, that of the numpy reference sampling and PI above."""
     from agents.agent import Agent, AgentSettings
+    from bus.commands import aerial_command
     from bus.robots import AERIAL_STATE_NAMES
 
     aerial = len(names) == 6
@@ -291,7 +292,10 @@ def test_the_agents_commands_are_those_of_the_reference_arithmetic(names):
         count = 3 if aerial else 2
         assert agent.tracking_error_m == math.hypot(*(desired.positions[:count]
                                                       - position[:count]).tolist())
-        if aerial:
+        if aerial:  # the scalar set-point is the array one's, bit for bit
+            expected = aerial_command(t, "r1", agent.aerial.update(buffer, t)).values
+            assert answer.command.kind == "position" and _same(answer.command.values,
+                                                               expected), t
             continue
         heading = yaw_from_quaternion_xyzw(answer_quaternion(yaw))
         setpoint = reference.update(desired, position, heading, 0.0 if step == 0 else t - last)
@@ -437,3 +441,24 @@ def test_the_agent_node_reads_planner_heartbeats_when_it_answers_a_state():
         assert driver.sent[-1].kind == "velocity" and node.agent.status == "ok"
         assert agent_bus.dropped == 1
         assert node.agent.planner_stamp == 0.59
+
+
+def test_the_aerial_set_point_values_are_the_set_points_bit_for_bit():
+    """AerialSetpointController.update_values (the agent's cycle) against update() and
+    aerial_command (the validated set-point) with a look-ahead, before the first sample,
+    between samples, at a sample and past the end."""
+    from agents.controllers import AerialSetpointController
+    from bus.commands import aerial_command
+    from bus.robots import AERIAL_STATE_NAMES
+
+    rng = np.random.default_rng(6)
+    buffer = TrajectoryBuffer("r1")
+    buffer.offer(schema.Trajectory(
+        1.0, "r1", 0, "p", 0.5, 0.05, list(AERIAL_STATE_NAMES),
+        np.cumsum(rng.normal(size=(40, 6)) * 0.05, axis=0), rng.normal(size=(40, 6)) * 0.3))
+    for lookahead in (0.0, 0.07):
+        controller = AerialSetpointController(lookahead)
+        for time_s in (-1.0, 0.5, 0.51, 0.55, 1.2345, *rng.uniform(0.0, 3.0, 50), 2.45, 9.0):
+            expected = aerial_command(0.0, "r1", controller.update(buffer, float(time_s))).values
+            values = np.array(controller.update_values(buffer, float(time_s)))
+            assert _same(values, expected), (lookahead, time_s)
