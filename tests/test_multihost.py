@@ -114,7 +114,8 @@ bus.close()
 
 def _client(network, tmp_path, host, config, action, seconds, name):
     script = tmp_path / "client.py"
-    script.write_text(CLIENT)
+    if not script.exists():  # written once: rewriting it truncates the file under a child
+        script.write_text(CLIENT)  # that is still reading it (it then ran an empty script)
     return network.run(host, [str(script), str(config), action, str(seconds)],
                        tmp_path / f"{name}.log", env={**os.environ, "PYTHONPATH": str(ROOT)})
 
