@@ -53,6 +53,7 @@ from pdmp._classified import (  # noqa: F401
     DECISIONS,
     ClassifiedPlanResult,
     ClassifiedPrimitive,
+    RejoinSettings,
     path_length_cost,
 )
 from pdmp._config import (  # noqa: F401
@@ -246,6 +247,7 @@ __all__ = [
     "DECISIONS",
     "ClassifiedPlanResult",
     "ClassifiedPrimitive",
+    "RejoinSettings",
     "path_length_cost",
     "VELOCITY_SUFFIX",
     "UnsafeSet",

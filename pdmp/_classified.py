@@ -59,6 +59,19 @@ motion), and each class in that order proposes its regression style ``s_c(r)`` u
 is the plan; with ``max_rank = 1`` only the first class is tried. At most one motion per class is
 ever checked, so the cost is bounded by the number of classes, not by a grid of scales.
 
+Rejoining the learned motion
+----------------------------
+A re-plan part-way (:meth:`ClassifiedPrimitive.replan_learned`, the style update at the next
+obstacle) continues the same run of the primitive from the current state ``(q_init, qd_init)``
+at ``t0`` with the class's regression style for the remaining environment. That style was
+learned for a fresh start: its own motion ``q_hat`` is elsewhere at ``t0`` (the phase before
+avoided another obstacle), and the spring-damper closes the gap only on the primitive's time
+scale, so the running motion lags ``q_hat`` where it passes the next obstacle. With
+:class:`RejoinSettings` the re-plan first proposes the style whose run from the current state
+rejoins ``q_hat`` on the chosen variables from ``t0 + delay`` on: a ridge least-squares problem in
+the style change, one per variable (the style matrix is block diagonal), closed form, no search;
+then the plain continuation; each checked once.
+
 Time grid
 ---------
 A plan runs to ``(1 + settle_fraction) tau`` so that the spring-damper settles on the goal. With
@@ -82,7 +95,8 @@ from pdmp._primitive import GeneralizedPrimitive, PlanResult
 from pdmp._rollout import ClosedForm
 from pdmp._ties import stable_order, tie_groups
 
-__all__ = ["DECISIONS", "ClassifiedPlanResult", "ClassifiedPrimitive", "path_length_cost"]
+__all__ = ["DECISIONS", "ClassifiedPlanResult", "ClassifiedPrimitive", "RejoinSettings",
+           "path_length_cost"]
 
 #: How a :class:`ClassifiedPrimitive` chooses among its classes.
 DECISIONS = ("shortest", "classifier")
@@ -278,6 +292,36 @@ class _ClassCandidates:
         return (self.positions_base[None, :, dims]
                 + pairs[:, 0, None, None] * self.positions_avoid[None, :, dims]
                 + pairs[:, 1, None, None] * self.positions_timing[None, :, dims])
+
+
+@dataclass(frozen=True)
+class RejoinSettings:
+    """How a learned re-plan rejoins the class's own motion (:meth:`ClassifiedPrimitive.
+    replan_learned`).
+
+    Attributes
+    ----------
+    dims : indices of the state variables that rejoin it.
+    delay_s : seconds after the re-plan from which the rejoined variables are matched.
+    weight : ridge weight on the style change, relative to each block's mean squared gain.
+    smoothing_s4 : weight (s^4) on the squared acceleration the change adds, summed over every
+        sample: a gentler rejoin, which the vehicles track more closely.
+    """
+
+    dims: tuple[int, ...]
+    delay_s: float = 1.0
+    weight: float = 1e-3
+    smoothing_s4: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.dims or any(int(d) < 0 for d in self.dims):
+            raise ValueError(f"dims: need state-variable indices >= 0, got {self.dims!r}")
+        object.__setattr__(self, "dims", tuple(int(d) for d in self.dims))
+        for name in ("delay_s", "weight", "smoothing_s4"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
+            object.__setattr__(self, name, value)
 
 
 class ClassifiedPrimitive:
@@ -540,28 +584,87 @@ class ClassifiedPrimitive:
         qd_init: np.ndarray,
         duration_s: float,
         n_steps: int,
+        join: RejoinSettings | None = None,
     ) -> ClassifiedPlanResult:
         """The learned plan of a re-plan part-way through a running motion (the same primitive
         run continues from ``(q_init, qd_init)`` at ``start_time_s``, see :meth:`plan`): each
-        class in :meth:`vote_order` with its regression style unscaled, one check each; the
-        first accepted is the plan (``method = "learned"``), else the one of largest margin
-        with ``accepted = False``."""
+        class in :meth:`vote_order` with its regression style, no search; the first accepted is
+        the plan (``method = "learned"``), else the one of largest margin with
+        ``accepted = False``.
+
+        Without ``join`` each class proposes its regression style ``s_c(r)`` unscaled, one check.
+        With ``join`` (module docstring, "Rejoining the learned motion") it first proposes the
+        style that makes the running motion rejoin the class's own fresh motion ``q_hat`` for
+        ``r`` on ``join.dims`` from ``start_time_s + join.delay_s`` on, then the plain one:
+
+        .. math::
+
+            s = s_c + \\arg\\min_{\\Delta} \\sum_{k: t_k \\ge t_0 + d} \\sum_{n \\in J}
+                (\\Phi_{kn} \\Delta - (\\hat q_{kn} - q_{kn}(s_c)))^2
+                + \\lambda_n \\lVert \\Delta_n \\rVert^2
+            + \\mu \\sum_k \\lVert \\ddot q_{kn}(\\Delta) \\rVert^2
+
+        one ridge solve per joined variable (``Phi`` is block diagonal), ``lambda_n =
+        join.weight * trace(Phi_n^T Phi_n) / L_n``, ``mu = join.smoothing_s4`` on the second
+        differences of the change over every sample; at most two checks per class.
+        """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)
         best: tuple[float, _ClassCandidates, int] | None = None
+        checked = 0
         for rank, label in enumerate(self.vote_order(env_params)):
             family = self._candidates(label, env_params, q0, goal, float(start_time_s), q_init,
                                       qd_init, duration_s, int(n_steps))
-            value = float(margin(family.positions(1.0, 1.0)))
-            if value >= 0.0:
-                best = (value, family, rank)
+            proposals = [family]
+            if join is not None and float(start_time_s) > 0.0:
+                proposals.insert(0, self._rejoined(family, join))
+            for proposal in proposals:
+                checked += 1
+                value = float(margin(proposal.positions(1.0, 1.0)))
+                if best is None or value > best[0]:
+                    best = (value, proposal, rank)
+                if value >= 0.0:
+                    break
+            if best[0] >= 0.0:
                 break
-            if best is None or value > best[0]:
-                best = (value, family, rank)
         assert best is not None
         value, family, rank = best
-        result = self._result(family, 1.0, 1.0, value >= 0.0, value, rank + 1, started)
+        result = self._result(family, 1.0, 1.0, value >= 0.0, value, checked, started)
         return dataclasses.replace(result, method="learned", learned_rank=rank)
+
+    def _rejoined(self, family: _ClassCandidates, join: RejoinSettings) -> _ClassCandidates:
+        """``family`` with the style that rejoins the class's fresh motion (replan_learned)."""
+        label = family.label
+        primitive = self.primitives[label]
+        closed = family.closed
+        start_s = closed.start_time_s
+        # the class's fresh motion for r on the same time grid: one closed form from 0 whose
+        # last samples are the re-plan's (the exact rollout depends on the grid, so the grid
+        # before t0 has the re-plan's step)
+        before = int(round(start_s / closed.dt))
+        end_s = float(closed.times[-1])
+        fresh = ClosedForm(primitive.pdmp, closed.duration_s, before + closed.n_steps, 0.0, end_s)
+        style = family.style(1.0, 1.0)
+        q0, goal = family.inputs[0], family.inputs[1]
+        target = fresh.positions(style, q0, goal)[before:]
+        running = family.positions(1.0, 1.0)
+        rows = closed.times >= start_s + join.delay_s
+        change = np.zeros_like(style)
+        slices = primitive.pdmp.style_slices()
+        for dim in join.dims:
+            gains = closed.phi_positions[:, dim, slices[dim]]  # (K + 1, L_n)
+            block = gains[rows]
+            gram = block.T @ block
+            ridge = join.weight * float(np.trace(gram)) / max(gram.shape[0], 1)
+            system = gram + ridge * np.eye(gram.shape[0])
+            if join.smoothing_s4 > 0.0 and gains.shape[0] > 2:
+                accelerations = np.diff(gains, 2, axis=0) / closed.dt**2  # (K - 1, L_n)
+                system += join.smoothing_s4 * (accelerations.T @ accelerations)
+            gap = target[rows, dim] - running[rows, dim]
+            change[slices[dim]] = np.linalg.solve(system, block.T @ gap)
+        moved = (closed.phi_positions_2d @ change).reshape(running.shape)
+        return dataclasses.replace(family, base_style=family.base_style + change,
+                                   positions_base=family.positions_base + moved)
 
     def _fast_class(self, label: str) -> _FastClass:
         if label not in self._fast:

@@ -120,11 +120,9 @@ def test_aerial_transport_with_twin_obstacles_carries_the_bar(tmp_path):
     assert report["undeclared_keys"] == []
     assert report["phases"] == ["avoid-over", "avoid-left"]  # over the wall, left of the box
     assert report["replans"] >= 2  # the box appeared, then the phase switch
-    # the wall by the model's own plan (configs/aerial-transport-active-wider.toml); the style
-    # update at the box is the search's today (the learned re-plan misses it by 8 cm)
-    assert report["plan_methods"][0] == "learned"
-    assert len(report["plan_methods"]) == 2
-    assert set(report["plan_methods"]) <= {"learned", "search", "reversed", "online"}
+    # both by the model (configs/aerial-transport-active-wider.toml): the wall by its fresh
+    # plan, the box by the learned style update that rejoins the left class's motion
+    assert report["plan_methods"] == ["learned", "learned"]
     assert report["collision_free"] is True
     assert report["min_clearance_m"] > 0.05  # physical clearance to the obstacles
     for robot in ("hexacopter_1", "hexacopter_2"):

@@ -409,6 +409,51 @@ def test_aerial_mission_avoids_twin_obstacles_with_a_style_update(aerial):
     np.testing.assert_allclose(late.progress[-1, :3], [3.0, 0.0, 1.0], atol=0.05)
 
 
+@pytest.fixture(scope="module")
+def aerial_active():
+    """The stack's own mission settings: the 200 demonstrations of the -wider active set."""
+    mission = load_mission("aerial-transport", {
+        "scenario_config": "aerial-transport-active-wider.toml", "start": [-3.0, 0.0, 1.0, 0.0],
+        "goal": [3.0, 0.0, 1.0, 0.0], "obstacle_margin_m": 0.1})
+    assert mission.prepare()["demonstrations"] == 200
+    return mission
+
+
+def test_the_learned_style_update_rejoins_the_class_motion_at_the_second_obstacle(aerial_active):
+    """With the active set both phases are learned: the wall by the fresh learned plan, the box
+    seen at 2 s by a learned re-plan that rejoins the left class's own motion in the horizontal
+    plane ([classes] replan_join_*). The plain continuation of the same style (no rejoin) lags
+    the class's motion by half a metre sideways and clips the box: then the search took it."""
+    import dataclasses
+
+    observations = [ObstacleObservation(0.0, LOW_WALL), ObstacleObservation(2.0, TALL_BOX)]
+    aerial_active.plan(observations[:1])
+    q_single, qd_single = aerial_active.configuration
+    late = aerial_active.plan(observations)
+    q_late, qd_late = aerial_active.configuration
+    segments = late.info["segments"]
+    assert [s["method"] for s in segments] == ["learned", "learned"]
+    assert [s["class"] for s in segments] == ["over", "left"]
+    assert late.safe and all(s["accepted"] and s["margin_m"] >= 0.0 for s in segments)
+    k = int(round(late.phases[1].start_s / late.dt_s))
+    np.testing.assert_array_equal(q_late[:k + 1], q_single[:k + 1])  # causal, continuous
+    np.testing.assert_array_equal(qd_late[k], qd_single[k])
+    # gentle: the rejoin's added acceleration is penalized (the search's plans reach 7 m/s^2)
+    for velocities in late.robot_velocities.values():
+        assert np.abs(np.diff(velocities, axis=0)).max() / late.dt_s < 4.0
+    np.testing.assert_allclose(late.progress[-1, :3], [3.0, 0.0, 1.0], atol=0.05)
+    scenario = aerial_active.scenario
+    plain = dataclasses.replace(scenario.config.classes, replan_join_states=())
+    scenario.config = dataclasses.replace(scenario.config, classes=plain)
+    try:
+        without = aerial_active.plan(observations)
+    finally:
+        scenario.config = dataclasses.replace(
+            scenario.config, classes=dataclasses.replace(plain, replan_join_states=("x_o",
+                                                                                    "y_o")))
+    assert [s["method"] for s in without.info["segments"]] == ["learned", "search"]
+
+
 def test_an_obstacle_seen_too_late_or_impassable_is_flagged_unsafe(aerial):
     late = aerial.plan([ObstacleObservation(0.0, LOW_WALL), ObstacleObservation(7.0, TALL_BOX)])
     assert late.phases[1].start_s == pytest.approx(7.0, abs=0.02)

@@ -51,10 +51,12 @@ def test_a_fresh_planner_reproduces_the_tracks_recording():
     assert report["counts"]["trajectory:pioneer"] == {"recorded": 3, "replayed": 3}
 
 
-AERIAL_ATOL = "1e-6"
-"""Absolute tolerance of the aerial replay [m, s]: the stack's 200-demonstration GP solve turns
-another BLAS kernel's round-off into up to 7e-7 m (OPENBLAS_CORETYPE=Prescott), where a changed
-decision moves a trajectory by centimetres (the next test fails at this tolerance too)."""
+AERIAL_ATOL = "1e-5"
+"""Absolute tolerance of the aerial replay [m, s, m/s]: the stack's 200-demonstration GP solve
+turns another BLAS kernel's round-off into up to 7e-7 m (OPENBLAS_CORETYPE=Prescott), and the
+re-plan's rejoin solve (pdmp._classified.RejoinSettings) carries it into up to 1.1e-6 m/s of the
+velocities, where a changed decision moves a trajectory by centimetres (the next test fails at
+this tolerance too)."""
 
 
 @pytest.mark.slow

@@ -371,7 +371,8 @@ class AerialMission(MissionAdapter):
             if self.scenario.config.classes.learned:  # the learned re-plan first, no search
                 second = self.primitive.replan_learned(
                     features(remaining), q0, goal, accept, float(times[event]),
-                    positions[event], velocities[event], duration, positions.shape[0] - event)
+                    positions[event], velocities[event], duration, positions.shape[0] - event,
+                    self.scenario.rejoin_settings())
                 if not self.scenario.learned_ok(second):
                     second = None
             if second is None:

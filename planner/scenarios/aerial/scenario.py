@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from pdmp._checks import as_matrix
-from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
+from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive, RejoinSettings
 from pdmp._config import config_hash, to_plain
 from pdmp._management import (
     ManagedDemo,
@@ -646,6 +646,16 @@ class AerialTransport(Scenario):
         return primitive.plan_learned(
             self.features(env), q0, goal, self.acceptance(env), classes.learned_order,
             classes.learned_max_rank or None, cost=centre_lengths, cost_dims=(0, 1, 2))
+
+    def rejoin_settings(self) -> RejoinSettings | None:
+        """How a learned re-plan part-way rejoins the class's motion (``[classes]
+        replan_join_*``), None when no state is named (the plain continuation)."""
+        classes = self.config.classes
+        if not classes.replan_join_states:
+            return None
+        return RejoinSettings(tuple(STATE_NAMES.index(n) for n in classes.replan_join_states),
+                              classes.replan_join_delay_s, classes.replan_join_weight,
+                              classes.replan_join_smoothing_s4)
 
     def learned_ok(self, result: ClassifiedPlanResult) -> bool:
         """A learned plan is flown when verified and within the GP variance gate."""
