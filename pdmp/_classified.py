@@ -610,6 +610,9 @@ class ClassifiedPrimitive:
         """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)
+        if join is not None and any(d >= self.n_dims for d in join.dims):
+            raise ValueError(f"join.dims: expected indices in [0, {self.n_dims}), got "
+                             f"{list(join.dims)}")
         best: tuple[float, _ClassCandidates, int] | None = None
         checked = 0
         for rank, label in enumerate(self.vote_order(env_params)):

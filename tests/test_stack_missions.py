@@ -452,6 +452,16 @@ def test_the_learned_style_update_rejoins_the_class_motion_at_the_second_obstacl
             scenario.config, classes=dataclasses.replace(plain, replan_join_states=("x_o",
                                                                                     "y_o")))
     assert [s["method"] for s in without.info["segments"]] == ["learned", "search"]
+    from pdmp import RejoinSettings
+
+    with pytest.raises(ValueError, match="dims: need state-variable indices"):
+        RejoinSettings(())
+    with pytest.raises(ValueError, match="smoothing_s4: must be a finite number >= 0"):
+        RejoinSettings((0,), smoothing_s4=-1.0)
+    with pytest.raises(ValueError, match=r"join.dims: expected indices in \[0, 7\)"):
+        aerial_active.primitive.replan_learned(
+            np.zeros(8), np.zeros(7), np.zeros(7), lambda positions: 0.0, 1.0, np.zeros(7),
+            np.zeros(7), 8.0, 100, RejoinSettings((7,)))
 
 
 def test_an_obstacle_seen_too_late_or_impassable_is_flagged_unsafe(aerial):
