@@ -79,3 +79,25 @@ def test_twin_planning_needs_two_obstacles(scenario, primitive):
     env = _env(scenario, TWINS["over-then-left"][:1])
     with pytest.raises(ValueError, match="needs two obstacles"):
         plan_twin(scenario, primitive, env)
+
+
+def test_with_the_active_set_the_re_plan_is_the_models_own_where_it_can_be():
+    """configs/aerial-transport-active-wider.toml (learned plan first): the re-plan after the
+    first box is the learned one that rejoins the class's motion ([classes] replan_join_*) for
+    over-then-left and over-then-right; left-then-over falls back to the search. Both boxes are
+    cleared either way."""
+    from pdmp._config import configs_dir
+
+    active = load_scenario("aerial-transport", configs_dir() / "aerial-transport-active-wider.toml")
+    model = active.learn_planner(active.demonstrations(None, progress=False))
+    methods = {}
+    for name, obstacles in sorted(TWINS.items()):
+        env = _env(active, obstacles)
+        twin = plan_twin(active, model, env)
+        assert twin.accepted and active.evaluate(env, twin.positions).success, name
+        np.testing.assert_array_equal(twin.second.positions[0],
+                                      twin.first.positions[twin.switch_index])
+        methods[name] = (twin.first.method, twin.second.method)
+    assert methods == {"left-then-over": ("learned", "search"),
+                       "over-then-left": ("learned", "learned"),
+                       "over-then-right": ("learned", "learned")}
