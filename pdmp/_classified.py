@@ -584,7 +584,7 @@ class ClassifiedPrimitive:
         qd_init: np.ndarray,
         duration_s: float,
         n_steps: int,
-        join: RejoinSettings | None = None,
+        join: RejoinSettings | Mapping[str, RejoinSettings] | None = None,
     ) -> ClassifiedPlanResult:
         """The learned plan of a re-plan part-way through a running motion (the same primitive
         run continues from ``(q_init, qd_init)`` at ``start_time_s``, see :meth:`plan`): each
@@ -593,9 +593,11 @@ class ClassifiedPrimitive:
         ``accepted = False``.
 
         Without ``join`` each class proposes its regression style ``s_c(r)`` unscaled, one check.
-        With ``join`` (module docstring, "Rejoining the learned motion") it first proposes the
-        style that makes the running motion rejoin the class's own fresh motion ``q_hat`` for
-        ``r`` on ``join.dims`` from ``start_time_s + join.delay_s`` on, then the plain one:
+        With ``join`` (module docstring, "Rejoining the learned motion"; one setting for every
+        class, or class label -> setting, a class not named continuing plainly) it first
+        proposes the style that makes the running motion rejoin the class's own fresh motion
+        ``q_hat`` for ``r`` on ``join.dims`` from ``start_time_s + join.delay_s`` on, then the
+        plain one:
 
         .. math::
 
@@ -610,17 +612,20 @@ class ClassifiedPrimitive:
         """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)
-        if join is not None and any(d >= self.n_dims for d in join.dims):
-            raise ValueError(f"join.dims: expected indices in [0, {self.n_dims}), got "
-                             f"{list(join.dims)}")
+        joins = dict(join) if isinstance(join, Mapping) else {
+            label: join for label in self.labels if join is not None}
+        for settings in joins.values():
+            if any(d >= self.n_dims for d in settings.dims):
+                raise ValueError(f"join.dims: expected indices in [0, {self.n_dims}), got "
+                                 f"{list(settings.dims)}")
         best: tuple[float, _ClassCandidates, int] | None = None
         checked = 0
         for rank, label in enumerate(self.vote_order(env_params)):
             family = self._candidates(label, env_params, q0, goal, float(start_time_s), q_init,
                                       qd_init, duration_s, int(n_steps))
             proposals = [family]
-            if join is not None and float(start_time_s) > 0.0:
-                proposals.insert(0, self._rejoined(family, join))
+            if label in joins and float(start_time_s) > 0.0:
+                proposals.insert(0, self._rejoined(family, joins[label]))
             for proposal in proposals:
                 checked += 1
                 value = float(margin(proposal.positions(1.0, 1.0)))

@@ -63,9 +63,10 @@ def test_config_loads_and_errors_name_the_field(scenario, tmp_path):
                                  "classes": {"scaled_states": ["yaw"]}})
     with pytest.raises(ConfigError, match="scenario: expected 'aerial-transport'"):
         from_dict(AerialConfig, {"scenario": "hurdle-2d"})
-    with pytest.raises(ConfigError, match="classes.replan_join_states\\[1\\]: unknown state 'y'"):
+    with pytest.raises(ConfigError,
+                       match="classes.replan_join_side_states\\[1\\]: unknown state 'y'"):
         from_dict(AerialConfig, {"scenario": "aerial-transport",
-                                 "classes": {"replan_join_states": ["x_o", "y"]}})
+                                 "classes": {"replan_join_side_states": ["x_o", "y"]}})
     with pytest.raises(ConfigError, match="classes.replan_join_delay_s"):
         from_dict(AerialConfig, {"scenario": "aerial-transport",
                                  "classes": {"replan_join_delay_s": -1.0}})

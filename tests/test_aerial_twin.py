@@ -83,9 +83,9 @@ def test_twin_planning_needs_two_obstacles(scenario, primitive):
 
 def test_with_the_active_set_the_re_plan_is_the_models_own_where_it_can_be():
     """configs/aerial-transport-active-wider.toml (learned plan first): the re-plan after the
-    first box is the learned one that rejoins the class's motion ([classes] replan_join_*) for
-    over-then-left and over-then-right; left-then-over falls back to the search. Both boxes are
-    cleared either way."""
+    first box is the learned one that rejoins the class's motion ([classes] replan_join_*): in
+    the horizontal plane for the left and right passes, in the vertical plane for the pass over
+    (matched in y as well, left-then-over's fell back to the search). Both boxes cleared."""
     from pdmp._config import configs_dir
 
     active = load_scenario("aerial-transport", configs_dir() / "aerial-transport-active-wider.toml")
@@ -98,6 +98,6 @@ def test_with_the_active_set_the_re_plan_is_the_models_own_where_it_can_be():
         np.testing.assert_array_equal(twin.second.positions[0],
                                       twin.first.positions[twin.switch_index])
         methods[name] = (twin.first.method, twin.second.method)
-    assert methods == {"left-then-over": ("learned", "search"),
+    assert methods == {"left-then-over": ("learned", "learned"),
                        "over-then-left": ("learned", "learned"),
                        "over-then-right": ("learned", "learned")}

@@ -443,14 +443,14 @@ def test_the_learned_style_update_rejoins_the_class_motion_at_the_second_obstacl
         assert np.abs(np.diff(velocities, axis=0)).max() / late.dt_s < 4.0
     np.testing.assert_allclose(late.progress[-1, :3], [3.0, 0.0, 1.0], atol=0.05)
     scenario = aerial_active.scenario
-    plain = dataclasses.replace(scenario.config.classes, replan_join_states=())
+    joined = scenario.config.classes
+    plain = dataclasses.replace(joined, replan_join_side_states=(),
+                                replan_join_vertical_states=())
     scenario.config = dataclasses.replace(scenario.config, classes=plain)
     try:
         without = aerial_active.plan(observations)
     finally:
-        scenario.config = dataclasses.replace(
-            scenario.config, classes=dataclasses.replace(plain, replan_join_states=("x_o",
-                                                                                    "y_o")))
+        scenario.config = dataclasses.replace(scenario.config, classes=joined)
     assert [s["method"] for s in without.info["segments"]] == ["learned", "search"]
     from pdmp import RejoinSettings
 

@@ -372,7 +372,7 @@ class AerialMission(MissionAdapter):
                 second = self.primitive.replan_learned(
                     features(remaining), q0, goal, accept, float(times[event]),
                     positions[event], velocities[event], duration, positions.shape[0] - event,
-                    self.scenario.rejoin_settings())
+                    self.scenario.rejoin_settings(self.primitive.labels))
                 if not self.scenario.learned_ok(second):
                     second = None
             if second is None:

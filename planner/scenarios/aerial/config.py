@@ -106,12 +106,16 @@ class ClassSettings:
         regression motions by length) (:meth:`ClassifiedPrimitive.plan_learned`).
     neighbours : ``k`` of the vote.
     learned_max_rank : classes the learned plan may try (0: all).
-    replan_join_states : state names on which a learned re-plan part-way (the stack's style
-        update at the next obstacle) rejoins the class's own motion for the remaining
-        environment (:class:`pdmp._classified.RejoinSettings`), then the plain continuation;
-        empty: the plain continuation only. The horizontal plane by default: where the bar
-        passes the next obstacle; z and yaw, still high or turned from the phase before, keep
-        the running motion (matched too, they pull it down into a dive).
+    replan_join_side_states : state names on which a learned re-plan part-way (the stack's style
+        update at the next obstacle) by a class passing beside (``left``, ``right``) rejoins
+        the class's own motion for the remaining environment
+        (:class:`pdmp._classified.RejoinSettings`), then the plain continuation; empty: the
+        plain continuation only. The horizontal plane by default: where the bar passes the next
+        obstacle; z, still high from a phase that went over, keeps the running motion (matched
+        too, it pulls the bar down into a dive at the box).
+    replan_join_vertical_states : the same for the classes passing over or under: the vertical
+        plane along the travel by default (matched in y too, the re-plan after a left pass
+        misses the box over it).
     replan_join_delay_s : seconds after the re-plan from which they are matched.
     replan_join_weight : ridge weight on the style change (relative).
     replan_join_smoothing_s4 : weight on the acceleration the rejoin adds (s^4).
@@ -130,18 +134,20 @@ class ClassSettings:
     learned_order: Literal["classifier", "cost"] = "classifier"
     neighbours: int = 5
     learned_max_rank: int = 0
-    replan_join_states: tuple[str, ...] = ("x_o", "y_o")
+    replan_join_side_states: tuple[str, ...] = ("x_o", "y_o")
+    replan_join_vertical_states: tuple[str, ...] = ("x_o", "z_o")
     replan_join_delay_s: float = 1.0
     replan_join_weight: float = 1e-3
     replan_join_smoothing_s4: float = 0.01
 
     def __post_init__(self) -> None:
         _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
-        for i, name in enumerate(self.replan_join_states):
-            _check(name in STATE_NAMES, f"replan_join_states[{i}]: unknown state {name!r} "
-                                        f"(known: {', '.join(STATE_NAMES)})")
-        _check(len(set(self.replan_join_states)) == len(self.replan_join_states),
-               "replan_join_states: names must be distinct")
+        for field in ("replan_join_side_states", "replan_join_vertical_states"):
+            names = getattr(self, field)
+            for i, name in enumerate(names):
+                _check(name in STATE_NAMES, f"{field}[{i}]: unknown state {name!r} "
+                                            f"(known: {', '.join(STATE_NAMES)})")
+            _check(len(set(names)) == len(names), f"{field}: names must be distinct")
         non_negative_number(self.replan_join_delay_s, "replan_join_delay_s")
         non_negative_number(self.replan_join_weight, "replan_join_weight")
         non_negative_number(self.replan_join_smoothing_s4, "replan_join_smoothing_s4")

@@ -647,15 +647,22 @@ class AerialTransport(Scenario):
             self.features(env), q0, goal, self.acceptance(env), classes.learned_order,
             classes.learned_max_rank or None, cost=centre_lengths, cost_dims=(0, 1, 2))
 
-    def rejoin_settings(self) -> RejoinSettings | None:
-        """How a learned re-plan part-way rejoins the class's motion (``[classes]
-        replan_join_*``), None when no state is named (the plain continuation)."""
+    def rejoin_settings(self, labels: Sequence[str]) -> dict[str, RejoinSettings]:
+        """How a learned re-plan part-way rejoins each class's motion (``[classes]
+        replan_join_*``): class label (of ``labels``) -> settings, by the class's direction; a
+        class whose states are empty is left out (its plain continuation only)."""
         classes = self.config.classes
-        if not classes.replan_join_states:
-            return None
-        return RejoinSettings(tuple(STATE_NAMES.index(n) for n in classes.replan_join_states),
-                              classes.replan_join_delay_s, classes.replan_join_weight,
-                              classes.replan_join_smoothing_s4)
+        out = {}
+        for label in labels:
+            direction = label.partition("-")[0]
+            names = (classes.replan_join_side_states if direction in ("left", "right")
+                     else classes.replan_join_vertical_states)
+            if names:
+                out[label] = RejoinSettings(tuple(STATE_NAMES.index(n) for n in names),
+                                            classes.replan_join_delay_s,
+                                            classes.replan_join_weight,
+                                            classes.replan_join_smoothing_s4)
+        return out
 
     def learned_ok(self, result: ClassifiedPlanResult) -> bool:
         """A learned plan is flown when verified and within the GP variance gate."""

@@ -155,7 +155,7 @@ def plan_twin(
         second = primitive.replan_learned(
             scenario.features(second_env), q0, goal, scenario.acceptance(env), switch_time,
             first.positions[switch], first.velocities[switch], first.duration_s, steps,
-            scenario.rejoin_settings())
+            scenario.rejoin_settings(primitive.labels))
         if not scenario.learned_ok(second):
             second = None
     if second is None:
