@@ -236,7 +236,8 @@ def test_pdmp_up_keeps_a_rerun_recording_of_the_world_by_default(tracks_run):
     assert switch_s == pytest.approx([c["stamp"] for c in report["phase_changes"]])
     errors = [row["Scalars:scalars"][0] for row in logged["/agents/pioneer/tracking_error_m"]]
     assert len(errors) > 1000
-    assert 0.0 < max(errors) <= report["max_tracking_error_m"]["pioneer"] + 1e-12
+    # the agent's status rounds its maximum to 1e-6 m (it may round down); the log keeps every digit
+    assert 0.0 < max(errors) <= report["max_tracking_error_m"]["pioneer"] + 5e-7
     lane = [row["Scalars:scalars"][0] for row in logged["/planner/lane_clearance_m/pioneer"]]
     assert len(lane) > 100 and min(lane) > 0.0  # the robot stayed in its lane
     flown = logged["/world/robots/pioneer/path"][-1]["LineStrips3D:strips"][0]
