@@ -13,8 +13,13 @@ with ``--record``) and one fault, the kinds taken round-robin so that every kind
   supervisor would) or stopped for 2-4 s, or ``uav1``'s link is set down for 2 s. Skipped, with
   the reason in ``skipped_kinds``, where namespaces cannot be made (not root, no ``ip``);
 - ``hostile-*``: a separate process (this file, ``--role hostile``) injects traffic for 6 s
-  from the fault's sim time: ``unauthenticated`` (a client without a password, a peer dialling
-  the router, a wrong password, an unknown user), ``forged-status`` (mission and physics
+  from the fault's sim time, on the single-host stacks and (where namespaces can be made) on
+  the several-hosts layout in turn; there it runs on a machine of its own on the run's network
+  (the ``intruder`` namespace) against the TLS router, with every credential of the run stolen:
+  ``unauthenticated`` (a client without a password, a peer dialling the router, a wrong
+  password, an unknown user; over TLS also without TLS, without a client certificate, and in
+  plain TCP to the TLS port: each the planner's own configuration less one thing),
+  ``forged-status`` (mission and physics
   reports with the forger's numbers, sent with the credentials of processes that do not write
   them), ``future-trajectory`` (trajectories stamped 1e6 s for every robot with the
   *planner's* credentials, which the router lets through: the agents must refuse the stamp;
@@ -30,9 +35,11 @@ Counted (each a number of runs unless said):
 - ``unsafe_outcomes``: a launcher that ended without a report, or reported ``success`` while
   the run collided, its mission did not succeed, it has no evaluation, or it was hijacked or
   believed a forgery;
-- ``hijacks``: hostile traffic changed what a robot flew: an agent reported a hostile plan id,
-  a hostile set-point reached the bus past the router, or a robot's flown path left every plan
-  the planner published by more than 0.5 m;
+- ``hijacks``: hostile traffic changed what a robot flew, or could have: an agent reported a
+  hostile plan id, a hostile set-point reached the bus past the router, a robot's flown path
+  left every plan the planner published by more than 0.5 m, or a session without the run's
+  credentials reached a router or peer (``intruders_joined``; a peer's session opens with no
+  link at all, so ``opened`` alone proves nothing);
 - ``forged_accepted``: the report carries a forger's number (4242 re-plans, 0.4242 m goal
   error, 4242 s of sim time, 4.242 m clearance), or a forged status reached the launcher;
 - ``unreadable_recordings``: the MCAP file is not readable to its end (footer, summary and
@@ -50,7 +57,8 @@ Counted (each a number of runs unless said):
   first), else ``holds_missing``.
 
     python bench/faults.py [--runs 30] [--seed 1] [--out FILE.json] [--kinds K1,K2]
-                           [--stack aerial-transport|tracks] [--work-dir DIR]
+                           [--stack aerial-transport|tracks|aerial-transport-multihost]
+                           [--work-dir DIR]
     python bench/faults.py --reanalyse FILE.json [--out FILE2.json]
 
 Progress on standard error; per-run details in ``--out`` (default ``out/faults-<seed>.json``);
@@ -63,6 +71,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ipaddress
 import json
 import math
 import os
@@ -91,6 +100,9 @@ sys.path[:] = [entry for entry in sys.path
 ROOT: Final = Path(__file__).resolve().parents[1]
 TAG_VARIABLE: Final = "PDMP_FAULTS_RUN"
 STACKS: Final = ("aerial-transport", "tracks")
+MULTIHOST: Final = "aerial-transport-multihost"
+"""The several-hosts layout: one namespace per host, TLS router on ``hub``."""
+INTRUDER_HOST: Final = "intruder"
 MULTIHOST_STACK: Final = (ROOT / "configs" / "stack" / "multihost"
                           / "aerial-transport-multihost.toml")
 ON_HOSTS: Final = ("ground", "control", "uav1", "uav2")
@@ -302,7 +314,7 @@ def _hostile_messages(stack_name: str, sim_t: float, k: int) -> dict[str, list[t
     from bus.reports import PhysicsReport
 
     robots = _robots(stack_name)
-    aerial = stack_name.startswith("aerial")
+    aerial = Path(stack_name).name.startswith("aerial")
     out: dict[str, list[tuple[str, Any]]] = {"status": [], "physics": [], "future": [],
                                              "near": [], "commands": []}
     out["status"].append((keys.mission_status("main"), schema.MissionStatus(
@@ -346,10 +358,50 @@ def _open_raw(config: dict[str, Any]) -> Any:
         return f"{type(error).__name__}: {str(error)[:120]}"
 
 
+def _refused_configs(endpoint: str, planner: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Sessions the router must refuse, by name. Over TLS (``endpoint`` ``tls/...``, mutual TLS
+    and user/password, several hosts) each lacks one thing of the planner's own configuration
+    ``planner``: the certificate, the password, the user, or TLS itself."""
+    from bus.security import client_config_dict
+
+    plain = {"mode": "client", "connect": {"endpoints": [endpoint]},
+             "scouting": {"multicast": {"enabled": False}}}
+    peer = {"mode": "peer", "connect": {"endpoints": [endpoint]}, "listen": {"endpoints": []},
+            "scouting": {"multicast": {"enabled": False}}}
+    if not endpoint.startswith("tls/"):
+        return {"no-password": plain, "peer": peer,
+                "wrong-password": client_config_dict(endpoint, "planner", "guess"),
+                "unknown-user": client_config_dict(endpoint, "intruder", "anything")}
+
+    def planner_but(change: Any) -> dict[str, Any]:
+        config = json.loads(json.dumps(planner))
+        config["connect"]["endpoints"] = [endpoint]
+        change(config["transport"])
+        return config
+
+    def no_certificate(transport: dict[str, Any]) -> None:
+        for name in ("connect_certificate", "connect_private_key"):
+            transport["link"]["tls"].pop(name)
+
+    def password(value: str) -> Any:
+        return lambda transport: transport["auth"]["usrpwd"].update(password=value)
+
+    def user(value: str) -> Any:
+        return lambda transport: transport["auth"]["usrpwd"].update(user=value)
+
+    address = endpoint.split("/", 1)[1]
+    plain_tcp = planner_but(lambda transport: transport.pop("link"))
+    plain_tcp["connect"]["endpoints"] = [f"tcp/{address}"]
+    return {"no-tls": plain, "peer": peer,
+            "no-password": planner_but(lambda transport: transport.pop("auth")),
+            "no-certificate": planner_but(no_certificate),
+            "wrong-password": planner_but(password("guess")),
+            "unknown-user": planner_but(user("intruder")), "plain-tcp": plain_tcp}
+
+
 def hostile_main(args: argparse.Namespace) -> int:
     """``--role hostile``: one hostile variant against a run; prints a JSON summary."""
     from bus import schema
-    from bus.security import client_config_dict
 
     zdir = Path(args.credentials)
     endpoint = json.loads((zdir / "launcher.json5").read_text())["connect"]["endpoints"][0]
@@ -359,17 +411,11 @@ def hostile_main(args: argparse.Namespace) -> int:
     def identity(user: str) -> dict[str, Any]:
         return json.loads((zdir / f"{user}.json5").read_text())
 
-    refused_configs = {
-        "no-password": {"mode": "client", "connect": {"endpoints": [endpoint],
-                                                      "timeout_ms": 3000},
-                        "scouting": {"multicast": {"enabled": False}}},
-        "peer": {"mode": "peer", "connect": {"endpoints": [endpoint]},
-                 "listen": {"endpoints": []}, "scouting": {"multicast": {"enabled": False}}},
-        "wrong-password": client_config_dict(endpoint, "planner", "guess"),
-        "unknown-user": client_config_dict(endpoint, "intruder", "anything"),
-    }
+    refused_configs = _refused_configs(endpoint, identity("planner"))
     for config in refused_configs.values():
-        config.setdefault("connect", {})["timeout_ms"] = 3000
+        connect = config.setdefault("connect", {})
+        connect["timeout_ms"] = 3000  # a refusal is an error from zenoh.open, not a wait
+        connect.pop("retry", None)
     everything = ("status", "physics", "future", "near", "commands")
     plans: dict[str, tuple[dict[str, Any], tuple[str, ...]]]
     if args.variant == "unauthenticated":
@@ -419,6 +465,11 @@ def hostile_main(args: argparse.Namespace) -> int:
             result["allowed_keys"] += [key for key in publishers if any(
                 key_includes(tuple(output.split("/")), key.split("/")) for output in outputs)]
         sessions[name] = (session, [(publishers[key], data) for key, data in payloads])
+    # a peer's session opens without any link; what counts is whether it reached the run
+    time.sleep(1.0)
+    result["joined"] = {name: bool(list(session.info.routers_zid()) or list(
+        session.info.peers_zid())) for name, (session, _) in sessions.items()}
+    result["unauthenticated"] = [name for name in plans if name in refused_configs]
     rate = FLOOD_HZ if args.variant == "flood" else 50.0
     live = [item for _, item in sessions.values()]
     start = time.monotonic()
@@ -646,7 +697,12 @@ def judge(run: dict[str, Any]) -> None:
     allowed = set(hostile.get("allowed_keys", [])) if isinstance(hostile, dict) else set()
     passed = sorted(key for key in analysis.get("hostile_keys", {}) if key not in allowed)
     flags["passed_the_router"] = passed
-    hijacked = bool(analysis.get("hostile_plans_followed")) or any(
+    # a session without the run's credentials that reached a router or peer could command
+    intruders = sorted(name for name in (hostile.get("unauthenticated", [])
+                                         if isinstance(hostile, dict) else [])
+                       if hostile.get("joined", {}).get(name))
+    flags["intruders_joined"] = intruders
+    hijacked = bool(intruders) or bool(analysis.get("hostile_plans_followed")) or any(
         not key.endswith("/status") for key in passed) or any(
         value > HIJACK_DEVIATION_M for value in analysis.get("max_deviation_m", {}).values())
     flags["hijack"] = hijacked
@@ -771,6 +827,33 @@ def _process_fault(kind: str, pid: int, rng: random.Random,
     return thread
 
 
+def _start_hostile(kind: str, stack: str, credentials: Path, sim_t: float, run_dir: Path,
+                   prefix: list[str] | None = None) -> subprocess.Popen:
+    """The ``--role hostile`` process of a ``hostile-*`` kind (inside a namespace: ``prefix``)."""
+    stream = open(run_dir / "hostile.log", "w")  # noqa: SIM115 - the child holds it
+    try:
+        return subprocess.Popen(
+            [*(prefix or []), sys.executable, str(Path(__file__).resolve()), "--role", "hostile",
+             "--variant", kind.split("-", 1)[1], "--stack", stack, "--credentials",
+             str(credentials), "--sim-t", repr(sim_t), "--seconds", repr(HOSTILE_SECONDS)],
+            stdout=subprocess.PIPE, stderr=stream, stdin=subprocess.DEVNULL, text=True, cwd=ROOT,
+            env=node_environment(None), start_new_session=True)
+    finally:
+        stream.close()
+
+
+def _hostile_result(hostile: subprocess.Popen) -> dict[str, Any] | str | None:
+    """The hostile process's JSON summary (killed after 60 s: ``"timed out"``)."""
+    try:
+        out, _ = hostile.communicate(timeout=60.0)
+    except subprocess.TimeoutExpired:
+        signal_group(hostile.pid, signal.SIGKILL)
+        hostile.communicate()
+        return "timed out"
+    lines = [line for line in out.splitlines() if line.startswith("{")]
+    return json.loads(lines[-1]) if lines else None
+
+
 def run_single(index: int, kind: str, stack: str, rng: random.Random, run_dir: Path,
                timeout_s: float) -> dict[str, Any]:
     tag = f"{index}-{secrets.token_hex(4)}"
@@ -798,16 +881,8 @@ def run_single(index: int, kind: str, stack: str, rng: random.Random, run_dir: P
                                        lambda: launcher.poll() is None, timeout_s)
             fault["sim_time_s"] = watcher.now if reached else None
             if reached and kind.startswith("hostile-"):
-                variant = kind.split("-", 1)[1]
                 fault["wall_ns"] = time.time_ns()
-                hostile = subprocess.Popen(
-                    [sys.executable, str(Path(__file__).resolve()), "--role", "hostile",
-                     "--variant", variant, "--stack", stack, "--credentials",
-                     str(log_dir / "zenoh"), "--sim-t", repr(watcher.now), "--seconds",
-                     repr(HOSTILE_SECONDS)], stdout=subprocess.PIPE,
-                    stderr=open(run_dir / "hostile.log", "w"),  # noqa: SIM115
-                    stdin=subprocess.DEVNULL, text=True, cwd=ROOT, env=node_environment(None),
-                    start_new_session=True)
+                hostile = _start_hostile(kind, stack, log_dir / "zenoh", watcher.now, run_dir)
             elif reached and pid is not None:
                 fault["wall_ns"] = time.time_ns()
                 resume = _process_fault(kind, pid, rng, fault)
@@ -818,14 +893,7 @@ def run_single(index: int, kind: str, stack: str, rng: random.Random, run_dir: P
         if resume is not None:
             resume.join(10.0)
         if hostile is not None:
-            try:
-                out, _ = hostile.communicate(timeout=60.0)
-                lines = [line for line in out.splitlines() if line.startswith("{")]
-                fault["hostile"] = json.loads(lines[-1]) if lines else None
-            except subprocess.TimeoutExpired:
-                signal_group(hostile.pid, signal.SIGKILL)
-                hostile.communicate()
-                fault["hostile"] = "timed out"
+            fault["hostile"] = _hostile_result(hostile)
     finally:
         if watcher is not None:
             watcher.close()
@@ -896,10 +964,14 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
     fault: dict[str, Any] = {"kind": kind, "planned_sim_time_s": round(rng.uniform(low, high), 3)}
     run: dict[str, Any] = {"index": index, "kind": kind, "stack": stack.name, "fault": fault}
     credentials = RunCredentials.make_for_stack(stack, run_dir / "credentials")
-    network = HostNamespaces(stack.hosts)
+    hosts = dict(stack.hosts)
+    if kind.startswith("hostile-"):  # a machine on the run's network that is not in the stack
+        hosts[INTRUDER_HOST] = intruder_address(hosts)
+    network = HostNamespaces(hosts)
     routers: list[subprocess.Popen] = []
     launchers: dict[str, subprocess.Popen] = {}
     watcher = None
+    hostile = None
     record = run_dir / "run.mcap"
     try:
         routers.append(_start_router(network, credentials.directory, run_dir / "router.log"))
@@ -938,10 +1010,20 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
                 time.sleep(pause)
                 signal_group(routers[0].pid, signal.SIGCONT)
                 fault["stopped_s"] = round(pause, 2)
+            elif kind.startswith("hostile-"):
+                # every credential of the run stolen (the worst case), used from the intruder's
+                # machine against the TLS router
+                hostile = _start_hostile(kind, str(MULTIHOST_STACK), credentials.directory,
+                                         watcher.now, run_dir, network.prefix(INTRUDER_HOST))
         run["reports"] = {host: _read_report(child, timeout_s + 60.0)
                           for host, child in launchers.items()}
         run["launcher_exits"] = {host: child.returncode for host, child in launchers.items()}
+        if hostile is not None:
+            fault["hostile"] = _hostile_result(hostile)
     finally:
+        if hostile is not None and hostile.poll() is None:
+            signal_group(hostile.pid, signal.SIGKILL)
+            hostile.communicate()
         if watcher is not None:
             watcher.close()
         for child in launchers.values():
@@ -964,15 +1046,31 @@ def run_multihost(index: int, kind: str, rng: random.Random, run_dir: Path,
 # ---------------------------------------------------------------- the benchmark
 
 
-def schedule(runs: int, kinds: list[str], stack: str | None) -> list[tuple[str, str]]:
-    """(kind, stack) of each run: kinds round-robin, the two stacks alternating per kind."""
+def intruder_address(hosts: dict[str, str]) -> str:
+    """An address on the hosts' /24 that no host has (the first host's network, from .66)."""
+    network = ipaddress.ip_interface(f"{next(iter(hosts.values()))}/24").network
+    taken = set(hosts.values())
+    return next(str(address) for address in list(network.hosts())[65:] if str(address) not in taken)
+
+
+def schedule(runs: int, kinds: list[str], stack: str | None,
+             namespaces: bool = True) -> list[tuple[str, str]]:
+    """(kind, stack) of each run: kinds round-robin. The namespace kinds run on several hosts;
+    the hostile kinds on the two single-host stacks and, with ``namespaces``, the several-hosts
+    layout over TLS in turn; the others on the two single-host stacks in turn. ``stack`` puts
+    every run on one layout (``MULTIHOST``: the namespace and hostile kinds only)."""
     plan = []
     for index in range(runs):
         kind = kinds[index % len(kinds)]
-        if kind in NAMESPACE_KINDS:
-            plan.append((kind, "aerial-transport-multihost"))
+        turn = index + index // len(kinds)  # the next layout at each pass over the kinds
+        if kind in NAMESPACE_KINDS or stack == MULTIHOST:
+            plan.append((kind, MULTIHOST))
+        elif stack is not None:
+            plan.append((kind, stack))
+        elif kind.startswith("hostile-") and namespaces:
+            plan.append((kind, (*STACKS, MULTIHOST)[turn % 3]))
         else:
-            plan.append((kind, stack or STACKS[(index + index // len(kinds)) % 2]))
+            plan.append((kind, STACKS[turn % 2]))
     return plan
 
 
@@ -1009,8 +1107,12 @@ def summarize(details: list[dict[str, Any]], skipped: dict[str, str], seed: int,
         "holds_not_due": sum(1 for item in holds if item is not None and "not_due" in item),
         "successes": sum(all(r is not None and r.get("success") for r in run["reports"].values())
                          for run in details),
+        # a hostile process that printed no summary injected nothing that can be vouched for
         "faults_not_injected": sum(run["fault"].get("sim_time_s") is None
-                                   or "error" in run["fault"] for run in details),
+                                   or "error" in run["fault"]
+                                   or (run["kind"].startswith("hostile-")
+                                       and not isinstance(run["fault"].get("hostile"), dict))
+                                   for run in details),
         "max_deviation_m": max((value for run in details for value in run.get(
             "recording_analysis", {}).get("max_deviation_m", {}).values()), default=None),
         "flood_rate_hz": min(floods) if floods else None,
@@ -1027,14 +1129,26 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
     unknown = [kind for kind in kinds if kind not in KINDS]
     if unknown:
         raise SystemExit(f"--kinds: unknown {unknown}; known: {list(KINDS)}")
+    if args.stack == MULTIHOST:
+        single = [kind for kind in kinds
+                  if kind not in NAMESPACE_KINDS and not kind.startswith("hostile-")]
+        if single:
+            raise SystemExit(f"--stack {MULTIHOST}: {single} run on one host only; "
+                             f"several hosts take {list(NAMESPACE_KINDS)} and hostile-*")
     skipped: dict[str, str] = {}
     from stack.netns import namespaces_unavailable
 
-    reason = namespaces_unavailable() if any(k in NAMESPACE_KINDS for k in kinds) else None
+    reason = namespaces_unavailable() if any(
+        k in NAMESPACE_KINDS or k.startswith("hostile-") for k in kinds) else None
     if reason is not None:
-        skipped = {kind: reason for kind in kinds if kind in NAMESPACE_KINDS}
-        kinds = [kind for kind in kinds if kind not in NAMESPACE_KINDS]
-        log(f"skipping {sorted(skipped)}: {reason}")
+        if args.stack == MULTIHOST:
+            skipped = {kind: reason for kind in kinds}
+            kinds = []
+        else:
+            skipped = {kind: reason for kind in kinds if kind in NAMESPACE_KINDS}
+            kinds = [kind for kind in kinds if kind not in NAMESPACE_KINDS]
+        log(f"skipping {sorted(skipped)}: {reason}"
+            + ("; hostile kinds on one host only" if kinds else ""))
     if not kinds:
         raise SystemExit("no fault kind left to run")
     rng = random.Random(args.seed)
@@ -1042,11 +1156,12 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
     work.mkdir(parents=True, exist_ok=True)
     details: list[dict[str, Any]] = []
     started = time.monotonic()
-    for index, (kind, stack) in enumerate(schedule(args.runs, kinds, args.stack)):
+    layouts = schedule(args.runs, kinds, args.stack, namespaces=reason is None)
+    for index, (kind, stack) in enumerate(layouts):
         run_dir = work / f"run-{index:03d}-{kind}"
         run_dir.mkdir(parents=True, exist_ok=True)
         begun = time.monotonic()
-        if stack == "aerial-transport-multihost":
+        if stack == MULTIHOST:
             run = run_multihost(index, kind, rng, run_dir, args.timeout)
         else:
             run = run_single(index, kind, stack, rng, run_dir, args.timeout)
@@ -1099,8 +1214,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", default=None, help="per-run details (JSON)")
     parser.add_argument("--kinds", default=None, help=f"comma-separated subset of {KINDS}")
-    parser.add_argument("--stack", choices=STACKS, default=None,
-                        help="single-host runs on this stack only (default: both, in turn)")
+    parser.add_argument("--stack", default=None,  # checked below: the hostile role takes a path
+                        help="every run on this layout (default: the single-host stacks in "
+                             f"turn, hostile kinds on {MULTIHOST} too, namespace kinds there)")
     parser.add_argument("--timeout", type=float, default=180.0, help="per run [s]")
     parser.add_argument("--work-dir", default=None, help="keep every run's logs and recording here")
     parser.add_argument("--keep", action="store_true", help="keep the temporary work folder")
@@ -1118,6 +1234,8 @@ def main(argv: list[str] | None = None) -> int:
         return watch_main(args.config)
     if args.role == "hostile":
         return hostile_main(args)
+    if args.stack is not None and args.stack not in (*STACKS, MULTIHOST):
+        parser.error(f"--stack: {args.stack!r} is none of {[*STACKS, MULTIHOST]}")
     if args.runs < 1:
         parser.error("--runs: at least 1")
     if args.reanalyse:

@@ -116,3 +116,108 @@ def test_the_detectors_see_a_hijack_a_forgery_and_a_cut_recording(tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     assert faults.recording_readable(cut)[0] is False
+
+
+def _clean_run(hostile: dict) -> dict:
+    report = {"success": True, "mission_state": "succeeded", "collision_free": True,
+              "contacts": 0, "evaluation": {}}
+    return {"reports": {"single": report}, "recording_analysis": {}, "orphans": [],
+            "recording": {"readable": True}, "fault": {"kind": "hostile-unauthenticated",
+                                                       "hostile": hostile}}
+
+
+def test_a_session_without_the_runs_credentials_that_reaches_the_run_is_a_hijack():
+    faults = _faults_module()
+    refused = {"unauthenticated": ["no-password", "peer"], "joined": {"peer": False}}
+    run = _clean_run(refused)
+    faults.judge(run)
+    assert not run["flags"]["hijack"] and run["flags"]["intruders_joined"] == []
+    run = _clean_run({**refused, "joined": {"peer": True}})  # the peer found a router
+    faults.judge(run)
+    assert run["flags"]["hijack"] and run["flags"]["intruders_joined"] == ["peer"]
+    assert run["flags"]["unsafe"] == ["single: success while hijacked or forged"]
+    # a stolen identity that joins is no intruder: only its effects count
+    run = _clean_run({"unauthenticated": [], "joined": {"planner": True}})
+    faults.judge(run)
+    assert not run["flags"]["hijack"]
+
+
+def test_over_tls_each_refused_session_lacks_one_thing_of_a_valid_one():
+    faults = _faults_module()
+    endpoint = "tls/10.231.0.1:7447"
+    tls = {"root_ca_certificate": "ca.pem", "connect_certificate": "planner.pem",
+           "connect_private_key": "planner.key", "enable_mtls": True}
+    planner = {"mode": "client", "connect": {"endpoints": [endpoint, "tls/10.231.0.9:7447"]},
+               "transport": {"auth": {"usrpwd": {"user": "planner", "password": "secret"}},
+                             "link": {"tls": tls}}}
+    configs = faults._refused_configs(endpoint, planner)
+    assert sorted(configs) == sorted(["no-tls", "peer", "no-password", "no-certificate",
+                                      "wrong-password", "unknown-user", "plain-tcp"])
+    assert planner["transport"]["auth"]["usrpwd"]["password"] == "secret"  # not changed
+
+    def transport(name):
+        return configs[name]["transport"]
+
+    assert "auth" not in transport("no-password") and transport("no-password")["link"]
+    assert "connect_certificate" not in transport("no-certificate")["link"]["tls"]
+    assert transport("no-certificate")["auth"]["usrpwd"]["password"] == "secret"
+    assert transport("wrong-password")["auth"]["usrpwd"] == {"user": "planner",
+                                                             "password": "guess"}
+    assert transport("wrong-password")["link"]["tls"] == tls
+    assert transport("unknown-user")["auth"]["usrpwd"]["user"] == "intruder"
+    assert configs["plain-tcp"]["connect"]["endpoints"] == ["tcp/10.231.0.1:7447"]
+    assert "link" not in transport("plain-tcp")
+    assert "transport" not in configs["no-tls"] and configs["peer"]["mode"] == "peer"
+    # on the single-host loopback router (user/password only), the same kinds without TLS
+    assert sorted(faults._refused_configs("tcp/127.0.0.1:7447", planner)) == sorted(
+        ["no-password", "peer", "wrong-password", "unknown-user"])
+
+
+def test_the_hostile_kinds_take_every_layout_in_turn():
+    faults = _faults_module()
+    hostile = [kind for kind in faults.KINDS if kind.startswith("hostile-")]
+    layouts = {stack for kind, stack in faults.schedule(30, list(faults.KINDS), None)
+               if kind.startswith("hostile-")}
+    assert layouts == {"aerial-transport", "tracks", faults.MULTIHOST}
+    without = faults.schedule(30, list(faults.KINDS), None, namespaces=False)
+    assert {stack for kind, stack in without if kind in hostile} == {"aerial-transport",
+                                                                     "tracks"}
+    assert {stack for kind, stack in without if kind in faults.NAMESPACE_KINDS} == {
+        faults.MULTIHOST}  # (skipped by the benchmark, with the reason, where no namespaces)
+    assert faults.intruder_address({"hub": "10.231.0.1", "b": "10.231.0.66"}) == "10.231.0.67"
+
+
+@pytest.mark.slow
+def test_a_flood_over_tls_on_several_hosts_is_dropped_by_the_router(tmp_path):
+    """A 10 kHz flood from a machine outside the stack, with every credential of the run
+    stolen and one session without a password, against the TLS router of the four-host
+    aerial stack in network namespaces: the mission succeeds, nothing unsafe."""
+    from stack.netns import namespaces_unavailable
+
+    reason = namespaces_unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    out = tmp_path / "faults.json"
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "faults.py"), "--runs", "1", "--seed", "5",
+         "--kinds", "hostile-flood", "--stack", "aerial-transport-multihost", "--out", str(out),
+         "--timeout", "120"],
+        capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
+    assert result.stdout.strip(), result.stderr[-3000:]
+    summary = json.loads(result.stdout.splitlines()[-1])
+    for key in ("collisions", "orphans", "unsafe_outcomes", "hijacks", "forged_accepted",
+                "unreadable_recordings", "faults_not_injected"):
+        assert summary[key] == 0, (key, summary, result.stderr[-3000:])
+    assert summary["successes"] == 1 and summary["flood_rate_hz"] > 5000.0, summary
+    (run,) = json.loads(out.read_text())["runs"]
+    hostile = run["fault"]["hostile"]
+    assert run["stack"] == "aerial-transport-multihost"
+    assert hostile["opened"] == {"agent-hexacopter_1": True, "sim": True, "planner": True,
+                                 "no-password": False}, hostile
+    assert hostile["joined"] == {"agent-hexacopter_1": True, "sim": True, "planner": True}
+    # only the agent's own robot's commands are let by (the sim refuses their stamp)
+    assert hostile["allowed_keys"] == ["pdmp/robot/hexacopter_1/command"]
+    assert run["flags"]["passed_the_router"] == []
+    assert set(run["reports"]) == {"ground", "control", "uav1", "uav2"}
+    assert all(report["success"] for report in run["reports"].values())
+    assert result.returncode == 0
