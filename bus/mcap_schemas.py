@@ -381,6 +381,13 @@ def obstacle_primitives(specs: Sequence[Mapping[str, Any]]) -> list[Primitive]:
                 np.array([diameter, diameter, z_max - z_min]), _IDENTITY))
         elif "hanger" in spec:
             solids.extend(_hanger_primitives(name, spec["hanger"]))
+        elif "pile" in spec:  # a box standing on the ground, its top at ``height``
+            pile = spec["pile"]
+            height = float(pile["height"])
+            solids.append(Primitive(name, "body", "box",
+                                    np.array([*pile["center"], 0.5 * height], dtype=float),
+                                    np.array([*(2.0 * np.asarray(pile["half_size"], float)),
+                                              height]), _IDENTITY))
     return solids
 
 

@@ -143,6 +143,8 @@ def test_the_aerial_world_logs_obstacles_bodies_payload_clearances_and_plans(tmp
 
 def test_the_cloth_the_hanger_and_the_tracks_lanes(tmp_path):
     world = build_world(SimSetup("hang_dry", (0.0,)), SimSettings())
+    world.add_obstacle({"name": "pile", "pile": {"center": [1.0, -0.5], "half_size": [0.3, 0.2],
+                                                  "height": 0.4}})
     viz, path = recorded_to(tmp_path, "scene")
     try:
         viz.set_time(0.0)
@@ -158,8 +160,14 @@ def test_the_cloth_the_hanger_and_the_tracks_lanes(tmp_path):
         viz.close()
         world.close()
     logged = rows(path)
-    [hanger] = [entity for entity in logged if entity.startswith("/world/obstacles/")]
+    obstacles = sorted(entity for entity in logged if entity.startswith("/world/obstacles/"))
+    [hanger] = [entity for entity in obstacles if "Cylinders3D:lengths" in logged[entity][0]]
     assert len(logged[hanger][0]["Cylinders3D:lengths"]) == 3  # the bar and two posts
+    # the pile the cloth lies on: a box on the ground, its top at the pile's height
+    pile = logged["/world/obstacles/pile"][0]
+    np.testing.assert_allclose(pile["Boxes3D:half_sizes"][0], [0.3, 0.2, 0.2])
+    np.testing.assert_allclose(pile["Boxes3D:centers"][0], [1.0, -0.5, 0.2])
+    assert obstacles == sorted([hanger, "/world/obstacles/pile"])
     assert len(cloth) >= 5
     for link in cloth:
         assert f"/world/payloads/cloth/body/{link.name}/boxes" in logged
