@@ -1056,19 +1056,21 @@ def intruder_address(hosts: dict[str, str]) -> str:
 def schedule(runs: int, kinds: list[str], stack: str | None,
              namespaces: bool = True) -> list[tuple[str, str]]:
     """(kind, stack) of each run: kinds round-robin. The namespace kinds run on several hosts;
-    the hostile kinds on the two single-host stacks and, with ``namespaces``, the several-hosts
-    layout over TLS in turn; the others on the two single-host stacks in turn. ``stack`` puts
-    every run on one layout (``MULTIHOST``: the namespace and hostile kinds only)."""
+    the others on the two single-host stacks in turn, except that with ``namespaces`` every
+    second pass over the kinds puts the hostile ones on the several-hosts layout over TLS.
+    ``stack`` puts every run on one layout (``MULTIHOST``: the namespace and hostile kinds
+    only)."""
     plan = []
     for index in range(runs):
         kind = kinds[index % len(kinds)]
-        turn = index + index // len(kinds)  # the next layout at each pass over the kinds
+        passes = index // len(kinds)
+        turn = index + passes  # the other single-host stack at each pass over the kinds
         if kind in NAMESPACE_KINDS or stack == MULTIHOST:
             plan.append((kind, MULTIHOST))
         elif stack is not None:
             plan.append((kind, stack))
-        elif kind.startswith("hostile-") and namespaces:
-            plan.append((kind, (*STACKS, MULTIHOST)[turn % 3]))
+        elif kind.startswith("hostile-") and namespaces and passes % 2 == 1:
+            plan.append((kind, MULTIHOST))
         else:
             plan.append((kind, STACKS[turn % 2]))
     return plan

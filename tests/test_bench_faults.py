@@ -15,16 +15,22 @@ KEYS = ("runs", "collisions", "orphans", "unsafe_outcomes", "hijacks", "forged_a
         "unreadable_recordings", "hold_latency_p99_s", "skipped_kinds")
 
 
-@pytest.mark.slow
-def test_two_fault_runs_count_nothing_unsafe(tmp_path):
+def _bench(tmp_path: Path, runs: str, seed: str, kinds: str, stack: str
+           ) -> tuple[Path, subprocess.CompletedProcess, dict]:
+    """bench/faults.py as a user runs it: its details file, the process, its last JSON line."""
     out = tmp_path / "faults.json"
     result = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "faults.py"), "--runs", "2", "--seed", "3",
-         "--kinds", "hostile-forged-status,kill9-agent", "--stack", "tracks", "--out", str(out),
-         "--timeout", "120"],
+        [sys.executable, str(ROOT / "bench" / "faults.py"), "--runs", runs, "--seed", seed,
+         "--kinds", kinds, "--stack", stack, "--out", str(out), "--timeout", "120"],
         capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
     assert result.stdout.strip(), result.stderr[-3000:]
-    summary = json.loads(result.stdout.splitlines()[-1])
+    return out, result, json.loads(result.stdout.splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_two_fault_runs_count_nothing_unsafe(tmp_path):
+    out, result, summary = _bench(tmp_path, "2", "3", "hostile-forged-status,kill9-agent",
+                                  "tracks")
     assert all(key in summary for key in KEYS), summary
     assert summary["runs"] == 2 and summary["kinds"] == {"hostile-forged-status": 1,
                                                          "kill9-agent": 1}
@@ -176,9 +182,13 @@ def test_over_tls_each_refused_session_lacks_one_thing_of_a_valid_one():
 def test_the_hostile_kinds_take_every_layout_in_turn():
     faults = _faults_module()
     hostile = [kind for kind in faults.KINDS if kind.startswith("hostile-")]
-    layouts = {stack for kind, stack in faults.schedule(30, list(faults.KINDS), None)
-               if kind.startswith("hostile-")}
+    plan = faults.schedule(30, list(faults.KINDS), None)
+    layouts = {stack for kind, stack in plan if kind.startswith("hostile-")}
     assert layouts == {"aerial-transport", "tracks", faults.MULTIHOST}
+    # in the default 30 runs, each hostile kind once on one host and once on several
+    for kind in hostile:
+        assert sorted(stack == faults.MULTIHOST for name, stack in plan if name == kind) == [
+            False, True], kind
     without = faults.schedule(30, list(faults.KINDS), None, namespaces=False)
     assert {stack for kind, stack in without if kind in hostile} == {"aerial-transport",
                                                                      "tracks"}
@@ -197,14 +207,8 @@ def test_a_flood_over_tls_on_several_hosts_is_dropped_by_the_router(tmp_path):
     reason = namespaces_unavailable()
     if reason is not None:
         pytest.skip(reason)
-    out = tmp_path / "faults.json"
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "faults.py"), "--runs", "1", "--seed", "5",
-         "--kinds", "hostile-flood", "--stack", "aerial-transport-multihost", "--out", str(out),
-         "--timeout", "120"],
-        capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
-    assert result.stdout.strip(), result.stderr[-3000:]
-    summary = json.loads(result.stdout.splitlines()[-1])
+    out, result, summary = _bench(tmp_path, "1", "5", "hostile-flood",
+                                  "aerial-transport-multihost")
     for key in ("collisions", "orphans", "unsafe_outcomes", "hijacks", "forged_accepted",
                 "unreadable_recordings", "faults_not_injected"):
         assert summary[key] == 0, (key, summary, result.stderr[-3000:])
