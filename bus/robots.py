@@ -7,10 +7,13 @@ and every agent and the sim read them, so they are fixed here once.
 from __future__ import annotations
 
 __all__ = ["GROUND_STATE_NAMES", "GROUND_ARM_STATE_NAMES", "AERIAL_STATE_NAMES",
-           "AERIAL_TRANSPORT_ROBOTS", "HANG_DRY_ROBOTS", "robot_kind_of"]
+           "AERIAL_TRANSPORT_ROBOTS", "TRACKS_ROBOT", "HANG_DRY_ROBOTS", "robot_kind_of"]
 
 AERIAL_TRANSPORT_ROBOTS = ("hexacopter_1", "hexacopter_2")
 """Robot ids of the aerial-transport mission: the planner's robots and the sim's bodies."""
+
+TRACKS_ROBOT = "pioneer"
+"""Robot id of the tracks mission's one ground robot: the planner's robot and the sim's body."""
 
 HANG_DRY_ROBOTS = ("pioneer_left", "pioneer_right")
 """Robot ids of the hang-dry mission (left and right of the cloth)."""

@@ -29,7 +29,7 @@ from bus.models import (
     mounted_arm_model,
 )
 from bus.properties import BarProperties, ClothProperties, HexacopterProperties, arm_tip_offset_m
-from bus.robots import AERIAL_TRANSPORT_ROBOTS, HANG_DRY_ROBOTS
+from bus.robots import AERIAL_TRANSPORT_ROBOTS, HANG_DRY_ROBOTS, TRACKS_ROBOT
 from bus.validation import finite_number, finite_vector
 from sim.hexacopter import Hexacopter
 from sim.payloads import Bar, Cloth
@@ -38,7 +38,7 @@ from sim.world import Obstacle, World
 
 AERIAL_NAMES = AERIAL_TRANSPORT_ROBOTS
 BAR_NAME = "bar"
-TRACKS_NAME = "pioneer"
+TRACKS_NAME = TRACKS_ROBOT
 HANG_DRY_NAMES = HANG_DRY_ROBOTS
 CLOTH_NAME = "cloth"
 HANGER_NAME = "hanger"

@@ -32,7 +32,7 @@ import numpy as np
 
 from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
-from bus.robots import GROUND_STATE_NAMES
+from bus.robots import GROUND_STATE_NAMES, TRACKS_ROBOT
 from pdmp._angles import wrap_angle
 from planner.missions.base import (
     MissionAdapter,
@@ -45,8 +45,8 @@ from planner.missions.base import (
 
 __all__ = ["TracksMission"]
 
-ROBOT_ID = "pioneer"
-"""The simulator's name of the tracks robot (``sim.scenarios.TRACKS_NAME``)."""
+ROBOT_ID = TRACKS_ROBOT
+"""The tracks robot's id, the simulator's name of it too (:data:`bus.robots.TRACKS_ROBOT`)."""
 
 
 class TracksMission(MissionAdapter):
