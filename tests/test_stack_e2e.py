@@ -134,6 +134,35 @@ def test_aerial_transport_with_twin_obstacles_carries_the_bar(tmp_path):
     assert bar["max_grasp_gap_m"] < 0.01  # both grippers held it all the way
     np.testing.assert_allclose(bar["position_m"], [3.0, 0.0, 1.0], atol=0.15)  # carried 6 m
     assert report["evaluation"]["envelope_clearance_m"] > 0.0
+    _the_rerun_recording_shows_the_aerial_world(Path(report["rerun"]), report)
+
+
+def _the_rerun_recording_shows_the_aerial_world(rrd: Path, report: dict) -> None:
+    """The run's own ``.rrd`` (``pdmp up``'s default), read back: both obstacles (the box from
+    when it appeared), each vehicle's and the bar's links moving, the plans with their
+    re-plans, the phases and the clearances the sim measured."""
+    from tests.test_viz import rows
+
+    logged = rows(rrd)
+    wall, box = logged["/world/obstacles/low_wall"], logged["/world/obstacles/tall_box"]
+    assert wall[0]["sim_time_ns"] == 0 and len(box) == 1 and box[0]["sim_time_ns"] > 1e9
+    assert box[0]["Boxes3D:half_sizes"][0] == pytest.approx([0.1, 0.9, 0.9])
+    for body in ("robots/hexacopter_1", "robots/hexacopter_2", "payloads/bar"):
+        entity = f"/world/{body}/body"
+        assert len(logged[entity]) > 100, body  # its pose, through the flight
+        assert any(name.startswith(entity + "/base_link/") for name in logged), body
+        moved = [row["Transform3D:translation"][0] for row in logged[entity]]
+        assert np.ptp(np.asarray(moved)[:, 0]) > 5.0, body  # carried 6 m along x
+    for robot in ("hexacopter_1", "hexacopter_2"):
+        assert len(logged[f"/world/plans/{robot}"]) == 1 + report["replans"]
+        assert len(logged[f"/world/robots/{robot}/path"]) > 10
+    phases = [row["TextLog:text"][0].split()[2] for row in logged["/planner/phases"]]
+    assert phases[-1] == report["phases"][-1] and sorted(set(phases)) == sorted(report["phases"])
+    # the sim's clearance of every body, never below what the physics report says
+    clearance = [row["Scalars:scalars"][0] for body in ("bar", "hexacopter_1", "hexacopter_2")
+                 for row in logged[f"/sim/clearance_m/{body}"]]
+    assert len(clearance) > 300
+    assert min(clearance) >= report["min_clearance_m"] - 1e-6 > 0.0
 
 
 @pytest.mark.slow
