@@ -16,6 +16,7 @@ import numpy as np
 __all__ = [
     "as_vector",
     "as_matrix",
+    "check",
     "check_positive",
     "check_finite",
     "finite_number",
@@ -64,6 +65,13 @@ def non_negative_number(value: object, name: str) -> float:
     if number < 0.0:
         raise ValueError(f"{name}: must be >= 0, got {value!r}")
     return number
+
+
+def check(condition: bool, message: str) -> None:
+    """Raise ``ValueError(message)`` unless ``condition`` (for checks the helpers here do not
+    cover; ``message`` in this module's style)."""
+    if not condition:
+        raise ValueError(message)
 
 
 def check_positive(value: float, name: str) -> None:

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from pdmp._checks import check
 from pdmp._config import to_plain
 from pdmp._files import write_atomically
 from planner.scenarios.aerial.demos import DemoSet, _worker
@@ -68,11 +69,6 @@ __all__ = [
 FORMAT_VERSION = 1
 SCENARIO = "aerial-transport"
 _DIMENSIONS = 13
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,15 +95,15 @@ class ActiveSettings:
     n_workers: int = 1
 
     def __post_init__(self) -> None:
-        _check(self.n_initial >= 4, f"n_initial: must be >= 4, got {self.n_initial!r}")
-        _check(self.max_demos >= self.n_initial,
-               f"max_demos: must be >= n_initial ({self.n_initial}), got {self.max_demos!r}")
-        _check(self.batch >= 1, f"batch: must be >= 1, got {self.batch!r}")
-        _check(self.pool_size >= 1, f"pool_size: must be >= 1, got {self.pool_size!r}")
-        _check(math.isfinite(self.target_success) and 0.0 < self.target_success <= 1.0,
-               f"target_success: must be in (0, 1], got {self.target_success!r}")
-        _check(self.seed >= 0, f"seed: must be >= 0, got {self.seed!r}")
-        _check(self.n_workers >= 1, f"n_workers: must be >= 1, got {self.n_workers!r}")
+        check(self.n_initial >= 4, f"n_initial: must be >= 4, got {self.n_initial!r}")
+        check(self.max_demos >= self.n_initial,
+              f"max_demos: must be >= n_initial ({self.n_initial}), got {self.max_demos!r}")
+        check(self.batch >= 1, f"batch: must be >= 1, got {self.batch!r}")
+        check(self.pool_size >= 1, f"pool_size: must be >= 1, got {self.pool_size!r}")
+        check(math.isfinite(self.target_success) and 0.0 < self.target_success <= 1.0,
+              f"target_success: must be in (0, 1], got {self.target_success!r}")
+        check(self.seed >= 0, f"seed: must be >= 0, got {self.seed!r}")
+        check(self.n_workers >= 1, f"n_workers: must be >= 1, got {self.n_workers!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import Literal
 
-from pdmp._checks import finite_number, interval, non_negative_number, positive_number
+from pdmp._checks import check, finite_number, interval, non_negative_number, positive_number
 from pdmp._management import SafetyConfig
 from planner.scenarios.aerial.active import ActiveSettings
 from planner.scenarios.aerial.geometry import Cylinder
@@ -26,11 +26,6 @@ from planner.scenarios.aerial.settings import (
 from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 
 STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,17 +64,17 @@ class PrimitiveSettings(BasePrimitiveSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check(self.gp_mean in ("constant", "linear"),
-               f"gp_mean: expected 'constant' or 'linear', got {self.gp_mean!r}")
-        _check(math.isfinite(self.gp_noise) and 0.0 <= self.gp_noise <= 1.0,
-               f"gp_noise: must be in [0, 1], got {self.gp_noise!r}")
+        check(self.gp_mean in ("constant", "linear"),
+              f"gp_mean: expected 'constant' or 'linear', got {self.gp_mean!r}")
+        check(math.isfinite(self.gp_noise) and 0.0 <= self.gp_noise <= 1.0,
+              f"gp_noise: must be in [0, 1], got {self.gp_noise!r}")
         # (mapping is 'gpr' here: the base settings refuse another, model files keep only GPRs)
-        _check(self.targets in ("discrete", "spline"),
-               f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
-        _check(self.rollout in ("euler", "exact"),
-               f"rollout: expected 'euler' or 'exact', got {self.rollout!r}")
-        _check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
-               f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
+        check(self.targets in ("discrete", "spline"),
+              f"targets: expected 'discrete' or 'spline', got {self.targets!r}")
+        check(self.rollout in ("euler", "exact"),
+              f"rollout: expected 'euler' or 'exact', got {self.rollout!r}")
+        check(math.isfinite(self.settle_fraction) and 0.0 <= self.settle_fraction <= 1.0,
+              f"settle_fraction: must be in [0, 1], got {self.settle_fraction!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,39 +136,39 @@ class ClassSettings:
     replan_join_smoothing_s4: float = 0.01
 
     def __post_init__(self) -> None:
-        _check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
+        check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
         for field in ("replan_join_side_states", "replan_join_vertical_states"):
             names = getattr(self, field)
             for i, name in enumerate(names):
-                _check(name in STATE_NAMES, f"{field}[{i}]: unknown state {name!r} "
-                                            f"(known: {', '.join(STATE_NAMES)})")
-            _check(len(set(names)) == len(names), f"{field}: names must be distinct")
+                check(name in STATE_NAMES, f"{field}[{i}]: unknown state {name!r} "
+                                           f"(known: {', '.join(STATE_NAMES)})")
+            check(len(set(names)) == len(names), f"{field}: names must be distinct")
         non_negative_number(self.replan_join_delay_s, "replan_join_delay_s")
         non_negative_number(self.replan_join_weight, "replan_join_weight")
         non_negative_number(self.replan_join_smoothing_s4, "replan_join_smoothing_s4")
-        _check(self.learned_order in ("classifier", "cost"),
-               "learned_order: expected 'classifier' or 'cost'")
-        _check(self.neighbours >= 1, f"neighbours: must be >= 1, got {self.neighbours!r}")
-        _check(self.learned_max_rank >= 0,
-               f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
-        _check(self.decision in ("shortest", "classifier"),
-               "decision: expected 'shortest' or 'classifier'")
+        check(self.learned_order in ("classifier", "cost"),
+              "learned_order: expected 'classifier' or 'cost'")
+        check(self.neighbours >= 1, f"neighbours: must be >= 1, got {self.neighbours!r}")
+        check(self.learned_max_rank >= 0,
+              f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
+        check(self.decision in ("shortest", "classifier"),
+              "decision: expected 'shortest' or 'classifier'")
         for i, name in enumerate(self.scaled_states):
-            _check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
-                                        f"{', '.join(STATE_NAMES)})")
-        _check(len(set(self.scaled_states)) == len(self.scaled_states),
-               "scaled_states: names must be distinct")
+            check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
+                                       f"{', '.join(STATE_NAMES)})")
+        check(len(set(self.scaled_states)) == len(self.scaled_states),
+              "scaled_states: names must be distinct")
         for i, name in enumerate(self.timing_states):
-            _check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
-            _check(name not in self.scaled_states,
-                   f"timing_states[{i}]: {name!r} is also in scaled_states")
+            check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
+            check(name not in self.scaled_states,
+                  f"timing_states[{i}]: {name!r} is also in scaled_states")
         for i, value in enumerate(self.timing_scales):
             finite_number(value, f"timing_scales[{i}]")
-        _check(len(self.scales) >= 1, "scales: need at least one value")
+        check(len(self.scales) >= 1, "scales: need at least one value")
         for i, value in enumerate(self.scales):
             non_negative_number(value, f"scales[{i}]")
-        _check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
-               "scales: must contain 1.0 (the regression's own style)")
+        check(any(abs(value - 1.0) < 1e-12 for value in self.scales),
+              "scales: must contain 1.0 (the regression's own style)")
         non_negative_number(self.accept_margin_m, "accept_margin_m")
 
 
@@ -253,8 +248,8 @@ class AerialConfig:
     online: OnlineSettings | None = None
 
     def __post_init__(self) -> None:
-        _check(self.scenario == "aerial-transport",
-               f"scenario: expected 'aerial-transport', got {self.scenario!r}")
+        check(self.scenario == "aerial-transport",
+              f"scenario: expected 'aerial-transport', got {self.scenario!r}")
         self.settings()  # the cross-section checks of AerialSettings
         if self.safety is not None:
             self.safety.sets(STATE_NAMES)  # every unsafe set names states of q

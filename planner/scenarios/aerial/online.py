@@ -30,17 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from pdmp._checks import positive_number
+from pdmp._checks import check, positive_number
 from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive
 from planner.scenarios.aerial.demos import avoidance_label, plan_demonstration
 from planner.scenarios.base import DemoSet
 
 __all__ = ["OnlineSettings", "OnlineLearner", "ModelVersion"]
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,8 +62,8 @@ class OnlineSettings:
     def __post_init__(self) -> None:
         from planner.scenarios.aerial.settings import OPTIMAL_PLANNERS
 
-        _check(self.planner in OPTIMAL_PLANNERS,
-               f"planner: expected one of {list(OPTIMAL_PLANNERS)}, got {self.planner!r}")
+        check(self.planner in OPTIMAL_PLANNERS,
+              f"planner: expected one of {list(OPTIMAL_PLANNERS)}, got {self.planner!r}")
         positive_number(self.budget_s, "budget_s")
         positive_number(self.sample_dt_s, "sample_dt_s")
 
