@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from pdmp import path_length_cost
 from pdmp._checks import finite_number, interval, json_number, non_negative_number, positive_number
 from pdmp._config import to_plain
 from pdmp._management import SafetyConfig
@@ -557,7 +558,7 @@ class Hurdle2D(Scenario):
         mids = 0.5 * (positions[1:] + positions[:-1])
         clearance = float(np.min(self.clearance(env, np.vstack([positions, mids]))))
         goal_error = float(np.linalg.norm(positions[-1] - self.goal))
-        length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+        length = float(path_length_cost(positions[None])[0])
         success = (
             clearance >= self.config.validation.min_clearance
             and goal_error <= self.config.validation.goal_tolerance
