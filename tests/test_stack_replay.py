@@ -101,6 +101,33 @@ def test_compare_finds_the_first_difference():
     assert "1 recorded, 0 replayed" in compare(outputs(), fewer, 1e-9)["mismatch"]
 
 
+def test_every_field_of_a_mission_status_is_compared():
+    """Discrete fields of the status exactly, its floats within the tolerance; a field an
+    older recording leaves out (``recoveries``, ``tracking_error_m``) is not held against the
+    replay."""
+    base = {"phase": "U", "plan_safe": True, "obstacles_known": 1, "resumed": False,
+            "recoveries": 0, "mission_time_s": 2.5, "plan_duration_s": 9.0,
+            "goal_error_m": 0.02, "tracking_error_m": {"pioneer": 0.01}}
+
+    def outputs(**changes):
+        summary = {key: value for key, value in {**base, **changes}.items() if value != "-"}
+        return planner_outputs([("s", schema.MissionStatus(2.5, "running", summary))])
+
+    assert compare(outputs(), outputs())["match"]
+    assert compare(outputs(), outputs(goal_error_m=0.02 * (1 + 1e-13)))["match"]
+    for change in ({"plan_safe": False}, {"obstacles_known": 2}, {"resumed": True},
+                   {"recoveries": 1}, {"goal_error_m": None}, {"goal_error_m": 0.021},
+                   {"mission_time_s": 2.6}, {"plan_duration_s": 9.5},
+                   {"tracking_error_m": {"pioneer": 0.02}},
+                   {"tracking_error_m": {"pioneer": 0.01, "other": 0.0}}):
+        report = compare(outputs(), outputs(**change))
+        assert not report["match"], change
+        assert report["mismatch"].startswith("statuses[0]"), (change, report["mismatch"])
+    older = outputs(recoveries="-", tracking_error_m="-")  # recorded before those fields
+    assert compare(older, outputs(recoveries=2, tracking_error_m={"pioneer": 0.5}))["match"]
+    assert not compare(older, outputs(recoveries=2, plan_safe=False))["match"]
+
+
 def test_floats_match_within_the_relative_tolerance_and_discrete_fields_exactly():
     """Round-off of another kernel (relative 1e-13 here) passes; a planner change does not."""
     path = np.column_stack([np.linspace(0, 4, 11), np.ones((11, 2))])

@@ -25,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -109,12 +109,26 @@ def planner_outputs(messages: list[tuple[str, Any]]) -> dict[str, list]:
     return grouped
 
 
-def _status_view(message: Any) -> tuple:
+_NEWER_FIELDS: Final = ("recoveries", "tracking_error_m")
+"""Status fields older recordings leave out: compared only where the recording has them."""
+
+
+def _status_view(message: Any, recorded: Any = None) -> tuple[tuple, list[float | None]]:
     """What a replay compares of a mission status (typed: :class:`bus.reports.MissionReport`;
-    a malformed summary raises ``MessageError``, naming the field)."""
+    a malformed summary raises ``MessageError``, naming the field): the discrete fields, to be
+    equal, and the floats, to agree within the tolerance (a None only with a None). With the
+    ``recorded`` status beside it, the :data:`_NEWER_FIELDS` that one lacks are left out."""
     report = MissionReport.from_dict(message.summary, f"mission status at {message.stamp} s")
-    return (message.stamp, message.state, report.reason, report.plan_id, report.replans,
-            report.phase, report.index, tuple(report.sequence))
+    kept = {name: name in (message if recorded is None else recorded).summary
+            for name in _NEWER_FIELDS}
+    tracking = (report.tracking_error_m or {}) if kept["tracking_error_m"] else {}
+    discrete = (message.state, report.reason, report.plan_id, report.replans, report.phase,
+                report.index, tuple(report.sequence), report.resumed,
+                report.recoveries if kept["recoveries"] else None, report.plan_safe,
+                report.obstacles_known, report.fallbacks, tuple(sorted(tracking)))
+    floats = [report.mission_time_s, report.plan_duration_s, report.goal_error_m,
+              *(value for _, value in sorted(tracking.items()))]
+    return discrete, floats
 
 
 @dataclass(frozen=True)
@@ -204,9 +218,19 @@ def compare(recorded: dict[str, list], replayed: dict[str, list],
                          f"{b.phase!r}#{b.index} at {b.stamp}")
                 close(where, "stamps", a.stamp, b.stamp)
             elif group == "statuses":
-                if _status_view(a)[1:] != _status_view(b)[1:]:
-                    fail(f"{where}: recorded {_status_view(a)}, replayed {_status_view(b)}")
+                (discrete_a, floats_a), (discrete_b, floats_b) = _status_view(a), _status_view(b,
+                                                                                          a)
+                if discrete_a != discrete_b:
+                    fail(f"{where}: recorded {discrete_a} at {a.stamp}, replayed {discrete_b} "
+                         f"at {b.stamp}")
                 close(where, "stamps", a.stamp, b.stamp)
+                nones_a = [value is None for value in floats_a]
+                if nones_a != [value is None for value in floats_b]:
+                    fail(f"{where}: recorded floats {floats_a}, replayed {floats_b}")
+                else:
+                    close(where, "mission time, plan duration, goal and tracking errors",
+                          [v for v in floats_a if v is not None],
+                          [v for v in floats_b if v is not None])
             else:
                 head_a = (a.plan_id, a.phase, list(a.state_names), a.positions.shape,
                           a.velocities.shape)
