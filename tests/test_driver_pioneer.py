@@ -298,6 +298,211 @@ def test_fuzzed_bytes_never_crash_the_endpoint(sim):
         assert driver.link_ok
 
 
+# A P3-DX SIP's fixed part: x, y, theta, left and right wheel speeds, battery, stall and bumpers,
+# control, flags, compass (18 bytes), then the sonar count.
+SIP_FIXED_BYTES = 18
+FUZZ_KINDS = ("random", "bad_checksum", "truncated", "oversized_count", "undersized_count",
+              "malformed_sip", "sonar_overrun", "other_packet")
+
+
+def fuzzed_sip_stream(rng: random.Random, rounds: int):
+    """A robot's byte stream: ``rounds`` valid SIPs, each followed by one to three bad items.
+
+    The valid SIPs move the robot along x and y, across the 15-bit wrap of the x counter.
+    Returns ``(items, sips, counts)``: the byte strings in sending order, the valid SIPs in
+    order, and how many bad items of each of :data:`FUZZ_KINDS` there are.
+    """
+    items: list[bytes] = []
+    sips: list[aria.Sip] = []
+    counts = dict.fromkeys(FUZZ_KINDS, 0)
+    for i in range(rounds):
+        sip = aria.Sip(moving=True, x_raw=(0x7F00 + 7 * i) & 0x7FFF, y_raw=2000 + 3 * i,
+                       theta_raw=(5 * i) % 2048, left_vel_raw=195, right_vel_raw=205,
+                       battery_dv=125, flags=aria.FLAG_MOTORS_ON)
+        frame = aria.encode_sip(sip)
+        items.append(frame)
+        sips.append(sip)
+        payload = frame[4:-2]
+        for _ in range(rng.randint(1, 3)):
+            kind = rng.choice(FUZZ_KINDS)
+            counts[kind] += 1
+            if kind == "random":
+                items.append(rng.randbytes(rng.randint(1, 300)))
+            elif kind == "bad_checksum":  # one bit flipped after the count byte
+                damaged = bytearray(frame)
+                damaged[rng.randrange(3, len(damaged))] ^= 1 << rng.randrange(8)
+                items.append(bytes(damaged))
+            elif kind == "truncated":  # shorter than its count says (the next bytes fill it)
+                items.append(frame[:rng.randrange(3, len(frame))])
+            elif kind == "oversized_count":
+                items.append(aria.SYNC_BYTES + bytes([rng.randint(aria.MAX_COUNT + 1, 255)])
+                             + rng.randbytes(rng.randint(0, 60)))
+            elif kind == "undersized_count":
+                items.append(aria.SYNC_BYTES + bytes([rng.randint(0, aria.MIN_COUNT - 1)])
+                             + rng.randbytes(rng.randint(0, 4)))
+            elif kind == "malformed_sip":  # a well-framed SIP cut short inside its fields
+                items.append(aria.encode_frame(rng.choice(sorted(aria.SIP_IDS)),
+                                               payload[:rng.randrange(SIP_FIXED_BYTES)]))
+            elif kind == "sonar_overrun":  # more sonar readings announced than sent
+                announced = rng.randint(1, 20)
+                items.append(aria.encode_frame(aria.SIP_MOVING, payload[:SIP_FIXED_BYTES]
+                                               + bytes([announced])
+                                               + rng.randbytes(3 * rng.randrange(announced))))
+            else:
+                command = rng.choice([c for c in range(256) if c not in aria.SIP_IDS])
+                items.append(aria.encode_frame(command, rng.randbytes(rng.randint(0, 20))))
+    return items, sips, counts
+
+
+class FuzzingRobot:
+    """A fake robot on a TCP port of its own: a P3-DX's handshake echoes, then, once the host
+    sent ``OPEN``, ``items`` one after the other ``pace_s`` apart, then a copy of the last valid
+    SIP every 20 ms until :meth:`stop_sips`.
+
+    ``from_host`` holds the host's packets, ``host_packets_at_end`` how many had come when the
+    items were all sent, ``valid_sips_sent`` the valid SIPs sent (items' and copies).
+    """
+
+    def __init__(self, items: list[bytes], last_sip: aria.Sip, valid_in_items: int,
+                 pace_s: float = 0.004) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.items, self.last_sip, self.pace_s = items, last_sip, pace_s
+        self.from_host: list[aria.Packet] = []
+        self.host_packets_at_end = 0
+        self.valid_sips_sent = 0
+        self._valid_in_items = valid_in_items
+        self.items_sent = threading.Event()
+        self.error: BaseException | None = None
+        self._reader = aria.PacketReader()
+        self._handshake = 0  # SYNCs echoed; 4 once OPEN came
+        self._sending = threading.Event()
+        self._sending.set()
+        self._sips_stopped = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _receive(self, connection: socket.socket) -> bool:
+        """Read what the host sent, echo the SYNCs before OPEN; False once the host closed."""
+        while True:
+            try:
+                data = connection.recv(4096)
+            except (BlockingIOError, TimeoutError):
+                return True
+            if not data:
+                return False
+            for packet in self._reader.feed(data):
+                self.from_host.append(packet)
+                # SYNC0, SYNC1, SYNC2 in turn are echoed, then OPEN (SYNC1's id) opens.
+                if self._handshake < 3 and packet.command_id == self._handshake:
+                    connection.sendall(aria.encode_sync2_reply("fuzz-p1")
+                                       if packet.command_id == aria.SYNC2
+                                       else aria.encode_packet(packet.command_id))
+                    self._handshake += 1
+                elif self._handshake == 3 and packet.command_id == aria.OPEN:
+                    self._handshake = 4
+
+    def _serve(self) -> None:
+        try:
+            self.server.settimeout(5.0)
+            connection, _ = self.server.accept()
+            with connection:
+                connection.settimeout(0.01)
+                deadline = time.monotonic() + 5.0
+                while self._handshake < 4:
+                    assert time.monotonic() < deadline, "no OPEN from the host"
+                    assert self._receive(connection), "the host closed during the handshake"
+                connection.setblocking(False)
+                for item in self.items:
+                    connection.sendall(item)
+                    time.sleep(self.pace_s)
+                    self._receive(connection)
+                self.valid_sips_sent = self._valid_in_items
+                self.host_packets_at_end = len(self.from_host)
+                self.items_sent.set()
+                copy = aria.encode_sip(self.last_sip)
+                while self._sending.is_set():
+                    connection.sendall(copy)
+                    self.valid_sips_sent += 1
+                    time.sleep(0.02)
+                    if not self._receive(connection):
+                        break
+                self._sips_stopped.set()
+                while self._receive(connection):
+                    time.sleep(0.01)
+        except BaseException as error:  # surfaced by close()
+            self.error = error
+        finally:
+            self.items_sent.set()
+            self._sips_stopped.set()
+
+    def stop_sips(self) -> None:
+        self._sending.clear()
+        assert self._sips_stopped.wait(2.0)
+
+    def close(self) -> None:
+        self._sending.clear()
+        self.server.close()
+        self._thread.join(timeout=5.0)
+        if self.error is not None:
+            raise self.error
+
+
+def test_fuzzed_frames_between_sips_never_crash_the_driver(monkeypatch):
+    """After a valid handshake the robot sends 150 valid SIPs with random bytes, bad
+    checksums, truncated frames, byte counts out of range, malformed SIPs and unknown packets
+    between them (seeded): no exception in any thread, both driver threads alive, every valid
+    SIP parsed into the state, every bad SIP and frame counted, set-points still sent."""
+    thread_errors = []
+    monkeypatch.setattr(threading, "excepthook", thread_errors.append)
+    items, sips, counts = fuzzed_sip_stream(random.Random(12), rounds=150)
+    assert all(counts.values())  # every kind is in the stream
+    robot = FuzzingRobot(items, sips[-1], len(sips))
+    try:
+        driver = PioneerDriver(ROBOT, f"tcp://127.0.0.1:{robot.port}",
+                               PioneerSettings(sip_timeout_s=0.5))
+        with driver.start():
+            assert driver.robot_name == "fuzz-p1"
+            sip_counts = []
+            deadline = time.monotonic() + 5.0
+            while not robot.items_sent.is_set() and time.monotonic() < deadline:
+                driver.send(velocity(0.2, 0.0))
+                sip_counts.append(driver.status().sip_count)
+                time.sleep(0.02)
+            assert robot.items_sent.is_set() and robot.error is None
+            # The state kept updating while the garbage came, and every valid SIP was parsed.
+            assert len(sip_counts) > 5 and len(set(sip_counts)) > 0.25 * len(sip_counts)
+            assert wait_for(lambda: driver.status().sip_count >= len(sips), 1.0)
+            unwrapper = aria.OdometryUnwrapper(aria.P3DX)
+            for sip in sips:
+                x, y = unwrapper.update(sip.x_raw, sip.y_raw)
+            status = driver.status()
+            assert (status.x_m, status.y_m) == pytest.approx((x, y), abs=1e-9)
+            assert x > 0.3  # x crossed the counter's wrap and was unwrapped
+            assert status.yaw_rad == pytest.approx(aria.P3DX.heading_rad(sips[-1].theta_raw))
+            assert status.v_m_s == pytest.approx(0.2) and status.motors_enabled
+            # Both threads are alive: set-points still go out and the link is up.
+            assert all(thread.is_alive() for thread in driver._threads)
+            driver.send(velocity(0.1, math.radians(17)))
+            assert wait_for(lambda: {(p.command_id, p.int_arg())
+                                     for p in robot.from_host[robot.host_packets_at_end:]}
+                            >= {(aria.VEL, 100), (aria.RVEL, 17)}, 1.0)
+            assert driver.link_ok and driver.pop_events() == []
+            robot.stop_sips()
+            time.sleep(0.15)
+            # Valid SIPs counted exactly; malformed ones and other packets as errors, exactly.
+            assert driver.stats["sips"] == robot.valid_sips_sent
+            assert driver.stats["sip_errors"] == counts["malformed_sip"] + counts["sonar_overrun"]
+            assert driver.stats["other_packets"] == counts["other_packet"]
+            framing = driver._reader.stats  # the frame parser's own counters
+            assert framing["bad_checksum"] >= counts["bad_checksum"] + counts["truncated"]
+            assert framing["bad_count"] >= counts["oversized_count"] + counts["undersized_count"]
+            assert framing["garbage_bytes"] > 1000
+    finally:
+        robot.close()
+    assert thread_errors == []
+
+
 class CorruptingProxy:
     """TCP proxy between driver and endpoint that turns the first SYNC0 echo into a SYNC1."""
 

@@ -8,11 +8,13 @@ exactly as a real vehicle would be flown (MAVSDK 4.x, udpin on loopback).
 from __future__ import annotations
 
 import math
+import random
 import socket
 import time
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 from scipy.spatial.transform import Rotation
 
 from bus import schema
@@ -38,6 +40,7 @@ from sim.px4_endpoint import (
     Px4Endpoint,
     Px4EndpointSettings,
     ned_frd_rotation_from_enu_flu,
+    px4_custom_mode,
     swap_enu_ned,
 )
 
@@ -324,3 +327,116 @@ def test_vehicle_restart_is_reported_and_start_recovers(flight):
     np.testing.assert_allclose(f.position(), [0.2, 0.2, 1.3], atol=0.05)
     f.driver.finish()
     assert not f.endpoint.armed
+
+
+# ---------------------------------------------------------------------------- hostile input
+FUZZ_SYSTEM = 99  # a ground station that is neither the vehicle (1) nor MAVSDK (245)
+
+
+def vehicle_lies() -> list[bytes]:
+    """Well-formed frames from the vehicle's own ids (1, 1) that would, if MAVSDK took them,
+    put the vehicle 100 m away, upside down, disarmed in MANUAL, and landed."""
+    mav = mavlink.MAVLink(None, 1, 1)
+    return [message.pack(mav) for message in (
+        mavlink.MAVLink_local_position_ned_message(0, 100.0, 100.0, -50.0, 9.0, 9.0, 9.0),
+        mavlink.MAVLink_attitude_quaternion_message(0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                          mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                          px4_custom_mode(1), mavlink.MAV_STATE_STANDBY, 3),
+        mavlink.MAVLink_extended_sys_state_message(0, mavlink.MAV_LANDED_STATE_ON_GROUND),
+    )]
+
+
+MAVLINK_FUZZ_KINDS = ("random", "magic_noise", "bad_crc", "truncated", "wrong_length",
+                      "unknown_flags", "jumbo")
+
+
+def malformed_mavlink(rng: random.Random, lies: list[bytes]) -> tuple[str, bytes]:
+    """One hostile datagram: random bytes (now and then 2-60 kB of them), bytes after a
+    MAVLink 1 or 2 start byte, or one of ``lies`` with a bit flipped after the start byte (its
+    CRC fails), cut short, with a wrong length byte, or with an incompatibility flag no
+    MAVLink version defines (CRC recomputed: it must be dropped all the same)."""
+    kind = rng.choice(MAVLINK_FUZZ_KINDS[:-1]) if rng.random() > 0.02 else "jumbo"
+    lie = bytearray(rng.choice(lies))
+    if kind == "random":
+        return kind, rng.randbytes(rng.randint(1, 300))
+    if kind == "jumbo":
+        return kind, rng.randbytes(rng.randint(2000, 60000))
+    if kind == "magic_noise":
+        return kind, bytes([rng.choice((0xFD, 0xFE))]) + rng.randbytes(rng.randint(0, 280))
+    if kind == "bad_crc":
+        lie[rng.randrange(1, len(lie))] ^= 1 << rng.randrange(8)
+    elif kind == "truncated":
+        del lie[rng.randrange(1, len(lie)):]
+    elif kind == "wrong_length":
+        lie[1] = rng.choice([value for value in range(256) if value != lie[1]])
+    else:
+        lie[2] |= rng.choice((0x02, 0x40, 0x80, 0xFE))
+        message_id = int.from_bytes(lie[7:10], "little")
+        crc = mavlink.x25crc(bytes(lie[1:-2]))
+        crc.accumulate(bytes([mavlink.mavlink_map[message_id].crc_extra]))
+        lie[-2:] = crc.crc.to_bytes(2, "little")
+    return kind, bytes(lie)
+
+
+def test_malformed_mavlink_toward_the_driver_port_never_breaks_the_link(flight):
+    """Hostile datagrams on the driver's ``udpin`` port, from a second socket, mid-flight.
+
+    The driver never sees bytes: MAVSDK owns the socket, parses every datagram that arrives
+    on it, whoever sent it, and hands the driver decoded telemetry. What is exercised is that
+    stack, MAVSDK's parser and the driver's callbacks behind it: while the fuzz runs, the link
+    must stay up, telemetry keep coming, the vehicle stay armed in offboard, set-points keep
+    reaching the vehicle, and none of the lies inside the broken frames reach the driver's
+    state or events. A valid HEARTBEAT of a ground station first makes MAVSDK take the fuzzing
+    socket as a peer (from then on it sends its heartbeats and set-points there too): proof
+    that the socket's datagrams reach MAVSDK's parser on this port. Run with the lies sent
+    intact, the test fails (the state jumps 100 m or turns upside down; a disarm is reported).
+    """
+    f = flight()
+    f.driver.start()
+    fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fuzzer.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 17)
+    fuzzer.bind(("127.0.0.1", 0))
+    fuzzer.setblocking(False)
+    driver_port = ("127.0.0.1", f.port)
+    try:
+        ground_station = mavlink.MAVLink(None, FUZZ_SYSTEM, 190)
+        fuzzer.sendto(mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3).pack(ground_station),
+            driver_port)
+        rng, lies = random.Random(12), vehicle_lies()
+        sent = dict.fromkeys(MAVLINK_FUZZ_KINDS, 0)
+        answers, ages, sends = [], [], 0
+        setpoints_before = f.endpoint.stats["setpoints"]
+        target = np.array([0.5, -0.3, 1.4])
+        started = time.monotonic()
+        while time.monotonic() - started < 2.5:
+            kind, datagram = malformed_mavlink(rng, lies)
+            try:
+                fuzzer.sendto(datagram, driver_port)
+                sent[kind] += 1
+            except BlockingIOError:
+                pass
+            f.driver.send(go_to(target))
+            sends += 1
+            state = f.driver.latest_state(0.0)
+            assert state is not None, "telemetry lost while fuzzed"
+            assert np.all(np.abs(state.position_m[:2]) < 1.0) and 0.7 < state.position_m[2] < 1.7
+            assert np.all(np.abs(state.quaternion_xyzw[:2]) < 0.1)  # level, not upside down
+            ages.append(f.driver.telemetry_age_s)
+            while True:
+                try:
+                    answers.append(fuzzer.recv(65535))
+                except BlockingIOError:
+                    break
+            time.sleep(0.004)
+    finally:
+        fuzzer.close()
+    assert all(sent.values()) and sum(sent.values()) > 200
+    assert answers and all(answer[0] == 0xFD for answer in answers)  # MAVSDK heard us
+    assert max(ages) < 0.3  # telemetry comes every 20 ms; 0.5 s of silence is a lost link
+    assert f.driver.link_ok and f.driver.pop_events() == []
+    assert f.driver.armed and f.driver.flight_mode == "offboard"
+    assert f.endpoint.armed and f.endpoint.flight_mode == "offboard"
+    assert f.endpoint.stats["setpoints"] - setpoints_before > 0.5 * sends
+    np.testing.assert_allclose(f.position(), target, atol=0.05)
