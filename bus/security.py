@@ -40,12 +40,14 @@ other routers of a mesh, which connect to it); any other host's holds only its o
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import ipaddress
 import json
 import os
 import secrets
 import shutil
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -399,10 +401,25 @@ class RunCredentials:
 
 
 def _write_private(path: Path, text: str) -> None:
-    descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(descriptor, "w") as stream:
-        stream.write(text)
-    os.chmod(path, 0o600)
+    """Write ``text`` to ``path``, readable by its owner only, atomically: a temporary sibling
+    (``mkstemp`` makes it mode 0600) renamed into place. Every launcher of a several-hosts run
+    loads (and so rewrites) the client files of a folder the hosts may share; a truncating
+    write let one read an empty file while another wrote it. Unchanged content is not written."""
+    with contextlib.suppress(OSError):
+        if path.is_file() and not path.is_symlink() and path.read_text() == text:
+            os.chmod(path, 0o600)
+            return
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(descriptor, "w") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
 
 
 def access_control(stack: StackSpec, stand_in_for: Sequence[str] = (), *,

@@ -195,6 +195,35 @@ def test_each_host_gets_only_its_share(tmp_path):
         (shares / "uav1" / "tls" / "agent-hexacopter_1.pem").resolve())
 
 
+def test_loading_a_shared_folder_never_leaves_a_client_file_half_written(tmp_path):
+    """Each launcher of a several-hosts run loads the credentials folder, which writes the
+    client files for where the folder is. With hosts sharing one folder, a truncating write let
+    one launcher read an empty ``launcher.json5`` while another wrote it (a fault bench run
+    ended 'Empty config file'): a load that changes nothing writes nothing, and one that
+    changes a file renames a complete one over it."""
+    import shutil
+
+    from bus.stackfile import stack_dir
+
+    stack = load_stack(stack_dir() / "multihost" / "aerial-transport-multihost.toml")
+    made = RunCredentials.make_for_stack(stack, tmp_path / "c")
+    launcher = made.client_file("launcher")
+    before = launcher.stat()
+    RunCredentials.load(made.directory)
+    after = launcher.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    moved = tmp_path / "moved"
+    shutil.copytree(made.directory, moved)  # copied to a host: the paths inside change
+    copied = (moved / launcher.name).stat()
+    RunCredentials.load(moved)
+    rewritten = (moved / launcher.name).stat()
+    assert rewritten.st_ino != copied.st_ino  # a new file renamed into place, not truncated
+    assert (rewritten.st_mode & 0o777) == 0o600
+    config = json.loads((moved / launcher.name).read_text())
+    assert config["transport"]["link"]["tls"]["root_ca_certificate"].startswith(str(moved))
+    assert not [path for path in moved.iterdir() if path.name.startswith(".")]  # no temporaries
+
+
 def test_a_user_missing_from_a_share_is_named_with_the_folder(tmp_path):
     import subprocess
     import sys
