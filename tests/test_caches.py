@@ -8,6 +8,7 @@ file may change, and a writer pointed at the package is refused.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -126,3 +127,24 @@ def test_a_case_class_accepts_every_path_of_its_direction(tmp_path, monkeypatch,
     assert states is path["states"]
     with pytest.raises(RuntimeError, match="passes over-noyaw, not left-yaw"):
         ClassDemonstrator(world, "left-yaw", [], tmp_path).make_demonstration(env)
+
+
+def test_a_stricter_clearance_asks_the_aerial_generator_for_another_world(world):
+    """The management loop's stricter try sets the set's own ``clearance``: the generator's
+    cylinder widens by it and the request is a new one (it was the same world and cache key,
+    so the try repeated the one before it)."""
+    env = world.demonstrations(None, progress=False).envs[0]
+    demonstrator = ClassDemonstrator(world, "right", [], None, plan_missing=False)
+    unsafe = SafetyCylinder(states=("x_o", "y_o", "z_o"), center=(-1.5, -1.1), radius=0.6,
+                            axial_range=(0.0, 2.0))
+    base = world.config.safety.generator_clearance
+    worlds = {factor: demonstrator._world(env, [unsafe if factor is None else
+                                                dataclasses.replace(unsafe,
+                                                                    clearance=factor * base)],
+                                          None) for factor in (None, 1.0, 2.0)}
+    radii = {factor: [o["cylinder"]["radius"] for o in value["obstacles"] if "cylinder" in o]
+             for factor, value in worlds.items()}
+    assert radii[None] == radii[1.0]  # the default clearance is the generator's own
+    assert radii[2.0][-1] == pytest.approx(radii[None][-1] + base)  # (the set's, last)
+    keys = {factor: demonstrator._key(value) for factor, value in worlds.items()}
+    assert keys[None] == keys[1.0] != keys[2.0]

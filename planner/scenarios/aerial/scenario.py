@@ -1013,7 +1013,8 @@ class ClassDemonstrator:
 
     # the generator
     def obstacles_for(self, unsafe_sets: Sequence[UnsafeSet], clearance_m: float) -> list[Cylinder]:
-        """Obstacles that keep the motion ``clearance_m`` out of each unsafe set.
+        """Obstacles that keep the motion ``clearance_m`` out of each unsafe set (the set's own
+        ``clearance`` where it has one: the management loop's stricter try sets it).
 
         * A body set (:class:`pdmp._safety.BodyCylinder` over ``x_o, y_o, z_o, psi_o``: the
           envelope's parts against a vertical cylinder) becomes that cylinder itself, widened by
@@ -1031,11 +1032,12 @@ class ClassDemonstrator:
         obstacles = []
         for index, unsafe_set in enumerate(unsafe_sets):
             states = tuple(unsafe_set.states)
+            clearance = clearance_m if unsafe_set.clearance is None else unsafe_set.clearance
             if isinstance(unsafe_set, SafetyBodyCylinder) \
                     and states == ("x_o", "y_o", "z_o", "psi_o"):
-                radius = unsafe_set.radius + clearance_m
+                radius = unsafe_set.radius + clearance
             elif isinstance(unsafe_set, SafetyCylinder) and states == ("x_o", "y_o", "z_o"):
-                radius = unsafe_set.radius - radius_c + clearance_m
+                radius = unsafe_set.radius - radius_c + clearance
             else:
                 raise ValueError(f"unsafe_sets[{index}]: the aerial generator takes vertical "
                                  "cylinders over (x_o, y_o, z_o) or body cylinders over "
