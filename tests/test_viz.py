@@ -289,3 +289,31 @@ def test_pdmp_up_writes_the_png_summary_beside_the_rerun_file(tracks_run):
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 30_000
     width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     assert (width, height) == (1320, 715)  # 12 x 6.5 in at 110 dpi
+
+
+def test_the_rerun_and_summary_options_of_pdmp_up(tmp_path):
+    """``--rerun none`` logs nothing and writes no ``.rrd``; ``save`` names the merged file;
+    ``connect`` streams to the URL; ``spawn`` is refused headless; anything else is refused
+    with the forms it takes. ``--summary none`` writes no PNG; by default it goes beside the
+    ``.rrd``."""
+    from stack.commands.up import summary_path, viz_from_args
+
+    default = tmp_path / "out" / "tracks-1.rrd"
+    assert viz_from_args(["none"], headless=True, default_output=default) == (None, None)
+    assert viz_from_args(None, headless=True) == (None, None)  # no default: no logging
+    config, output = viz_from_args(None, headless=True, default_output=default)
+    assert output == default and config.mode == "save"
+    assert viz_from_args(["save", str(tmp_path / "mine.rrd")], True)[1] == tmp_path / "mine.rrd"
+    config, output = viz_from_args(["connect", "rerun+http://127.0.0.1:9876/proxy"], True)
+    assert output is None and config.mode == "connect"
+    for bad, message in ((["spawn"], "not with --headless"), (["save", "x.png"], "end in .rrd"),
+                         (["sideways"], "expected 'save FILE.rrd'")):
+        with pytest.raises(ValueError, match=message):
+            viz_from_args(bad, headless=True, default_output=default)
+    stem = tmp_path / "out" / "tracks-1"
+    assert summary_path("none", default, stem) is None
+    assert summary_path(None, default, stem) == default.with_suffix(".png")
+    assert summary_path(None, None, stem) == stem.with_suffix(".png")
+    with pytest.raises(ValueError, match="must end in .png"):
+        summary_path("summary.jpg", default, stem)
+    assert not (tmp_path / "out").exists()  # deciding writes nothing
