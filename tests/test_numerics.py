@@ -8,6 +8,7 @@ management loop's outcome, the safety verdicts, plan acceptance, the class and t
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -197,6 +198,42 @@ def test_the_aerial_class_choice_survives_perturbed_features():
         assert order == planner.class_order(_perturbed(features, i))
         orders.add(order[0])
     assert len(orders) > 1  # the sample exercises more than one class
+
+
+def _perturbed_env(env, seed: int):
+    """Every number of an environment (start, goal, obstacles) moved by 1e-9 relative."""
+    rng = np.random.default_rng(seed)
+
+    def move(value):
+        if isinstance(value, dict):
+            return {key: move(item) for key, item in value.items()}
+        if isinstance(value, list):
+            return [move(item) for item in value]
+        if isinstance(value, float):
+            return value * (1.0 + 1e-9 * rng.uniform(-1.0, 1.0))
+        return value
+
+    return move(json.loads(json.dumps(env)))
+
+
+def test_the_aerial_learned_plans_acceptance_survives_perturbed_environments():
+    """The learned plan's class, its verification on the bodies and the variance gate decide
+    the same on environments moved by 1e-9 relative (a plan whose certified clearance lay
+    within round-off of the margin could flip either way, both safe: the margin is > 0)."""
+    scenario = load_scenario("aerial-transport")
+    planner = scenario.learn_planner(scenario.demonstrations(None, progress=False))
+    envs = scenario.sample_environments(30, np.random.default_rng(321))
+    outcomes = []
+    for i, env in enumerate(envs):
+        decided = []
+        for version in (env, _perturbed_env(env, i)):
+            result = scenario.plan_learned(planner, version)
+            decided.append((result.class_label, bool(result.accepted),
+                            scenario.learned_ok(result)))
+        assert decided[0] == decided[1], (i, decided)
+        outcomes.append(decided[0])
+    assert {accepted for _, accepted, _ in outcomes} == {True, False}  # both sides are exercised
+    assert len({label for label, _, _ in outcomes}) > 1
 
 
 def test_the_tracks_phase_decision_survives_perturbed_features():
