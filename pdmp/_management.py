@@ -543,7 +543,8 @@ def manage_demonstrations(
                 f"demonstration management did not converge in {settings.max_iterations} "
                 f"iterations: {len(unsafe_envs)} of {len(range_envs)} environments of the range "
                 f"and {len(unsafe_demos)} demonstrations remain unsafe (sets entered: "
-                f"{', '.join(entered) or 'none'}); e.g. {remaining[:5]}{failed}",
+                f"{', '.join(entered) or 'none'}); e.g. {remaining[:5]}; tried: "
+                f"{_tried(removed, added)}{failed}",
                 remaining, report, records,
             )
         progress_made = _fix(
@@ -746,6 +747,21 @@ def _fix(
     survivors = [r for m, r in enumerate(records) if m not in to_remove]
     records[:] = survivors + new_records
     return bool(new_records) or bool(to_remove)
+
+
+def _tried(removed: list[dict[str, Any]], added: list[dict[str, Any]]) -> str:
+    """What the loop did, for an error: demonstrations removed, and those added by request
+    (unsafe environment, boundary, replacement, stricter...) and by the strategy that made them
+    (which initial guess, which clearance)."""
+    def counted(items: list[str]) -> str:
+        counts: dict[str, int] = {}
+        for item in items:
+            counts[item] = counts.get(item, 0) + 1
+        return ", ".join(f"{count} {name}" for name, count in counts.items()) or "none"
+
+    return (f"{len(removed)} demonstration(s) removed, {len(added)} added (by request: "
+            f"{counted([str(a['reason']) for a in added])}; by strategy: "
+            f"{counted([str(a['strategy']) for a in added])})")
 
 
 def _base_clearance(scenario: Any) -> float:

@@ -157,6 +157,15 @@ def test_the_loop_stops_at_its_bound_with_what_remains(demo_cache):
     assert error.value.remaining and all(0.4 < env["height"] < 0.9
                                          for env in error.value.remaining)
     assert len(error.value.records) == 3
+    assert "tried: 0 demonstration(s) removed, 0 added" in message  # stopped before any fix
+    with pytest.raises(ManagementError) as error:
+        _run(UNSAFE, demo_cache, max_iterations=2)
+    message = str(error.value)
+    assert "did not converge in 2 iterations" in message, message
+    tried = message.split("tried: ", 1)[1]
+    assert tried.startswith(f"{error.value.report['removed']} demonstration(s) removed, "
+                            f"{error.value.report['added']} added (by request: "), tried
+    assert "by strategy: " in tried and "from " in tried, tried  # e.g. "from the nearest ..."
 
 
 class _CarelessHurdle(Hurdle2D):
