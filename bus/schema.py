@@ -64,7 +64,7 @@ from typing import Any, ClassVar, Final
 import numpy as np
 
 from bus import keys
-from bus.reports import PhysicsReport
+from bus.reports import MissionReport, PhysicsReport
 from bus.validation import MessageError, canonical_json, real
 
 MAGIC: Final = b"PDMP"
@@ -596,7 +596,10 @@ class MissionStatus(Message):
     state : str
         One of :data:`MISSION_STATES`.
     summary : dict
-        JSON-able details (str keys, finite numbers), e.g. ``{"phases_done": 3}``.
+        The planner's mission report as JSON (str keys, finite numbers): every field
+        :class:`bus.reports.MissionReport` declares is checked on construction, so on
+        :func:`decode` (a wrong type names the field); keys it does not declare pass as they
+        are. Readers take it typed with ``MissionReport.from_dict(summary)``.
     """
 
     TYPE_NAME: ClassVar[str] = "MissionStatus"
@@ -613,6 +616,7 @@ class MissionStatus(Message):
                 f"{'MissionStatus.summary'} must be a dict, got {type(self.summary).__name__}"
             )
         self._set("summary", _canonical_json(self.summary, "MissionStatus.summary"))
+        MissionReport.from_dict(self.summary, "MissionStatus.summary")  # typed fields checked
 
 
 @dataclass(frozen=True, eq=False)

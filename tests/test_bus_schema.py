@@ -524,3 +524,19 @@ def test_a_reader_changing_its_message_changes_no_later_one():
     first = schema.decode(payload)
     first.state_names.append("z")  # a careless reader
     assert list(schema.decode(payload).state_names) == ["x", "y"]
+
+
+def test_a_mission_status_checks_the_reports_typed_fields_on_decode():
+    """The summary is the planner's MissionReport: a known field of the wrong type is refused
+    when the message is built and when it is decoded (naming the field); unknown keys pass."""
+    good = schema.MissionStatus(1.0, "running", {"replans": 22, "phase": "U", "custom": [1]})
+    wire = schema.encode(good)
+    assert schema.decode(wire).summary["custom"] == [1]
+    for field, value in (("replans", "two"), ("plan_safe", 1.5), ("sequence", "U"),
+                         ("tracking_error_m", {"pioneer": "far"})):
+        with pytest.raises(MessageError, match=f"MissionStatus.summary.{field}"):
+            schema.MissionStatus(1.0, "running", {field: value})
+    # the same bytes with a string in the place of the count (same length: the framing holds)
+    assert wire.count(b'"replans":22') == 1
+    with pytest.raises(MessageError, match="MissionStatus.summary.replans"):
+        schema.decode(wire.replace(b'"replans":22', b'"replans":""'))
