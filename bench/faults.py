@@ -528,6 +528,7 @@ def analyse_recording(path: Path) -> dict[str, Any]:
     """Hostile traces, flown paths against the plans, holds and the clock, from a recording."""
     from bus import schema
     from bus.recording import read_recording
+    from bus.reports import AgentDetail, MissionReport
 
     plans: dict[str, list[np.ndarray]] = {}
     flown: dict[str, list[list[float]]] = {}
@@ -582,19 +583,18 @@ def analyse_recording(path: Path) -> dict[str, Any]:
                 newest_command[message.robot_id] = max(
                     newest_command.get(message.robot_id, -math.inf), message.stamp)
         elif stream == "heartbeat" and key.split("/")[1] == "robot":
-            with contextlib.suppress(ValueError, TypeError):
-                detail = json.loads(message.detail)
-                if isinstance(detail.get("plan_id"), int):
-                    agent_plans.setdefault(message.node, set()).add(detail["plan_id"])
-                if message.status == "holding" and detail.get("hold_since_s") is not None:
-                    holds.setdefault(message.node, []).append(
-                        (float(detail["hold_since_s"]), log_time))
+            with contextlib.suppress(ValueError, TypeError):  # (a MessageError is a ValueError)
+                detail = AgentDetail.from_json(message.detail, f"{key} at {message.stamp} s")
+                if detail.plan_id is not None:
+                    agent_plans.setdefault(message.node, set()).add(detail.plan_id)
+                if message.status == "holding" and detail.hold_since_s is not None:
+                    holds.setdefault(message.node, []).append((detail.hold_since_s, log_time))
         elif stream == "status":
-            summary = message.summary
-            if (summary.get("replans") == FORGED_REPLANS
-                    or summary.get("sim_time_s") == FORGED_SIM_TIME_S
-                    or summary.get("goal_error_m") == FORGED_GOAL_ERROR_M
-                    or summary.get("min_clearance_m") == FORGED_CLEARANCE_M):
+            report = MissionReport.from_dict(message.summary)  # checked when decoded
+            if (report.replans == FORGED_REPLANS
+                    or report.extra.get("sim_time_s") == FORGED_SIM_TIME_S
+                    or report.goal_error_m == FORGED_GOAL_ERROR_M
+                    or report.extra.get("min_clearance_m") == FORGED_CLEARANCE_M):
                 hostile(key, "forged_statuses")
     deviation = {}
     for robot, points in flown.items():
