@@ -424,15 +424,8 @@ def free_udp_ports(count: int) -> list[int]:
 def _drivers_child(ports: list[int], duration_s: float, rate_hz: float) -> None:
     """The bare drivers: start them all in this process, print ``start``, stream set-points
     for ``duration_s``, print the CPU of that window (then close them)."""
-    from drivers import px4
     from drivers.px4 import Px4Driver, Px4DriverSettings
 
-    # Every Px4Driver.start() installs MAVSDK's one log callback anew; mavsdk.log_subscribe
-    # drops its reference to the old one before the library lets go of it, so with several
-    # drivers in a process a driver's MAVSDK thread can call a freed callback (a segfault, one
-    # start in ten here). Install it once, before any driver starts; a driver's is then none.
-    px4._silence_mavsdk()
-    px4._silence_mavsdk = lambda: None
     drivers = [Px4Driver(f"uav{k}", f"udpin://127.0.0.1:{port}",
                          Px4DriverSettings(connect_timeout_s=30.0))
                for k, port in enumerate(ports)]

@@ -263,16 +263,25 @@ def _enum(kind: Any, value: Any) -> Any:
         return kind.UNKNOWN
 
 
+def _forward_mavsdk_log(level: Any, message: str, _file: str | None, _line: int) -> bool:
+    logger.debug("MAVSDK %s: %s", getattr(level, "name", level), message)
+    return True  # suppress MAVSDK's default printing
+
+
+_MAVSDK_LOG = {"installed": False, "lock": threading.Lock()}
+"""MAVSDK has one log callback per process, so this is process state by nature: installed
+once, never replaced (``log_subscribe`` drops its reference to the previous callback while the
+library's threads may still call it: with several drivers in a process, re-installing it on
+each start crashed one start in ten)."""
+
+
 def _silence_mavsdk() -> None:
-    """Route MAVSDK's own (coloured, chatty) log lines to this module's logger at DEBUG.
-
-    MAVSDK has one log callback per process; every driver installs the same one.
-    """
-    def forward(level: Any, message: str, _file: str | None, _line: int) -> bool:
-        logger.debug("MAVSDK %s: %s", getattr(level, "name", level), message)
-        return True  # suppress MAVSDK's default printing
-
-    log_subscribe(forward)
+    """Route MAVSDK's own (coloured, chatty) log lines to this module's logger at DEBUG: the
+    process's one MAVSDK log callback, installed by the first driver to start."""
+    with _MAVSDK_LOG["lock"]:
+        if not _MAVSDK_LOG["installed"]:
+            log_subscribe(_forward_mavsdk_log)
+            _MAVSDK_LOG["installed"] = True
 
 
 class Px4Driver(Driver):

@@ -440,3 +440,18 @@ def test_malformed_mavlink_toward_the_driver_port_never_breaks_the_link(flight):
     assert f.endpoint.armed and f.endpoint.flight_mode == "offboard"
     assert f.endpoint.stats["setpoints"] - setpoints_before > 0.5 * sends
     np.testing.assert_allclose(f.position(), target, atol=0.05)
+
+
+def test_mavsdk_s_log_callback_is_installed_once_per_process(monkeypatch):
+    """MAVSDK has one log callback per process and frees the old one on a new subscribe while
+    its threads may still call it: several drivers in one process, each installing it on start,
+    crashed one start in ten. The first driver installs it; later ones leave it."""
+    from drivers import px4
+
+    installed = []
+    monkeypatch.setattr(px4, "log_subscribe", installed.append)
+    monkeypatch.setitem(px4._MAVSDK_LOG, "installed", False)
+    for _ in range(3):
+        px4._silence_mavsdk()
+    assert installed == [px4._forward_mavsdk_log]
+    assert installed[0](None, "a line", None, 0) is True  # MAVSDK's own printing suppressed
