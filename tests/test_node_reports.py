@@ -2,6 +2,7 @@
 its stack file once."""
 
 import argparse
+from types import SimpleNamespace
 
 import pytest
 
@@ -16,8 +17,11 @@ def test_the_planner_log_line_reads_the_reason_through_the_mission_report(caplog
     status = schema.MissionStatus(1.0, "failed", {"state": "failed", "reason": "bar hit a post"})
     assert PlannerNode._reason(status) == "bar hit a post"
     assert PlannerNode._reason(schema.MissionStatus(1.0, "running", {})) == ""
-    malformed = schema.MissionStatus(1.0, "running", {"reason": 3})
-    assert PlannerNode._reason(malformed) == ""  # logged, never raised
+    # a malformed report never reaches the planner as a message: the bus refuses it ...
+    with pytest.raises(schema.MessageError, match="MissionStatus.summary.reason"):
+        schema.MissionStatus(1.0, "running", {"reason": 3})
+    # ... and the log line would not raise on one that came some other way
+    assert PlannerNode._reason(SimpleNamespace(stamp=1.0, summary={"reason": 3})) == ""
     assert "reason" in caplog.text
 
 
