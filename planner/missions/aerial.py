@@ -315,7 +315,6 @@ class AerialMission(MissionAdapter):
     def plan(self, observations: Sequence[ObstacleObservation]) -> NominalPlan:
         """Plan through the observed obstacles, one avoidance phase per obstacle met."""
         from planner.scenarios.aerial import features
-        from planner.scenarios.aerial.scenario import centre_lengths
         from planner.scenarios.aerial.twin import passed_index
 
         if self.primitive is None:
@@ -367,20 +366,10 @@ class AerialMission(MissionAdapter):
                                                   if k <= event])
             remaining = self._environment([specs[i] for i in known])
             accept = self.scenario.acceptance(everything_known)
-            second = None
-            if self.scenario.config.classes.learned:  # the learned re-plan first, no search
-                second = self.primitive.replan_learned(
-                    features(remaining), q0, goal, accept, float(times[event]),
-                    positions[event], velocities[event], duration, positions.shape[0] - event,
-                    self.scenario.rejoin_settings(self.primitive.labels))
-                if not self.scenario.learned_ok(second):
-                    second = None
-            if second is None:
-                second = self.primitive.plan(
-                    features(remaining), q0, goal, margin=accept, cost=centre_lengths,
-                    cost_dims=(0, 1, 2), start_time_s=float(times[event]),
-                    q_init=positions[event], qd_init=velocities[event], duration_s=duration,
-                    n_steps=positions.shape[0] - event)
+            # the learned re-plan first (no search), then the search
+            second = self.scenario.replan(
+                self.primitive, features(remaining), q0, goal, accept, float(times[event]),
+                positions[event], velocities[event], duration, positions.shape[0] - event)
             positions = np.vstack([positions[:event], second.positions])
             velocities = np.vstack([velocities[:event], second.velocities])
             segments.append(_Segment(event, target, second.class_label, bool(second.accepted),

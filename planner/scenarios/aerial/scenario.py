@@ -664,6 +664,25 @@ class AerialTransport(Scenario):
                                             classes.replan_join_smoothing_s4)
         return out
 
+    def replan(self, primitive: ClassifiedPrimitive, features: np.ndarray, q0: np.ndarray,
+               goal: np.ndarray, margin: Callable[[np.ndarray], float], start_time_s: float,
+               q_init: np.ndarray, qd_init: np.ndarray, duration_s: float,
+               n_steps: int) -> ClassifiedPlanResult:
+        """A re-plan part-way through a running motion (the same primitive run continues from
+        ``(q_init, qd_init)`` at ``start_time_s``): with ``[classes] learned`` the learned one
+        first (:meth:`ClassifiedPrimitive.replan_learned`, rejoining each class's motion by
+        :meth:`rejoin_settings`) if it is verified and in range, else the scaled search of
+        :meth:`ClassifiedPrimitive.plan`. The stack's mission and :func:`.twin.plan_twin`."""
+        if self.config.classes.learned:
+            learned = primitive.replan_learned(
+                features, q0, goal, margin, start_time_s, q_init, qd_init, duration_s, n_steps,
+                self.rejoin_settings(primitive.labels))
+            if self.learned_ok(learned):
+                return learned
+        return primitive.plan(features, q0, goal, margin=margin, cost=centre_lengths,
+                              cost_dims=(0, 1, 2), start_time_s=start_time_s, q_init=q_init,
+                              qd_init=qd_init, duration_s=duration_s, n_steps=n_steps)
+
     def learned_ok(self, result: ClassifiedPlanResult) -> bool:
         """A learned plan is flown when verified and within the GP variance gate."""
         return bool(result.accepted and not result.gp_variance > self.max_gp_variance)

@@ -32,7 +32,6 @@ from planner.scenarios.aerial.environment import (
     travel_extent,
     travel_frame,
 )
-from planner.scenarios.aerial.geometry import centre_lengths
 
 __all__ = ["TwinPlan", "passed_index", "plan_twin", "example_twin_environments"]
 
@@ -148,23 +147,11 @@ def plan_twin(
     switch_time = float(first.times[switch])
     steps = first.positions.shape[0] - switch
     # the same execution time and sample spacing as the running motion: its phase carries on;
-    # the learned re-plan first (rejoining the class's motion, [classes] replan_join_*) where
-    # the config asks for the learned plan, as the stack's mission does, then the search
-    second = None
-    if scenario.config.classes.learned:
-        second = primitive.replan_learned(
-            scenario.features(second_env), q0, goal, scenario.acceptance(env), switch_time,
-            first.positions[switch], first.velocities[switch], first.duration_s, steps,
-            scenario.rejoin_settings(primitive.labels))
-        if not scenario.learned_ok(second):
-            second = None
-    if second is None:
-        second = primitive.plan(
-            scenario.features(second_env), q0, goal, margin=scenario.acceptance(env),
-            cost=centre_lengths, cost_dims=(0, 1, 2), start_time_s=switch_time,
-            q_init=first.positions[switch], qd_init=first.velocities[switch],
-            duration_s=first.duration_s, n_steps=steps,
-        )
+    # the learned re-plan first where the config asks for the learned plan, as the stack's
+    # mission does, then the search
+    second = scenario.replan(primitive, scenario.features(second_env), q0, goal,
+                             scenario.acceptance(env), switch_time, first.positions[switch],
+                             first.velocities[switch], first.duration_s, steps)
     if not math.isclose(float(second.times[0]), switch_time, rel_tol=0.0, abs_tol=1e-9):
         raise RuntimeError("twin re-plan: its first sample is not at the switch time")
     return TwinPlan(
