@@ -36,6 +36,7 @@ import json
 import logging
 import math
 import time
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
@@ -754,10 +755,7 @@ def _tried(removed: list[dict[str, Any]], added: list[dict[str, Any]]) -> str:
     (unsafe environment, boundary, replacement, stricter...) and by the strategy that made them
     (which initial guess, which clearance)."""
     def counted(items: list[str]) -> str:
-        counts: dict[str, int] = {}
-        for item in items:
-            counts[item] = counts.get(item, 0) + 1
-        return ", ".join(f"{count} {name}" for name, count in counts.items()) or "none"
+        return ", ".join(f"{count} {name}" for name, count in Counter(items).items()) or "none"
 
     return (f"{len(removed)} demonstration(s) removed, {len(added)} added (by request: "
             f"{counted([str(a['reason']) for a in added])}; by strategy: "

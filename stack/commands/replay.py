@@ -218,8 +218,8 @@ def compare(recorded: dict[str, list], replayed: dict[str, list],
                          f"{b.phase!r}#{b.index} at {b.stamp}")
                 close(where, "stamps", a.stamp, b.stamp)
             elif group == "statuses":
-                (discrete_a, floats_a), (discrete_b, floats_b) = _status_view(a), _status_view(b,
-                                                                                          a)
+                discrete_a, floats_a = _status_view(a)
+                discrete_b, floats_b = _status_view(b, recorded=a)
                 if discrete_a != discrete_b:
                     fail(f"{where}: recorded {discrete_a} at {a.stamp}, replayed {discrete_b} "
                          f"at {b.stamp}")

@@ -28,6 +28,14 @@ from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
 
 
+def _check_state_names(names: tuple[str, ...], field: str) -> None:
+    """Distinct names of :data:`STATE_NAMES`, or ``ValueError`` naming ``field`` and the entry."""
+    for i, name in enumerate(names):
+        check(name in STATE_NAMES, f"{field}[{i}]: unknown state {name!r} (known: "
+                                   f"{', '.join(STATE_NAMES)})")
+    check(len(set(names)) == len(names), f"{field}: names must be distinct")
+
+
 @dataclasses.dataclass(frozen=True)
 class PrimitiveSettings(BasePrimitiveSettings):
     """``[primitive]``: the PDMP of each class and its GPR (see :func:`learn_primitive`).
@@ -138,11 +146,7 @@ class ClassSettings:
     def __post_init__(self) -> None:
         check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
         for field in ("replan_join_side_states", "replan_join_vertical_states"):
-            names = getattr(self, field)
-            for i, name in enumerate(names):
-                check(name in STATE_NAMES, f"{field}[{i}]: unknown state {name!r} "
-                                           f"(known: {', '.join(STATE_NAMES)})")
-            check(len(set(names)) == len(names), f"{field}: names must be distinct")
+            _check_state_names(getattr(self, field), field)
         non_negative_number(self.replan_join_delay_s, "replan_join_delay_s")
         non_negative_number(self.replan_join_weight, "replan_join_weight")
         non_negative_number(self.replan_join_smoothing_s4, "replan_join_smoothing_s4")
@@ -153,11 +157,7 @@ class ClassSettings:
               f"learned_max_rank: must be >= 0 (0 = all classes), got {self.learned_max_rank!r}")
         check(self.decision in ("shortest", "classifier"),
               "decision: expected 'shortest' or 'classifier'")
-        for i, name in enumerate(self.scaled_states):
-            check(name in STATE_NAMES, f"scaled_states[{i}]: unknown state {name!r} (known: "
-                                       f"{', '.join(STATE_NAMES)})")
-        check(len(set(self.scaled_states)) == len(self.scaled_states),
-              "scaled_states: names must be distinct")
+        _check_state_names(self.scaled_states, "scaled_states")
         for i, name in enumerate(self.timing_states):
             check(name in STATE_NAMES, f"timing_states[{i}]: unknown state {name!r}")
             check(name not in self.scaled_states,
