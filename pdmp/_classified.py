@@ -90,7 +90,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from pdmp._checks import as_vector, check_positive
+from pdmp._checks import as_vector, check_positive, non_negative_number
 from pdmp._primitive import GeneralizedPrimitive, PlanResult
 from pdmp._rollout import ClosedForm
 from pdmp._ties import stable_order, tie_groups
@@ -318,10 +318,7 @@ class RejoinSettings:
             raise ValueError(f"dims: need state-variable indices >= 0, got {self.dims!r}")
         object.__setattr__(self, "dims", tuple(int(d) for d in self.dims))
         for name in ("delay_s", "weight", "smoothing_s4"):
-            value = float(getattr(self, name))
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, non_negative_number(getattr(self, name), name))
 
 
 class ClassifiedPrimitive:

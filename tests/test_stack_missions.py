@@ -456,7 +456,7 @@ def test_the_learned_style_update_rejoins_the_class_motion_at_the_second_obstacl
 
     with pytest.raises(ValueError, match="dims: need state-variable indices"):
         RejoinSettings(())
-    with pytest.raises(ValueError, match="smoothing_s4: must be a finite number >= 0"):
+    with pytest.raises(ValueError, match="smoothing_s4: must be >= 0, got -1.0"):
         RejoinSettings((0,), smoothing_s4=-1.0)
     with pytest.raises(ValueError, match=r"join.dims: expected indices in \[0, 7\)"):
         aerial_active.primitive.replan_learned(

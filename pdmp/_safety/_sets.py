@@ -35,6 +35,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from pdmp._checks import finite_number, non_negative_number, positive_number
 from pdmp._safety._solvers import (
     _Prepared,
     _PreparedBall,
@@ -67,28 +68,30 @@ VELOCITY_SUFFIX = "_dot"
 # ----------------------------------------------------------------------------- validation helpers
 def _numbers(values: Any, where: str, length: int | None = None,
              allow_infinite: bool = False) -> tuple[float, ...]:
-    """A tuple of finite floats (or +-inf / None as inf when ``allow_infinite``)."""
+    """A tuple of finite floats (:func:`finite_number`; :func:`_bound` when ``allow_infinite``),
+    a bad entry named ``where[i]``; a list, a tuple or an array, checked entry by entry (a bool
+    or a string is never a number), then its length."""
     if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
-        raise ValueError(f"{where}: expected a list of numbers, got {values!r}")
-    out = []
-    for i, value in enumerate(values):
-        out.append(_number(value, f"{where}[{i}]", allow_infinite))
+        raise ValueError(f"{where}: must be a list of numbers, got {values!r}")
+    entry = _bound if allow_infinite else finite_number
+    out = tuple(entry(value, f"{where}[{i}]") for i, value in enumerate(values))
     if length is not None and len(out) != length:
-        raise ValueError(f"{where}: expected {length} values (one per state), got {len(out)}")
-    return tuple(out)
+        raise ValueError(f"{where}: must have {length} values (one per state), got {len(out)}")
+    return out
 
 
-def _number(value: Any, where: str, allow_infinite: bool = False) -> float:
-    if value is None and allow_infinite:
+def _bound(value: Any, where: str) -> float:
+    """A bound of :class:`Bounds`: a finite float, ``-inf`` or ``inf``, or None (JSON ``null``)
+    read as ``inf``, no upper bound; NaN, a bool or a string is refused."""
+    if value is None:
         return math.inf
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
-    value = float(value)
-    if math.isnan(value):
-        raise ValueError(f"{where}: must be a number, got NaN")
-    if math.isinf(value) and not allow_infinite:
-        raise ValueError(f"{where}: must be finite, got {value!r}")
-    return value
+    if isinstance(value, (float, np.floating)) and math.isinf(value):
+        return float(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or math.isnan(value):
+        raise ValueError(f"{where}: must be a number, -inf, inf or null (no bound), "
+                         f"got {value!r}")
+    return float(value)
 
 
 def _check_states(states: Any, where: str) -> tuple[str, ...]:
@@ -159,10 +162,8 @@ class UnsafeSet(abc.ABC):
         if not isinstance(self.name, str):
             raise ValueError(f"name: expected a string, got {self.name!r}")
         if self.clearance is not None:
-            clearance = _number(self.clearance, "clearance")
-            if clearance < 0:
-                raise ValueError(f"clearance: must be >= 0, got {clearance!r}")
-            object.__setattr__(self, "clearance", clearance)
+            object.__setattr__(self, "clearance",
+                               non_negative_number(self.clearance, "clearance"))
 
     @property
     def dims(self) -> int:
@@ -223,10 +224,7 @@ class Ball(UnsafeSet):
     def __post_init__(self) -> None:
         super().__post_init__()
         _vector_field(self, "center", self.dims)
-        radius = _number(self.radius, "radius")
-        if radius <= 0:
-            raise ValueError(f"radius: must be > 0, got {radius!r}")
-        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "radius", positive_number(self.radius, "radius"))
         if self.unsafe not in ("inside", "outside"):
             raise ValueError(f"unsafe: expected 'inside' or 'outside', got {self.unsafe!r}")
 
@@ -325,10 +323,7 @@ class Cylinder(UnsafeSet):
         if self.dims not in (2, 3):
             raise ValueError(f"states: a cylinder needs 2 or 3 states, got {self.dims}")
         _vector_field(self, "center", 2)
-        radius = _number(self.radius, "radius")
-        if radius <= 0:
-            raise ValueError(f"radius: must be > 0, got {radius!r}")
-        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "radius", positive_number(self.radius, "radius"))
         if self.dims == 3:
             if self.axial_range is None:
                 raise ValueError("axial_range: required with a third (axial) state")
@@ -386,13 +381,6 @@ class Cylinder(UnsafeSet):
 
 def _part_offset(values: Any, where: str) -> tuple[float, float, float]:
     return _numbers(values, where, 3)  # type: ignore[return-value]
-
-
-def _part_radius(value: Any, where: str) -> float:
-    radius = _number(value, where)
-    if radius < 0:
-        raise ValueError(f"{where}: must be >= 0, got {radius!r}")
-    return radius
 
 
 def _part_fields(item: Any, where: str, fields: tuple[str, ...]) -> tuple[Any, ...]:
@@ -457,10 +445,7 @@ class BodyCylinder(UnsafeSet):
             raise ValueError("states: a body needs 4 states (x, y, z and yaw of its reference "
                              f"point), got {self.dims}")
         _vector_field(self, "center", 2)
-        radius = _number(self.radius, "radius")
-        if radius <= 0:
-            raise ValueError(f"radius: must be > 0, got {radius!r}")
-        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "radius", positive_number(self.radius, "radius"))
         if self.axial_range is not None:
             low, high = _vector_field(self, "axial_range", 2)
             if not low < high:
@@ -473,7 +458,7 @@ class BodyCylinder(UnsafeSet):
         for i, item in enumerate(self.spheres):
             offset, part_radius = _part_fields(item, f"spheres[{i}]", ("offset", "radius"))
             spheres.append((_part_offset(offset, f"spheres[{i}].offset"),
-                            _part_radius(part_radius, f"spheres[{i}].radius")))
+                            non_negative_number(part_radius, f"spheres[{i}].radius")))
         capsules = []
         for i, item in enumerate(self.capsules):
             start, end, part_radius = _part_fields(item, f"capsules[{i}]",
@@ -485,7 +470,8 @@ class BodyCylinder(UnsafeSet):
                                  "(a capsule is horizontal in the body frame)")
             if end[:2] == start[:2]:
                 raise ValueError(f"capsules[{i}].end: must differ from start (else a sphere)")
-            capsules.append((start, end, _part_radius(part_radius, f"capsules[{i}].radius")))
+            capsules.append((start, end,
+                             non_negative_number(part_radius, f"capsules[{i}].radius")))
         if not spheres and not capsules:
             raise ValueError("spheres: the body needs at least one sphere or capsule")
         object.__setattr__(self, "spheres", tuple(spheres))
@@ -609,7 +595,7 @@ class HalfSpace(UnsafeSet):
         normal = _vector_field(self, "normal", self.dims)
         if not any(normal):
             raise ValueError("normal: must not be all zeros")
-        object.__setattr__(self, "offset", _number(self.offset, "offset"))
+        object.__setattr__(self, "offset", finite_number(self.offset, "offset"))
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
         projection = sum(n * c for n, c in zip(self.normal, coordinates, strict=True))
