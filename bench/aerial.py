@@ -54,8 +54,8 @@ import numpy as np
 
 from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
+from planner.scenarios.aerial.geometry import centre_lengths
 from planner.scenarios.aerial.planning import plan_with_ompl
-from planner.scenarios.aerial.scenario import centre_lengths
 
 
 def time_to_match(run: dict[str, Any], length_m: float) -> float:

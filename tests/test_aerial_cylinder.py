@@ -16,7 +16,7 @@ import pytest
 
 from pdmp._safety import BodyCylinder, PrimitiveSafety, parse_unsafe_sets
 from planner.scenarios import load_scenario
-from planner.scenarios.aerial.scenario import swept_clearance
+from planner.scenarios.aerial.collision import swept_clearance
 from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.workflow import validate
 

@@ -16,15 +16,10 @@ from pdmp._model_io import load_model, save_model
 from pdmp._primitive import learn_primitive
 from pdmp._rollout import ClosedForm
 from planner.scenarios import load_scenario
+from planner.scenarios.aerial.collision import swept_clearance, swept_clearance_margin
+from planner.scenarios.aerial.config import AerialConfig
 from planner.scenarios.aerial.geometry import Box, body_positions
-from planner.scenarios.aerial.scenario import (
-    AerialConfig,
-    mirror_environment,
-    mirror_states,
-    reverse_trajectory,
-    swept_clearance,
-    swept_clearance_margin,
-)
+from planner.scenarios.aerial.mirror import mirror_environment, mirror_states, reverse_trajectory
 from planner.workflow import write_trajectory_csv
 from stack.cli import main as pdmp_main
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from planner.scenarios import load_scenario
+from planner.scenarios.aerial.collision import swept_clearance
 from planner.scenarios.aerial.environment import obstacles_of
-from planner.scenarios.aerial.scenario import swept_clearance
 from planner.scenarios.aerial.twin import example_twin_environments, passed_index, plan_twin
 
 TWINS = {name: env["obstacles"] for name, env in example_twin_environments().items()}

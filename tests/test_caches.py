@@ -21,7 +21,7 @@ from planner.scenarios.aerial.demos import (
     save_demonstrations,
     save_managed_demo,
 )
-from planner.scenarios.aerial.scenario import ClassDemonstrator
+from planner.scenarios.aerial.management import ClassDemonstrator
 from planner.scenarios.demo_cache import PACKAGE_DIR, default_cache_dir, writable_cache_path
 
 
@@ -116,7 +116,7 @@ def test_a_case_class_accepts_every_path_of_its_direction(tmp_path, monkeypatch,
     differ finds an ``over-noyaw`` path: the walls steer the direction, not the turn, so the
     case class takes it (it was refused, and the cylinder case by case could not converge);
     another direction is still refused."""
-    import planner.scenarios.aerial.scenario as module
+    import planner.scenarios.aerial.management as module
 
     demos = world.demonstrations(None, progress=False)
     index = demos.labels.index("over-noyaw")

@@ -375,8 +375,8 @@ def test_vehicle_kinematics_match_the_simulator_and_invert():
 
 
 def test_aerial_mission_avoids_twin_obstacles_with_a_style_update(aerial):
+    from planner.scenarios.aerial.collision import swept_clearance
     from planner.scenarios.aerial.environment import obstacles_of
-    from planner.scenarios.aerial.scenario import swept_clearance
 
     single = aerial.plan([ObstacleObservation(0.0, LOW_WALL)])
     assert single.phase_names == ["avoid-over"] and single.safe

@@ -15,6 +15,10 @@ demos        the 24 Table-3.2 demonstration environments, path -> trajectory, av
 config       the sections the scenario adds (``[primitive]``, ``[classes]``, ``[validation]``,
              ``[twin]``, ``[cylinder]``) and :class:`AerialConfig`.
 collision    the swept-clearance collision model (:func:`swept_clearance`).
+sources      where the scenario's demonstrations come from (the committed set, the cache
+             directory, planned; the 24 designed or the ``[active]`` set).
+mirror       the mirror symmetry behind the time-reversed fallback.
+management   per-class demonstration management: the class-walled OMPL generator and its cache.
 scenario     the :class:`AerialTransport` scenario of the generic workflow: one
              GPR-generalized PDMP per homotopy class, the time-reversed fallback, per-class
              demonstration management, CSV columns and validation figures.
@@ -24,6 +28,8 @@ plots        3-D figures (thesis Fig. 3.5, 3.7, 4.9); imported on demand (matplo
 Configuration ``q = [x_o, y_o, z_o, psi_o, eta11, eta12, eta21]`` (N = 7).
 """
 
+from planner.scenarios.aerial.collision import swept_clearance
+from planner.scenarios.aerial.config import AerialConfig
 from planner.scenarios.aerial.demos import (
     AVOIDANCE_CASES,
     DemoSet,
@@ -51,7 +57,7 @@ from planner.scenarios.aerial.geometry import (
     in_collision,
 )
 from planner.scenarios.aerial.planning import has_path, plan_with_ompl
-from planner.scenarios.aerial.scenario import AerialConfig, AerialTransport, swept_clearance
+from planner.scenarios.aerial.scenario import AerialTransport
 from planner.scenarios.aerial.settings import AerialSettings, load_settings
 from planner.scenarios.aerial.twin import TwinPlan, plan_twin
 

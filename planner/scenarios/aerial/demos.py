@@ -504,7 +504,7 @@ def committed_cache_dir() -> Path:
 
 
 def managed_demo_path(folder: Path, key: str) -> Path:
-    """The file of one managed demonstration (:class:`.scenario.ClassDemonstrator`)."""
+    """The file of one managed demonstration (:class:`.management.ClassDemonstrator`)."""
     return Path(folder) / f"aerial-transport-managed-{key[:16]}.npz"
 
 

@@ -58,6 +58,7 @@ __all__ = [
     "load_environments",
     "save_environments",
     "obstacles_of",
+    "obstacle_to_json",
     "pose_of",
     "travel_frame",
     "travel_extent",
@@ -149,6 +150,16 @@ def obstacles_of(env: Mapping[str, Any]) -> tuple[Obstacle, ...]:
             result.append(Cylinder(tuple(body["center"]), body["radius"], body["z_min"],
                                    body["z_max"]))
     return tuple(result)
+
+
+def obstacle_to_json(obstacle: Obstacle) -> dict[str, Any]:
+    """The environment-file object of an obstacle."""
+    if isinstance(obstacle, Box):
+        return {"box": {"center": [float(v) for v in obstacle.center],
+                        "half_size": [float(v) for v in obstacle.half_size]}}
+    return {"cylinder": {"center": [float(v) for v in obstacle.center],
+                         "radius": float(obstacle.radius), "z_min": float(obstacle.z_min),
+                         "z_max": float(obstacle.z_max)}}
 
 
 def pose_of(env: Mapping[str, Any], key: str) -> np.ndarray:
