@@ -60,10 +60,11 @@ from pathlib import Path
 import numpy as np
 
 # This script is bench/drivers.py: its own folder must not be on the import path, or `drivers`
-# below would be this file instead of the package.
-sys.path[:] = [entry for entry in sys.path
-               if Path(entry or ".").resolve() != Path(__file__).resolve().parent]
+# below would be this file instead of the package; the repository root leads it (bench._proc).
+sys.path[:] = [str(Path(__file__).resolve().parent.parent)] + [
+    entry for entry in sys.path if Path(entry or ".").resolve() != Path(__file__).resolve().parent]
 
+from bench._proc import cpu_seconds  # noqa: E402
 from drivers.base import (  # noqa: E402
     AerialSetpoint,
     GroundSetpoint,
@@ -505,12 +506,6 @@ def drivers_only_cpu(count: int, duration_s: float, rate_hz: float = 50.0) -> di
     return result
 
 
-def _process_cpu_s(pid: int) -> float:
-    """User + system CPU time of a running process so far [s] (Linux ``/proc``)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
-
-
 def stack_file(folder: Path, control_hz: float) -> Path:
     """configs/stack/aerial-transport.toml with its ``[agent]`` table's ``control_hz`` set to
     ``control_hz``, written into ``folder``: the agents' ``--stack`` (its ``[agent.px4]``
@@ -678,13 +673,13 @@ def fleet_cpu(agent_count: int, duration_s: float, rate_hz: float, folder: Path,
         events_before = stand_in.events()
         stand_in.watching.set()
         pids = {robot: agent.pid for robot, agent in zip(robots, agents, strict=True)}
-        cpu_start = {robot: _process_cpu_s(pid) for robot, pid in pids.items()}
+        cpu_start = {robot: cpu_seconds(pid) for robot, pid in pids.items()}
         first = endpoints.mark()
         wall_start = time.monotonic()
         while time.monotonic() - wall_start < duration_s:
             check_alive()
             time.sleep(min(0.1, max(duration_s - (time.monotonic() - wall_start), 0.0)))
-        cpu = {robot: _process_cpu_s(pid) - cpu_start[robot] for robot, pid in pids.items()}
+        cpu = {robot: cpu_seconds(pid) - cpu_start[robot] for robot, pid in pids.items()}
         wall = time.monotonic() - wall_start
         last = endpoints.mark()
         stand_in.watching.clear()

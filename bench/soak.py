@@ -50,6 +50,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._proc import cpu_seconds
 from bus import keys, schema
 from bus.node import Bus
 from bus.security import LAUNCHER_USER, RunCredentials, access_control, router_config_dict
@@ -124,13 +125,6 @@ def stack_text(robots: list[str]) -> str:
                   "outputs = [" + ", ".join(f'"{k.format(r=robot)}"' for k in agent_outputs)
                   + "]", ""]
     return "\n".join(lines)
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a running process so far [s] (Linux ``/proc``)."""
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def rss_bytes(pid: int) -> int:

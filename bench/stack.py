@@ -38,6 +38,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._proc import cpu_seconds
 from bus import keys, schema
 from bus.node import Bus
 from bus.session import free_loopback_port, session_config
@@ -65,17 +66,6 @@ def percentiles(samples_s: list[float]) -> dict[str, float]:
     values = np.asarray(samples_s) * 1e3
     return {"p50_ms": float(np.percentile(values, 50)), "p99_ms": float(np.percentile(values, 99)),
             "max_ms": float(values.max()), "count": int(values.size)}
-
-
-def cpu_seconds(pids: list[int]) -> float:
-    """User + system CPU time of running processes so far [s] (Linux ``/proc``)."""
-    ticks = os.sysconf("SC_CLK_TCK")
-    total = 0.0
-    for pid in pids:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-        total += (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
-    return total
 
 
 def zenoh_round_trips(bus: Bus, environ: dict[str, str], count: int) -> list[float]:
@@ -207,7 +197,7 @@ def fleet_load(agent_count: int, duration_s: float, folder: Path) -> dict:
                 0.01, robot, 0, "bench", 0.0, 0.1, ["x", "y", "heading"], line, rate),
                 block=True)
         pids = [agent.pid for agent in agents]
-        cpu_start = cpu_seconds(pids)
+        cpu_start = sum(cpu_seconds(pid) for pid in pids)
         wall_start = time.monotonic()
         step = 0
         while time.monotonic() - wall_start < duration_s:
@@ -223,7 +213,7 @@ def fleet_load(agent_count: int, duration_s: float, folder: Path) -> dict:
             if delay > 0:
                 time.sleep(delay)
         wall = time.monotonic() - wall_start
-        cpu_s = cpu_seconds(pids) - cpu_start
+        cpu_s = sum(cpu_seconds(pid) for pid in pids) - cpu_start
         time.sleep(1.0)  # the last commands in flight
     finally:
         for agent in agents:
