@@ -16,7 +16,7 @@ Where each idea lives:
 - ``_dmp``: the DMP, eqs. (2.1)-(2.4)
 - ``_parametric``: the PDMP: style parameters from an SVD of the forcing terms, eqs. (3.1)-(3.6)
 - ``_rollout``: closed-form and stepped roll-out of a PDMP
-- ``_mapping``: env-to-style regression (GPR, eqs. (3.7)-(3.9); linear and LWR baselines)
+- ``_mapping``: env-to-style regression (GPR, eqs. (3.5)-(3.6); linear and LWR baselines)
 - ``_demos``: demonstration sets and evaluations
 - ``_primitive``: a learned, generalized primitive: learn from demos, plan in a new environment
 - ``_classified``: one primitive per avoidance class, chosen by cost (thesis 3.4)

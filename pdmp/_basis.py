@@ -33,13 +33,22 @@ __all__ = ["KernelBasis"]
 
 
 class KernelBasis:
-    """Normalized Gaussian kernels on the phase ``chi`` in (0, 1].
+    """Normalized Gaussian kernels on the phase ``chi`` in (0, 1] (thesis eq. (2.2)-(2.3)).
 
     Parameters
     ----------
-    n_kernels : number of kernels.
-    phase_decay : ``a_chi``; centres sit at ``exp(-a_chi * i / (n_kernels - 1))``.
-    width_factor : kernel sigma as a multiple of the spacing to the next centre.
+    n_kernels : int
+        Number of kernels (at least 2).
+    phase_decay : float
+        ``a_chi`` of the canonical system (> 0); centres sit at
+        ``exp(-a_chi * i / (n_kernels - 1))``, i = 0..n_kernels-1.
+    width_factor : float
+        Kernel sigma as a multiple of the spacing to the next centre (> 0).
+
+    Raises
+    ------
+    ValueError
+        If ``n_kernels < 2`` or ``phase_decay`` or ``width_factor`` is not a finite number > 0.
     """
 
     def __init__(self, n_kernels: int, phase_decay: float, width_factor: float = 0.5) -> None:
@@ -56,15 +65,34 @@ class KernelBasis:
         self._inv_two_sigma_sq = 1.0 / (2.0 * sigma**2)
 
     def kernels(self, chi: np.ndarray | float) -> np.ndarray:
-        """Unnormalized kernels ``Phi_i(chi)``: (P, n_kernels) for (P,) phases."""
+        """Unnormalized kernels ``Phi_i(chi)`` (thesis eq. (2.3)).
+
+        Parameters
+        ----------
+        chi : float or np.ndarray, shape (P,)
+            Phases.
+
+        Returns
+        -------
+        np.ndarray, shape (P, n_kernels)
+            ``exp(-(chi - d_i)^2 / (2 sigma_i^2))``; a scalar phase gives one row.
+        """
         chi = np.atleast_1d(np.asarray(chi, dtype=float))
         return np.exp(-((chi[:, None] - self.centers) ** 2) * self._inv_two_sigma_sq)
 
     def evaluate(self, chi: np.ndarray | float) -> np.ndarray:
-        """Features ``Phi_i(chi) chi / sum_i Phi_i(chi)``.
+        """Features ``Phi_i(chi) chi / sum_i Phi_i(chi)`` (thesis eq. (2.2) without the weights).
 
-        Returns (n_kernels,) for a scalar phase, (P, n_kernels) for (P,) phases; the function
-        values are ``evaluate(chi) @ weights``.
+        Parameters
+        ----------
+        chi : float or np.ndarray, shape (P,)
+            Phases.
+
+        Returns
+        -------
+        np.ndarray, shape (n_kernels,) or (P, n_kernels)
+            One row of features for a scalar phase, one per phase otherwise; the function values are
+            ``evaluate(chi) @ weights``.
         """
         scalar = np.ndim(chi) == 0
         psi = self.kernels(chi)
@@ -75,18 +103,30 @@ class KernelBasis:
     def fit(
         self, chi: np.ndarray, targets: np.ndarray, method: str = "lwr", ridge: float = 1e-9
     ) -> np.ndarray:
-        """Weights for each target column, by LWR (default) or global least squares.
+        """Weights for each target column, by LWR or by global least squares (thesis eq. (3.4)).
 
         Parameters
         ----------
-        chi : (P,) phases of the samples.
-        targets : (P, D) function values at those phases, one column per function.
-        method : ``"lwr"`` (per-kernel locally weighted regression) or ``"least_squares"``.
-        ridge : Tikhonov weight of ``"least_squares"``, relative to the features' energy.
+        chi : np.ndarray, shape (P,)
+            Phases of the samples.
+        targets : np.ndarray, shape (P, D)
+            Function values at those phases, one column per function (a vector is one column).
+        method : str
+            ``"lwr"`` (per-kernel locally weighted regression) or ``"least_squares"``.
+        ridge : float
+            Tikhonov weight of ``"least_squares"``, relative to the features' mean energy
+            ``trace(F^T F) / n_kernels``.
 
         Returns
         -------
-        weights : (n_kernels, D).
+        np.ndarray, shape (n_kernels, D)
+            The weights.
+
+        Raises
+        ------
+        ValueError
+            If ``chi`` or ``targets`` is not finite, their row counts differ, or ``method`` is
+            unknown.
         """
         chi = as_vector(chi, "chi")
         targets = as_matrix(targets, "targets")

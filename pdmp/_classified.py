@@ -107,23 +107,34 @@ Cost = Callable[[np.ndarray], np.ndarray]
 
 @dataclass(frozen=True)
 class ClassifiedPlanResult(PlanResult):
-    """A :class:`pdmp._primitive.PlanResult` plus the class decision.
+    """A :class:`pdmp.PlanResult` plus the class decision.
 
     Attributes
     ----------
-    class_label : the class whose primitive made the motion.
-    scale : ``alpha``, the factor on the class's avoidance style (1 = the regression's style).
-    timing_scale : ``beta``, the factor on the class's timing style.
-    variant : how the motion was made, if not directly ("" = a rollout from the start; a
-        scenario may name others, e.g. "reversed").
-    accepted : whether the acceptance check accepted the motion (True when there was no check).
-    margin : the acceptance margin of the motion (NaN without a check).
-    n_checked : how many candidates the acceptance check evaluated.
-    start_time_s : time within the primitive of the first sample (> 0 for a re-plan).
-    method : how the plan was found: ``"learned"`` (the model alone, :meth:`plan_learned`),
+    class_label : str
+        The class whose primitive made the motion.
+    scale : float
+        ``alpha``, the factor on the class's avoidance style (1 = the regression's style).
+    timing_scale : float
+        ``beta``, the factor on the class's timing style.
+    variant : str
+        How the motion was made, if not directly ("" = a rollout from the start; a scenario may
+        name others, e.g. "reversed").
+    accepted : bool
+        Whether the acceptance check accepted the motion (True when there was no check).
+    margin : float
+        The acceptance margin of the motion (NaN without a check).
+    n_checked : int
+        How many candidates the acceptance check evaluated.
+    start_time_s : float
+        Time within the primitive of the first sample [s] (> 0 for a re-plan).
+    method : str
+        How the plan was found: ``"learned"`` (the model alone, :meth:`plan_learned`),
         ``"search"`` (the scaled candidates of :meth:`plan`), ``"reversed"``, ``"online"`` (a
         scenario's fallbacks) or ``"none"`` (nothing accepted: never to be flown).
-    learned_rank : rank of the class the learned plan took in the class order (0 = first).
+    learned_rank : int
+        Rank of the class the learned plan took in the class order (0 = first; -1: not a
+        learned plan).
     """
 
     class_label: str = ""
@@ -143,11 +154,13 @@ def path_length_cost(positions: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    positions : (B, K + 1, N) candidate trajectories.
+    positions : np.ndarray, shape (B, K + 1, N)
+        Candidate trajectories.
 
     Returns
     -------
-    (B,) ``sum_k ||q_{k+1} - q_k||``.
+    np.ndarray, shape (B,)
+        ``sum_k ||q_{k+1} - q_k||``, in the states' units (mixed when they differ).
     """
     steps = np.diff(np.asarray(positions, dtype=float), axis=1)
     return np.sum(np.linalg.norm(steps, axis=-1), axis=-1)
@@ -296,16 +309,27 @@ class _ClassCandidates:
 
 @dataclass(frozen=True)
 class RejoinSettings:
-    """How a learned re-plan rejoins the class's own motion (:meth:`ClassifiedPrimitive.
-    replan_learned`).
+    """How a learned re-plan rejoins the class's own motion.
+
+    Used by :meth:`ClassifiedPrimitive.replan_learned` (module docstring, "Rejoining the
+    learned motion").
 
     Attributes
     ----------
-    dims : indices of the state variables that rejoin it.
-    delay_s : seconds after the re-plan from which the rejoined variables are matched.
-    weight : ridge weight on the style change, relative to each block's mean squared gain.
-    smoothing_s4 : weight (s^4) on the squared acceleration the change adds, summed over every
-        sample: a gentler rejoin, which the vehicles track more closely.
+    dims : tuple of int
+        Indices (>= 0) of the state variables that rejoin it.
+    delay_s : float
+        Seconds after the re-plan from which the rejoined variables are matched (>= 0).
+    weight : float
+        Ridge weight on the style change, relative to each block's mean squared gain (>= 0).
+    smoothing_s4 : float
+        Weight [s^4] on the squared acceleration the change adds, summed over every sample
+        (>= 0): a gentler rejoin, which the vehicles track more closely.
+
+    Raises
+    ------
+    ValueError
+        If ``dims`` is empty or has a negative index, or a number is not a finite number >= 0.
     """
 
     dims: tuple[int, ...]
@@ -326,17 +350,32 @@ class ClassifiedPrimitive:
 
     Parameters
     ----------
-    primitives : class label -> primitive learned from that class's demonstrations only; all must
-        share the number of state variables and of environment parameters.
-    decision : ``"shortest"`` or ``"classifier"`` (module docstring).
-    scaled_dims : indices of the state variables whose style slices are scaled by ``alpha``.
-    scales : the ``alpha`` values tried (non-negative, at least one); must contain 1.
-    timing_dims : indices of the state variables whose style slices are scaled by ``beta``.
-    timing_scales : the ``beta`` values of the second stage (finite; 1 is always included).
-    settle_fraction : a plan runs to ``(1 + settle_fraction) tau`` so the spring-damper settles
-        on the goal (at ``t = tau`` the phase is 0.01 and the motion still lags the goal when the
+    primitives : Mapping of str to GeneralizedPrimitive
+        Class label -> primitive learned from that class's demonstrations only; all must share
+        the number of state variables and of environment parameters.
+    decision : str
+        ``"shortest"`` or ``"classifier"`` (module docstring).
+    scaled_dims : sequence of int
+        Indices of the state variables whose style slices are scaled by ``alpha``.
+    scales : sequence of float
+        The ``alpha`` values tried (non-negative, at least one); must contain 1.
+    settle_fraction : float
+        In [0, 1]: a plan runs to ``(1 + settle_fraction) tau`` so the spring-damper settles on
+        the goal (at ``t = tau`` the phase is 0.01 and the motion still lags the goal when the
         request's start-goal offsets differ from the demonstrations').
-    neighbours : ``k`` of the k-nearest-neighbour class vote of :meth:`plan_learned`.
+    timing_dims : sequence of int
+        Indices of the state variables whose style slices are scaled by ``beta`` (disjoint from
+        ``scaled_dims``).
+    timing_scales : sequence of float
+        The ``beta`` values of the second stage (finite; 1 is always included).
+    neighbours : int
+        ``k`` of the k-nearest-neighbour class vote of :meth:`plan_learned` (>= 1).
+
+    Raises
+    ------
+    ValueError
+        If there is no class, a label or primitive is of the wrong type, the primitives do not
+        share their sizes, or an option is out of range.
     """
 
     def __init__(
@@ -444,7 +483,15 @@ class ClassifiedPrimitive:
         return next(iter(self.primitives.values())).pdmp.n_dims
 
     def describe(self) -> dict[str, object]:
-        """Per-class sizes, for reports: demonstrations, ``L_n`` per variable, ``L``."""
+        """Per-class sizes and the settings, for reports.
+
+        Returns
+        -------
+        dict of str to object
+            ``classes`` (label -> ``demos``, ``styles_per_dim`` (the ``L_n``), ``n_styles``
+            (``L``)), then ``decision``, ``scaled_dims``, ``scales``, ``timing_dims``,
+            ``timing_scales``, ``settle_fraction`` and ``neighbours``, as plain Python values.
+        """
         return {
             "classes": {
                 label: {"demos": p.pdmp.n_demos, "styles_per_dim": p.pdmp.styles_per_dim_,
@@ -462,9 +509,25 @@ class ClassifiedPrimitive:
 
     # ---------------------------------------------------------------- classifier
     def class_order(self, env_params: np.ndarray) -> list[str]:
-        """Classes from the nearest centroid to the farthest, for one request (k,).
+        """Classes from the nearest centroid to the farthest, for one request.
 
-        Distance: Euclidean in environment parameters standardized over all demonstrations.
+        Distance: Euclidean in environment parameters standardized over all demonstrations; near
+        ties in index order (:func:`pdmp.stable_order`).
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+
+        Returns
+        -------
+        list of str
+            Every class label, nearest first.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k.
         """
         env_params = as_vector(env_params, "env_params", self.n_env_params)
         point = (env_params - self._feature_mean) / self._feature_scale
@@ -472,14 +535,29 @@ class ClassifiedPrimitive:
         return [self.labels[i] for i in stable_order(distances)]
 
     def vote_order(self, env_params: np.ndarray) -> list[str]:
-        """Classes by a distance-weighted k-nearest-neighbour vote for one request (k,).
+        """Classes by a distance-weighted k-nearest-neighbour vote for one request.
 
-        Over the ``neighbours`` demonstrations nearest in standardized environment parameters
-        (all classes pooled; parameters constant over the demonstrations are left out), class
-        ``c`` scores ``sum_i [c_i = c] / (d_i + 1e-9)``; classes are ordered by score (high
-        first), equal scores (and classes without a vote) by the distance to their nearest
-        member. Scores within round-off count as tied
-        (:func:`pdmp._ties.tie_groups`), so the order is the same on every machine.
+        Over the ``neighbours`` demonstrations nearest in standardized environment parameters (all
+        classes pooled; parameters constant over the demonstrations are left out), class ``c``
+        scores ``sum_i [c_i = c] / (d_i + 1e-9)``; classes are ordered by score (high first),
+        equal scores (and classes without a vote) by the distance to their nearest member.
+        Scores within round-off count as tied (:func:`pdmp.tie_groups`), so the order is the
+        same on every machine.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+
+        Returns
+        -------
+        list of str
+            Every class label, the most voted first.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k.
         """
         return self._vote_order(as_vector(env_params, "env_params", self.n_env_params))
 
@@ -512,20 +590,36 @@ class ClassifiedPrimitive:
 
         Parameters
         ----------
-        env_params : (k,) environment parameters ``r``.
-        q0, goal : (N,) start and goal; the motion starts at rest.
-        margin : acceptance check, positions (K + 1, N) -> float, accepted when >= 0.
-        order : ``"classifier"`` (:meth:`vote_order`) or ``"cost"`` (the classes' regression
-            motions by ``cost``, shortest first).
-        max_rank : try at most this many classes (None: all).
-        cost : batch cost for ``order = "cost"`` (default :func:`path_length_cost`).
-        cost_dims : the state variables the cost sees.
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+        q0 : np.ndarray, shape (N,)
+            Start; the motion starts there at rest.
+        goal : np.ndarray, shape (N,)
+            Goal.
+        margin : callable
+            Acceptance check, positions (K + 1, N) -> float, accepted when >= 0.
+        order : str
+            ``"classifier"`` (:meth:`vote_order`) or ``"cost"`` (the classes' regression motions by
+            ``cost``, shortest first).
+        max_rank : int, optional
+            Try at most this many classes (None: all; at least 1).
+        cost : callable, optional
+            Batch cost for ``order = "cost"``, positions (B, K + 1, D) -> (B,) (default
+            :func:`path_length_cost`).
+        cost_dims : sequence of int, optional
+            The D state variables the cost sees (default all N).
 
         Returns
         -------
-        :class:`ClassifiedPlanResult` with ``method = "learned"``, ``scale = timing_scale = 1``,
-        ``learned_rank`` the rank of the class taken; when no class is accepted, the motion of
-        the largest margin with ``accepted = False``.
+        ClassifiedPlanResult
+            With ``method = "learned"``, ``scale = timing_scale = 1``, ``learned_rank`` the rank of
+            the class taken; when no class is accepted, the motion of the largest margin with
+            ``accepted = False``.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k or ``order`` is unknown.
         """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)
@@ -583,10 +677,11 @@ class ClassifiedPrimitive:
         n_steps: int,
         join: RejoinSettings | Mapping[str, RejoinSettings] | None = None,
     ) -> ClassifiedPlanResult:
-        """The learned plan of a re-plan part-way through a running motion (the same primitive
-        run continues from ``(q_init, qd_init)`` at ``start_time_s``, see :meth:`plan`): each
-        class in :meth:`vote_order` with its regression style, no search; the first accepted is
-        the plan (``method = "learned"``), else the one of largest margin with
+        r"""The learned plan of a re-plan part-way through a running motion.
+
+        The same primitive run continues from ``(q_init, qd_init)`` at ``start_time_s`` (see
+        :meth:`plan`): each class in :meth:`vote_order` with its regression style, no search; the
+        first accepted is the plan (``method = "learned"``), else the one of largest margin with
         ``accepted = False``.
 
         Without ``join`` each class proposes its regression style ``s_c(r)`` unscaled, one check.
@@ -598,14 +693,49 @@ class ClassifiedPrimitive:
 
         .. math::
 
-            s = s_c + \\arg\\min_{\\Delta} \\sum_{k: t_k \\ge t_0 + d} \\sum_{n \\in J}
-                (\\Phi_{kn} \\Delta - (\\hat q_{kn} - q_{kn}(s_c)))^2
-                + \\lambda_n \\lVert \\Delta_n \\rVert^2
-            + \\mu \\sum_k \\lVert \\ddot q_{kn}(\\Delta) \\rVert^2
+            s = s_c + \arg\min_{\Delta} \sum_{k: t_k \ge t_0 + d} \sum_{n \in J}
+                (\Phi_{kn} \Delta - (\hat q_{kn} - q_{kn}(s_c)))^2
+                + \lambda_n \lVert \Delta_n \rVert^2
+            + \mu \sum_k \lVert \ddot q_{kn}(\Delta) \rVert^2
 
         one ridge solve per joined variable (``Phi`` is block diagonal), ``lambda_n =
         join.weight * trace(Phi_n^T Phi_n) / L_n``, ``mu = join.smoothing_s4`` on the second
         differences of the change over every sample; at most two checks per class.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+        q0 : np.ndarray, shape (N,)
+            Start of the primitive.
+        goal : np.ndarray, shape (N,)
+            Goal.
+        margin : callable
+            Acceptance check, positions (K + 1, N) -> float, accepted when >= 0.
+        start_time_s : float
+            Time within the running primitive of the re-plan [s]; the rejoin is proposed only
+            when > 0.
+        q_init : np.ndarray, shape (N,)
+            The current position.
+        qd_init : np.ndarray, shape (N,)
+            The current velocity [unit/s].
+        duration_s : float
+            The running motion's ``tau`` [s], so that its phase continues.
+        n_steps : int
+            Samples of the re-planned trajectory.
+        join : RejoinSettings or Mapping of str to RejoinSettings, optional
+            How to rejoin (for every class, or per class label); None: the plain continuation.
+
+        Returns
+        -------
+        ClassifiedPlanResult
+            With ``method = "learned"`` and ``learned_rank`` the rank of the class taken.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k or a ``join.dims`` index is not a
+            state variable.
         """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)
@@ -791,21 +921,43 @@ class ClassifiedPrimitive:
 
         Parameters
         ----------
-        env_params : (k,) environment parameters ``r``.
-        q0, goal : (N,) start and goal of the primitive.
-        margin : acceptance check, positions (K + 1, N) -> float, accepted when >= 0; None: no
-            check (nearest-centroid class, ``alpha = 1``).
-        cost : batch cost, (B, K + 1, D) -> (B,); default :func:`path_length_cost`.
-        cost_dims : the D state variables the cost sees (default all N); fewer is faster.
-        start_time_s : re-plan part-way: time within the primitive of the first sample; with
-            ``q_init``/``qd_init`` (N,) the current state (default ``q0`` at rest).
-        duration_s : execution time ``tau``; default each class's own prediction. A re-plan should
-            pass the running motion's ``tau`` so its phase continues.
-        n_steps : samples of the trajectory; default the primitives' own.
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+        q0 : np.ndarray, shape (N,)
+            Start of the primitive.
+        goal : np.ndarray, shape (N,)
+            Goal.
+        margin : callable, optional
+            Acceptance check, positions (K + 1, N) -> float, accepted when >= 0; None: no check
+            (nearest-centroid class, ``alpha = 1``).
+        cost : callable, optional
+            Batch cost, positions (B, K + 1, D) -> (B,); default :func:`path_length_cost`.
+        start_time_s : float
+            Re-plan part-way: time within the primitive of the first sample [s] (>= 0).
+        q_init : np.ndarray, shape (N,), optional
+            The current position (default ``q0``).
+        qd_init : np.ndarray, shape (N,), optional
+            The current velocity [unit/s] (default at rest).
+        duration_s : float, optional
+            Execution time ``tau`` [s]; default each class's own prediction. A re-plan should pass
+            the running motion's ``tau`` so its phase continues.
+        n_steps : int, optional
+            Samples of the trajectory (>= 2); default the primitives' own.
+        cost_dims : sequence of int, optional
+            The D state variables the cost sees (default all N); fewer is faster.
 
         Returns
         -------
-        :class:`ClassifiedPlanResult`.
+        ClassifiedPlanResult
+            The first accepted candidate in the decision's order (``method = "search"``), or the one
+            of largest margin with ``accepted = False``.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k, ``start_time_s < 0``,
+            ``duration_s`` is not > 0, ``n_steps < 2``, ``cost_dims`` is empty or out of range, or
+            ``cost`` does not return one finite value per candidate.
         """
         started = time.perf_counter()
         env_params = as_vector(env_params, "env_params", self.n_env_params)

@@ -16,10 +16,14 @@ class DemoSet:
 
     Attributes
     ----------
-    envs : M scenario environments.
-    times : M arrays (T_m,) seconds.
-    positions : M arrays (T_m, N).
-    labels : M strings (e.g. an avoidance class), or empty.
+    envs : list of M Any
+        The scenario's environment objects, one per demonstration.
+    times : list of M np.ndarray, each shape (T_m,)
+        Sample times [s].
+    positions : list of M np.ndarray, each shape (T_m, N)
+        The demonstrations' states at those times.
+    labels : list of str
+        One label per demonstration (e.g. an avoidance class), or empty.
     """
 
     envs: list[Any]
@@ -35,8 +39,16 @@ class DemoSet:
 class Evaluation:
     """Safety and quality of one trajectory in one environment.
 
-    ``clearance_m`` is the smallest signed distance to any obstacle (negative: penetration);
-    ``success`` means collision-free with the scenario's margin and at the goal.
+    Attributes
+    ----------
+    clearance_m : float
+        Smallest signed distance to any obstacle [m] (negative: penetration).
+    goal_error_m : float
+        Distance of the trajectory's end from the goal [m].
+    path_length_m : float
+        Length of the path [m].
+    success : bool
+        Collision-free with the scenario's margin and at the goal.
     """
 
     clearance_m: float

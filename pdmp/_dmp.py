@@ -80,16 +80,21 @@ class DMPGains:
 
 
 def phase(t: np.ndarray | float, tau: float, gains: DMPGains) -> np.ndarray:
-    """Canonical system in closed form, ``chi(t) = exp(-a_chi t / tau)``.
+    """Canonical system in closed form, ``chi(t) = exp(-a_chi t / tau)`` (thesis eq. (2.4)).
 
     Parameters
     ----------
-    t : array of shape (...,), seconds since the start of the primitive.
-    tau : execution time in seconds.
+    t : float or np.ndarray, any shape
+        Time since the start of the primitive [s].
+    tau : float
+        Execution time [s].
+    gains : DMPGains
+        Supplies ``a_chi`` (``phase_decay``).
 
     Returns
     -------
-    chi : array of shape (...,), in (0, 1].
+    np.ndarray, the shape of ``t``
+        The phase ``chi``, in (0, 1] for ``t >= 0``.
     """
     return np.exp(-gains.phase_decay * np.asarray(t, dtype=float) / tau)
 
@@ -104,7 +109,34 @@ def acceleration(
     tau: float,
     gains: DMPGains,
 ) -> np.ndarray:
-    """Transformation system solved for ``qdd`` (all arrays (N,) except ``chi``)."""
+    """Transformation system solved for ``qdd`` (thesis eq. (3.1) as fixed in DESIGN.md §1.1).
+
+    ``qdd = (a1 (g - q) - a2 tau qd - a1 (g - q0) chi + a1 f) / tau^2``.
+
+    Parameters
+    ----------
+    q : np.ndarray, shape (N,)
+        Position (state variables, in their own units: m, rad).
+    qd : np.ndarray, shape (N,)
+        Velocity [unit/s].
+    chi : float
+        Phase.
+    q0 : np.ndarray, shape (N,)
+        Start of the primitive.
+    goal : np.ndarray, shape (N,)
+        Goal ``g``.
+    forcing : np.ndarray, shape (N,)
+        Forcing term ``f(chi)``, in position units.
+    tau : float
+        Execution time [s].
+    gains : DMPGains
+        ``a1`` and ``a2``.
+
+    Returns
+    -------
+    np.ndarray, shape (N,)
+        The acceleration [unit/s^2].
+    """
     a1, a2 = gains.a1, gains.a2
     return (a1 * (goal - q) - a2 * tau * qd - a1 * (goal - q0) * chi + a1 * forcing) / tau**2
 
@@ -120,9 +152,35 @@ def euler_step(
     dt: float,
     gains: DMPGains,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One semi-implicit Euler step of the transformation system.
+    """One semi-implicit Euler step of the transformation system (velocity first, see the module).
 
-    Returns ``(q_next, qd_next)``, each (N,).
+    Parameters
+    ----------
+    q : np.ndarray, shape (N,)
+        Position at step k.
+    qd : np.ndarray, shape (N,)
+        Velocity at step k [unit/s].
+    chi : float
+        Phase at step k.
+    q0 : np.ndarray, shape (N,)
+        Start of the primitive.
+    goal : np.ndarray, shape (N,)
+        Goal.
+    forcing : np.ndarray, shape (N,)
+        Forcing term at step k.
+    tau : float
+        Execution time [s].
+    dt : float
+        Step [s].
+    gains : DMPGains
+        The system's gains.
+
+    Returns
+    -------
+    q_next : np.ndarray, shape (N,)
+        ``q + dt * qd_next``.
+    qd_next : np.ndarray, shape (N,)
+        ``qd + dt * qdd``, ``qdd`` from :func:`acceleration`.
     """
     qd_next = qd + dt * acceleration(q, qd, chi, q0, goal, forcing, tau, gains)
     return q + dt * qd_next, qd_next
@@ -140,13 +198,25 @@ def target_forcing(
 
     Parameters
     ----------
-    positions : array of shape (K + 1, N), the demonstration at ``t_k = k tau / K``.
-    tau : its duration in seconds.
-    goal : (N,), defaults to the last sample.
+    positions : np.ndarray, shape (K + 1, N)
+        The demonstration at ``t_k = k tau / K`` (K >= 2).
+    tau : float
+        Its duration [s].
+    gains : DMPGains
+        The system's gains.
+    goal : np.ndarray, shape (N,), optional
+        Goal ``g``; defaults to the last sample.
 
     Returns
     -------
-    forcing : array of shape (K, N), ``f`` at the phases ``chi(t_k)``, k = 0..K-1.
+    np.ndarray, shape (K, N)
+        ``f`` at the phases ``chi(t_k)``, k = 0..K-1.
+
+    Raises
+    ------
+    ValueError
+        If ``positions`` is not finite or has fewer than 3 samples, ``tau`` is not > 0, or
+        ``goal`` has the wrong length.
     """
     positions = as_matrix(positions, "positions")
     n_steps = positions.shape[0] - 1
@@ -182,12 +252,24 @@ def spline_target_forcing(
 
     Parameters
     ----------
-    times : (T,) strictly increasing seconds; positions : (T, N).
-    n_samples : samples of the result (the fit grid).
+    times : np.ndarray, shape (T,)
+        Strictly increasing sample times [s].
+    positions : np.ndarray, shape (T, N)
+        The demonstration at those times.
+    n_samples : int
+        Samples of the result (the fit grid).
+    gains : DMPGains
+        The system's gains.
 
     Returns
     -------
-    (n_samples, N) ``f`` at the phases ``chi(t_j)``.
+    np.ndarray, shape (n_samples, N)
+        ``f`` at the phases ``chi(t_j)``.
+
+    Raises
+    ------
+    ValueError
+        If ``times`` or ``positions`` is not finite or the duration is not > 0.
     """
     from scipy.interpolate import CubicSpline
 
@@ -212,12 +294,24 @@ def resample_uniform(times: np.ndarray, positions: np.ndarray, n_samples: int) -
 
     Parameters
     ----------
-    times : (T,), strictly increasing seconds.
-    positions : (T, N).
+    times : np.ndarray, shape (T,)
+        Strictly increasing sample times [s] (T >= 3).
+    positions : np.ndarray, shape (T, N)
+        The demonstration at those times.
+    n_samples : int
+        Samples of the result.
 
     Returns
     -------
-    resampled : (n_samples, N), at ``linspace(times[0], times[-1], n_samples)``.
+    np.ndarray, shape (n_samples, N)
+        The positions at ``linspace(times[0], times[-1], n_samples)`` (a copy of ``positions``
+        when the samples already lie there).
+
+    Raises
+    ------
+    ValueError
+        If the arrays are not finite, their lengths differ, ``T < 3``, or ``times`` is not
+        strictly increasing.
     """
     from scipy.interpolate import CubicSpline
 
@@ -244,9 +338,22 @@ def resample_many(
 
     Demonstrations whose normalized time grids ``(t - t0) / (t_end - t0)`` coincide are resampled
     by one spline over all their columns at once (the usual case: demonstrations from one
-    generator), which is several times faster than one spline each.
+    generator), which is several times faster than one spline each. Nothing is checked here (see
+    :func:`resample_uniform` for what the inputs must satisfy).
 
-    Returns (M, n_samples, N).
+    Parameters
+    ----------
+    times : list of M np.ndarray, each shape (T_m,)
+        Each demonstration's strictly increasing sample times [s].
+    positions : list of M np.ndarray, each shape (T_m, N)
+        Each demonstration's samples.
+    n_samples : int
+        Samples per demonstration of the result.
+
+    Returns
+    -------
+    np.ndarray, shape (M, n_samples, N)
+        Demonstration m at ``linspace(t_m[0], t_m[-1], n_samples)``.
     """
     from scipy.interpolate import CubicSpline
 
@@ -277,16 +384,28 @@ class DMP:
 
     Parameters
     ----------
-    n_dims : number of state variables N.
-    execution_time : tau in seconds.
-    dt : integration step in seconds.
-    n_weights_per_dim : Gaussian kernels per state variable (thesis eq. 2.2-2.3).
-    gains : transformation/canonical system gains.
+    n_dims : int
+        Number of state variables N (>= 1).
+    execution_time : float
+        ``tau`` [s] (> 0); :meth:`imitate` replaces it by the demonstration's duration.
+    dt : float
+        Integration step [s] (> 0).
+    n_weights_per_dim : int
+        Gaussian kernels per state variable (thesis eq. (2.2)-(2.3)).
+    gains : DMPGains, optional
+        Transformation and canonical system gains (default: ``DMPGains()``).
 
     Attributes
     ----------
-    weights_ : (n_weights_per_dim, N), fitted by :meth:`imitate`.
-    start_, goal_ : (N,), taken from the demonstration; change with :meth:`configure`.
+    weights_ : np.ndarray, shape (n_weights_per_dim, N)
+        Kernel weights, fitted by :meth:`imitate` (None before).
+    start_, goal_ : np.ndarray, shape (N,)
+        Taken from the demonstration; change them with :meth:`configure`.
+
+    Raises
+    ------
+    ValueError
+        If ``n_dims < 1`` or ``execution_time`` or ``dt`` is not a finite number > 0.
     """
 
     def __init__(
@@ -313,10 +432,25 @@ class DMP:
     def imitate(self, times: np.ndarray, positions: np.ndarray) -> DMP:
         """Fit the forcing term to one demonstration.
 
+        The demonstration is resampled at ``dt``, its target forcing term (:func:`target_forcing`)
+        fitted by LWR; its first and last samples become the start and the goal.
+
         Parameters
         ----------
-        times : (T,) seconds, strictly increasing; ``times[-1] - times[0]`` becomes tau.
-        positions : (T, N).
+        times : np.ndarray, shape (T,)
+            Strictly increasing sample times [s]; ``times[-1] - times[0]`` becomes ``tau``.
+        positions : np.ndarray, shape (T, N)
+            The demonstration.
+
+        Returns
+        -------
+        DMP
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If the arrays are not finite, do not match, or ``positions`` does not have N columns.
         """
         times = as_vector(times, "times")
         positions = as_matrix(positions, "positions", n_cols=self.n_dims)
@@ -333,14 +467,43 @@ class DMP:
         return self
 
     def configure(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> None:
-        """Set a new start and/or goal (N,) for the next rollout."""
+        """Set a new start and/or goal for the next rollout.
+
+        Parameters
+        ----------
+        start : np.ndarray, shape (N,), optional
+            New start; None keeps the current one.
+        goal : np.ndarray, shape (N,), optional
+            New goal; None keeps the current one.
+
+        Raises
+        ------
+        ValueError
+            If a given vector is not finite or not of length N.
+        """
         if start is not None:
             self.start_ = as_vector(start, "start", self.n_dims)
         if goal is not None:
             self.goal_ = as_vector(goal, "goal", self.n_dims)
 
     def forcing(self, chi: np.ndarray | float) -> np.ndarray:
-        """Forcing term ``f(chi)``: (N,) for a scalar phase, (P, N) for (P,) phases."""
+        """Forcing term ``f(chi)`` (thesis eq. (2.2)).
+
+        Parameters
+        ----------
+        chi : float or np.ndarray, shape (P,)
+            Phases.
+
+        Returns
+        -------
+        np.ndarray, shape (N,) or (P, N)
+            ``f`` for a scalar phase, one row per phase otherwise.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`imitate`.
+        """
         if self.weights_ is None:
             raise RuntimeError("DMP.forcing: call imitate() first")
         return self.basis.evaluate(chi) @ self.weights_
@@ -348,10 +511,22 @@ class DMP:
     def open_loop(self, run_t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Integrate from the start, at rest, for ``run_t`` seconds (default: tau).
 
+        Parameters
+        ----------
+        run_t : float, optional
+            Duration of the rollout [s]; None runs for ``tau``.
+
         Returns
         -------
-        times : (K + 1,) seconds.
-        positions : (K + 1, N).
+        times : np.ndarray, shape (K + 1,)
+            ``k * dt`` [s], ``K = round(run_t / dt)`` (at least 1).
+        positions : np.ndarray, shape (K + 1, N)
+            The rollout, by :func:`euler_step`.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`imitate`.
         """
         run_t = self.execution_time if run_t is None else float(run_t)
         n_steps = max(int(round(run_t / self.dt)), 1)

@@ -37,7 +37,16 @@ __all__ = ["Prediction", "GPRMapping", "LinearMapping", "LWRMapping", "make_mapp
 
 
 class Prediction(NamedTuple):
-    """Mapping output: ``mean`` (d,) or (B, d); ``variance`` scalar or (B,), None if not a GP."""
+    """Mapping output: the predicted mean and, for a GP, its normalized variance.
+
+    Attributes
+    ----------
+    mean : np.ndarray, shape (d,) or (B, d)
+        Predicted outputs for one environment, or for each of B.
+    variance : float or np.ndarray, shape (B,), or None
+        The GP's predictive variance as a fraction of the prior variance, in [0, 1] (near 0 at a
+        demonstration, near 1 far from all); None for the non-GP mappings.
+    """
 
     mean: np.ndarray
     variance: np.ndarray | float | None
@@ -84,7 +93,7 @@ def _query(env_params: object, n_features: int) -> tuple[np.ndarray, bool]:
 
 
 class GPRMapping:
-    """GP regression from environment parameters to outputs.
+    """GP regression from environment parameters to outputs (thesis eq. (3.5)-(3.6)).
 
     With ``z = (x - mean_x) / scale_x`` the normalized environment parameters (k,), the
     prediction is ``m(z) + k(z)^T (K + noise I)^-1 (Y - m(Z))`` with the squared-exponential
@@ -102,21 +111,38 @@ class GPRMapping:
 
     Parameters
     ----------
-    optimize : fit the length scales by maximum marginal likelihood (else keep ``lengthscale``),
+    optimize : bool
+        Fit the length scales by maximum marginal likelihood (else keep ``lengthscale``),
         bounded below by the median nearest-neighbour spacing of the training inputs.
-    lengthscale : initial / fixed length scale in normalized input units.
-    lengthscale_bounds : bounds of the fitted length scales (normalized units).
-    jitter : relative diagonal jitter; raised tenfold (up to 1e-4) if Cholesky fails.
-    duplicate_tolerance : two environments closer than this (normalized units) are duplicates.
-    mean : ``"constant"`` (default) or ``"linear"``.
-    noise : relative noise variance on the diagonal, >= 0 (default 0: interpolating).
-    trend_ridge : ridge penalty of the linear mean per demonstration, > 0.
+    lengthscale : float
+        Initial / fixed length scale in normalized input units (> 0).
+    lengthscale_bounds : tuple of (float, float)
+        Bounds of the fitted length scales (normalized units), ``0 < low < high``.
+    jitter : float
+        Relative diagonal jitter (> 0); raised tenfold (up to 1e-4) if Cholesky fails.
+    duplicate_tolerance : float
+        Two environments closer than this (normalized units) are duplicates, refused by
+        :meth:`fit`.
+    mean : str
+        ``"constant"`` (default) or ``"linear"``.
+    noise : float
+        Relative noise variance on the diagonal, >= 0 (default 0: interpolating).
+    trend_ridge : float
+        Ridge penalty of the linear mean per demonstration, > 0.
 
-    Attributes (after fit)
-    ----------------------
-    lengthscales_ : (k,) in normalized units.
-    alpha_ : (M, d) ``(K + noise I)^-1 (Y - m(Z))``.
-    trend_ : (k, d) ``B`` (zeros for the constant mean).
+    Attributes
+    ----------
+    lengthscales_ : np.ndarray, shape (k,)
+        Fitted length scales in normalized units (after :meth:`fit`, as all of these).
+    alpha_ : np.ndarray, shape (M, d)
+        ``(K + noise I)^-1 (Y - m(Z))``.
+    trend_ : np.ndarray, shape (k, d)
+        ``B`` (zeros for the constant mean).
+
+    Raises
+    ------
+    ValueError
+        If an option is out of range or ``mean`` is unknown.
     """
 
     def __init__(
@@ -187,7 +213,27 @@ class GPRMapping:
 
     # ----------------------------------------------------------------- API
     def fit(self, env_params: np.ndarray, outputs: np.ndarray) -> GPRMapping:
-        """Fit to ``env_params`` (M, k) and ``outputs`` (M, d)."""
+        """Fit the normalization, the mean, the length scales and ``alpha``.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (M, k)
+            Environment parameters of the M training environments (a vector is one column).
+        outputs : np.ndarray, shape (M, d)
+            The outputs to map to, one row per environment (styles, durations, goals).
+
+        Returns
+        -------
+        GPRMapping
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If an array is not finite, their row counts differ, or M < 2; also if two
+            environments are duplicates or the kernel matrix stays singular with the largest
+            jitter.
+        """
         env_params, outputs = _check_training(env_params, outputs)
         self.input_norm_ = _Normalizer(env_params)
         inputs = self.input_norm_(env_params)
@@ -248,7 +294,23 @@ class GPRMapping:
         return int(self.train_inputs_.shape[1])
 
     def predict(self, env_params: object) -> Prediction:
-        """Mean outputs and normalized predictive variance at ``env_params`` ((k,) or (B, k))."""
+        """Mean outputs and normalized predictive variance at ``env_params`` (thesis eq. (3.6)).
+
+        Parameters
+        ----------
+        env_params : array_like, shape (k,) or (B, k)
+            One environment's parameters, or B of them.
+
+        Returns
+        -------
+        Prediction
+            ``mean`` (d,) and a float ``variance`` for one environment, (B, d) and (B,) for B.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not finite or does not have k parameters per environment.
+        """
         query, single = _query(env_params, self.n_features)
         inputs = self.input_norm_(query)
         cross = self._correlation(inputs, self.train_inputs_, self.lengthscales_)  # (B, M)
@@ -258,13 +320,32 @@ class GPRMapping:
         return Prediction(mean[0], float(variance[0])) if single else Prediction(mean, variance)
 
     def predict_mean(self, env_params: np.ndarray) -> np.ndarray:
-        """Fast path for one environment (k,): the mean only, no checks beyond the shape."""
+        """Fast path for one environment: the mean only, no checks at all.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            One environment's parameters, finite (not checked).
+
+        Returns
+        -------
+        np.ndarray, shape (d,)
+            The mean of :meth:`predict`.
+        """
         inputs = (env_params - self.input_norm_.mean) / self.input_norm_.scale
         diff = (self.train_inputs_ - inputs) / self.lengthscales_
         cross = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff))
         return self.output_mean_ + inputs @ self.trend_ + cross @ self.alpha_
 
     def to_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted mapping as named arrays (for a model file).
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            ``input_mean``, ``input_scale``, ``output_mean``, ``lengthscales``, ``train_inputs``,
+            ``alpha``, ``cholesky``; ``trend`` only for the linear mean, ``noise`` only when > 0.
+        """
         arrays = {
             "input_mean": self.input_norm_.mean,
             "input_scale": self.input_norm_.scale,
@@ -283,6 +364,24 @@ class GPRMapping:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> GPRMapping:
+        """Inverse of :meth:`to_arrays` (ready to predict, not to refit).
+
+        Parameters
+        ----------
+        arrays : dict of str to np.ndarray
+            The arrays :meth:`to_arrays` wrote; without ``trend`` the mean is constant, without
+            ``noise`` the noise is 0 (files written before the two options).
+
+        Returns
+        -------
+        GPRMapping
+            The fitted mapping.
+
+        Raises
+        ------
+        ValueError
+            If the arrays' shapes do not fit together.
+        """
         mapping = cls(optimize=False)
         norm = _Normalizer(np.zeros((2, 1)))
         norm.mean = np.asarray(arrays["input_mean"], dtype=float)
@@ -308,9 +407,31 @@ class GPRMapping:
 
 
 class LinearMapping:
-    """Least-squares affine map ``outputs = [env_params, 1] beta`` (thesis's linear baseline)."""
+    """Least-squares affine map ``outputs = [env_params, 1] beta`` (thesis's linear baseline).
+
+    Inputs are normalized as :class:`GPRMapping`'s; no variance.
+    """
 
     def fit(self, env_params: np.ndarray, outputs: np.ndarray) -> LinearMapping:
+        """Fit ``beta`` by least squares.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (M, k)
+            Environment parameters of the M training environments (a vector is one column).
+        outputs : np.ndarray, shape (M, d)
+            The outputs to map to, one row per environment (styles, durations, goals).
+
+        Returns
+        -------
+        LinearMapping
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If an array is not finite, their row counts differ, or M < 2.
+        """
         env_params, outputs = _check_training(env_params, outputs)
         self.input_norm_ = _Normalizer(env_params)
         design = np.column_stack([self.input_norm_(env_params), np.ones(len(env_params))])
@@ -319,6 +440,23 @@ class LinearMapping:
         return self
 
     def predict(self, env_params: object) -> Prediction:
+        """The affine map at ``env_params``.
+
+        Parameters
+        ----------
+        env_params : array_like, shape (k,) or (B, k)
+            One environment's parameters, or B of them.
+
+        Returns
+        -------
+        Prediction
+            ``mean`` (d,) or (B, d); ``variance`` None.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not finite or does not have k parameters per environment.
+        """
         query, single = _query(env_params, self.n_features_)
         design = np.column_stack([self.input_norm_(query), np.ones(len(query))])
         mean = design @ self.coefficients_
@@ -326,7 +464,21 @@ class LinearMapping:
 
 
 class LWRMapping:
-    """Locally weighted linear regression with a Gaussian weight of ``bandwidth`` (normalized)."""
+    """Locally weighted linear regression with a Gaussian weight (the thesis's LWR baseline).
+
+    Parameters
+    ----------
+    bandwidth : float
+        Standard deviation of the Gaussian weight, in normalized input units (> 0).
+    ridge : float
+        Diagonal regularization of each local solve, relative to ``1 + trace`` of its Gram
+        matrix.
+
+    Raises
+    ------
+    ValueError
+        If ``bandwidth`` is not a finite number > 0.
+    """
 
     def __init__(self, bandwidth: float = 0.5, ridge: float = 1e-8) -> None:
         check_positive(bandwidth, "bandwidth")
@@ -334,6 +486,25 @@ class LWRMapping:
         self.ridge = float(ridge)
 
     def fit(self, env_params: np.ndarray, outputs: np.ndarray) -> LWRMapping:
+        """Store the normalized training data (the regression is local to each query).
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (M, k)
+            Environment parameters of the M training environments (a vector is one column).
+        outputs : np.ndarray, shape (M, d)
+            The outputs to map to, one row per environment (styles, durations, goals).
+
+        Returns
+        -------
+        LWRMapping
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If an array is not finite, their row counts differ, or M < 2.
+        """
         env_params, outputs = _check_training(env_params, outputs)
         self.input_norm_ = _Normalizer(env_params)
         self.train_inputs_ = self.input_norm_(env_params)
@@ -341,6 +512,23 @@ class LWRMapping:
         return self
 
     def predict(self, env_params: object) -> Prediction:
+        """The local affine fit's value at each query.
+
+        Parameters
+        ----------
+        env_params : array_like, shape (k,) or (B, k)
+            One environment's parameters, or B of them.
+
+        Returns
+        -------
+        Prediction
+            ``mean`` (d,) or (B, d); ``variance`` None.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not finite or does not have k parameters per environment.
+        """
         query, single = _query(env_params, self.train_inputs_.shape[1])
         inputs = self.input_norm_(query)
         means = []
@@ -357,8 +545,25 @@ class LWRMapping:
 
 
 def make_mapping(kind: str, **gpr_options: Any) -> GPRMapping | LinearMapping | LWRMapping:
-    """A mapping by name: ``"gpr"`` (``gpr_options``: :class:`GPRMapping`'s keywords, e.g.
-    ``mean="linear", noise=0.01``), ``"linear"`` or ``"lwr"``."""
+    """A mapping by name.
+
+    Parameters
+    ----------
+    kind : str
+        ``"gpr"``, ``"linear"`` or ``"lwr"``.
+    **gpr_options : Any
+        :class:`GPRMapping`'s keywords (e.g. ``mean="linear", noise=0.01``); only for ``"gpr"``.
+
+    Returns
+    -------
+    GPRMapping or LinearMapping or LWRMapping
+        The unfitted mapping.
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is unknown or options are given for another kind than ``"gpr"``.
+    """
     if kind == "gpr":
         return GPRMapping(**gpr_options)
     if gpr_options:

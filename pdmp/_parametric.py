@@ -42,8 +42,22 @@ def styles_for_energy(singular_values: np.ndarray, energy_threshold: float) -> i
 
     Parameters
     ----------
-    singular_values : (M,) non-negative, in decreasing order.
-    energy_threshold : in (0, 1].
+    singular_values : np.ndarray, shape (M,)
+        Singular values of one state variable's target matrix ``F_n`` (eq. (3.3)), non-negative,
+        in decreasing order.
+    energy_threshold : float
+        Share of their sum to keep, in (0, 1].
+
+    Returns
+    -------
+    int
+        ``L_n``, the number of style parameters of that state variable; 1 when every singular
+        value is 0.
+
+    Raises
+    ------
+    ValueError
+        If ``energy_threshold`` is not in (0, 1].
     """
     if not 0.0 < energy_threshold <= 1.0:
         raise ValueError(f"energy_threshold: must be in (0, 1], got {energy_threshold!r}")
@@ -55,24 +69,47 @@ def styles_for_energy(singular_values: np.ndarray, energy_threshold: float) -> i
 
 
 class PDMP:
-    """Parametric DMP learned from M demonstrations of an N-dimensional motion.
+    """Parametric DMP learned from M demonstrations of an N-dimensional motion (thesis 3.1).
 
     Parameters
     ----------
-    n_dims : number of state variables N.
-    n_phase_points : ``Lbar``, samples per demonstration after resampling (>= 3).
-    energy_threshold : share of the singular-value sum kept per state variable (thesis: 0.9).
-    n_kernels : Gaussian kernels per basis function.
-    basis_fit : ``"lwr"`` (thesis) or ``"least_squares"``, see :class:`KernelBasis`.
-    gains : DMP gains shared by all state variables.
+    n_dims : int
+        Number of state variables N (>= 1).
+    n_phase_points : int
+        ``Lbar``, samples per demonstration after resampling (>= 3).
+    energy_threshold : float
+        Share of the singular-value sum kept per state variable, in (0, 1] (thesis: 0.9).
+    n_kernels : int
+        Gaussian kernels per basis function.
+    basis_fit : str
+        ``"lwr"`` (thesis) or ``"least_squares"``, see :meth:`KernelBasis.fit`.
+    gains : DMPGains, optional
+        DMP gains shared by all state variables (default: ``DMPGains()``).
+    targets : str
+        ``"discrete"`` (the target forcing term inverts the Euler step at the fit grid) or
+        ``"spline"`` (continuous derivatives of a spline through the samples; module docstring).
+    rollout : str
+        ``"euler"`` or ``"exact"``: how :mod:`pdmp._rollout` integrates this primitive.
 
-    Attributes (after :meth:`fit`)
-    ------------------------------
-    styles_per_dim_ : list of N ints, ``L_n``.
-    style_matrix_ : (M, L), row m is the style vector ``s^m`` of demonstration m.
-    basis_weights_ : list of N arrays (n_kernels, L_n).
-    singular_values_ : list of N arrays (M,).
-    durations_ : (M,) seconds; starts_, goals_ : (M, N).
+    Attributes
+    ----------
+    styles_per_dim_ : list of int
+        ``L_n`` for each of the N state variables (after :meth:`fit`, as all of these).
+    style_matrix_ : np.ndarray, shape (M, L)
+        Row m is the style vector ``s^m`` of demonstration m.
+    basis_weights_ : list of N np.ndarray, each shape (n_kernels, L_n)
+        Kernel weights of each state variable's basis functions.
+    singular_values_ : list of N np.ndarray, each shape (M,)
+        Singular values of each ``F_n``.
+    durations_ : np.ndarray, shape (M,)
+        Each demonstration's duration [s].
+    starts_, goals_ : np.ndarray, shape (M, N)
+        Each demonstration's first and last sample.
+
+    Raises
+    ------
+    ValueError
+        If an option is out of range or not one of its choices.
     """
 
     def __init__(
@@ -115,12 +152,27 @@ class PDMP:
 
     # ------------------------------------------------------------------ learning
     def fit(self, times: Sequence[np.ndarray], positions: Sequence[np.ndarray]) -> PDMP:
-        """Learn style parameters and basis functions.
+        """Learn style parameters and basis functions (thesis eq. (3.3)-(3.4)).
 
         Parameters
         ----------
-        times : M arrays (T_m,), seconds, strictly increasing; lengths may differ.
-        positions : M arrays (T_m, N); resampled onto ``n_phase_points`` uniform samples.
+        times : sequence of M np.ndarray, each shape (T_m,)
+            Each demonstration's sample times [s], strictly increasing, T_m >= 3 (the T_m may
+            differ).
+        positions : sequence of M np.ndarray, each shape (T_m, N)
+            Each demonstration's samples; resampled onto ``n_phase_points`` uniform samples.
+
+        Returns
+        -------
+        PDMP
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If there are fewer than 2 demonstrations, the two sequences differ in length, or a
+            demonstration is not finite, does not have N columns, or its times are not strictly
+            increasing over at least 3 samples.
         """
         if len(times) != len(positions):
             raise ValueError(
@@ -190,7 +242,13 @@ class PDMP:
         return int(self.style_matrix_.shape[0])
 
     def style_slices(self) -> list[slice]:
-        """Slice of the style vector that belongs to each state variable."""
+        """Slice of the style vector that belongs to each state variable.
+
+        Returns
+        -------
+        list of N slice
+            ``style[slices[n]]`` is ``s_n`` (length ``L_n``).
+        """
         bounds = np.concatenate([[0], np.cumsum(self.styles_per_dim_)]).astype(int)
         return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
@@ -199,20 +257,69 @@ class PDMP:
             raise RuntimeError("PDMP: call fit() first")
 
     def basis_values(self, chi: np.ndarray | float) -> list[np.ndarray]:
-        """Basis functions ``b_n(chi)``: N arrays (P, L_n) for (P,) phases."""
+        """Basis functions ``b_n(chi)`` (thesis eq. (3.2)).
+
+        Parameters
+        ----------
+        chi : float or np.ndarray, shape (P,)
+            Phases.
+
+        Returns
+        -------
+        list of N np.ndarray, each shape (P, L_n)
+            Basis function values of each state variable (P = 1 for a scalar phase).
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`fit`.
+        """
         self._check_fitted()
         features = self.basis.evaluate(np.atleast_1d(np.asarray(chi, dtype=float)))
         return [features @ weights for weights in self.basis_weights_]
 
     def check_style(self, style: np.ndarray) -> np.ndarray:
-        """Validate a style vector (L,)."""
+        """Validate a style vector.
+
+        Parameters
+        ----------
+        style : np.ndarray, shape (L,)
+            A style vector.
+
+        Returns
+        -------
+        np.ndarray, shape (L,)
+            ``style`` as a float array.
+
+        Raises
+        ------
+        ValueError
+            If ``style`` is not a finite vector of length ``L``.
+        RuntimeError
+            Before :meth:`fit`.
+        """
         self._check_fitted()
         return as_vector(style, "style", self.n_styles)
 
     def forcing(self, chi: np.ndarray | float, style: np.ndarray) -> np.ndarray:
-        """Forcing term ``f_n(chi) = s_n^T b_n(chi)``.
+        """Forcing term ``f_n(chi) = s_n^T b_n(chi)`` (thesis eq. (3.2)).
 
-        Returns (N,) for a scalar phase, (P, N) for (P,) phases.
+        Parameters
+        ----------
+        chi : float or np.ndarray, shape (P,)
+            Phases.
+        style : np.ndarray, shape (L,)
+            Style vector.
+
+        Returns
+        -------
+        np.ndarray, shape (N,) or (P, N)
+            ``f`` for a scalar phase, one row per phase otherwise.
+
+        Raises
+        ------
+        ValueError
+            If ``style`` is not a finite vector of length ``L``.
         """
         style = self.check_style(style)
         values = self.basis_values(chi)
@@ -223,7 +330,20 @@ class PDMP:
 
     # ------------------------------------------------------------------ persistence
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """Everything needed to rebuild the fitted PDMP, as named arrays."""
+        """Everything needed to rebuild the fitted PDMP, as named arrays.
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            ``settings`` (the constructor's options), ``styles_per_dim``, ``style_matrix``,
+            ``durations``, ``starts``, ``goals`` and per state variable n ``basis_weights_<n>`` and
+            ``singular_values_<n>``; :meth:`from_arrays` reads them back.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`fit`.
+        """
         self._check_fitted()
         arrays = {
             "settings": np.array(
@@ -246,7 +366,24 @@ class PDMP:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> PDMP:
-        """Inverse of :meth:`to_arrays`."""
+        """Inverse of :meth:`to_arrays`.
+
+        Parameters
+        ----------
+        arrays : dict of str to np.ndarray
+            The arrays :meth:`to_arrays` wrote (a file with the 9 settings of older versions reads
+            with ``targets="discrete"`` and ``rollout="euler"``).
+
+        Returns
+        -------
+        PDMP
+            The fitted primitive.
+
+        Raises
+        ------
+        ValueError
+            If a ``basis_weights_<n>`` does not have the shape the settings give.
+        """
         settings = arrays["settings"]
         n_dims = int(settings[0])
         pdmp = cls(

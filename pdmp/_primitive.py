@@ -26,9 +26,32 @@ Mapping = GPRMapping | LinearMapping | LWRMapping
 
 @dataclass(frozen=True)
 class PrimitiveSettings:
-    """``[primitive]`` of a scenario config: the PDMP and its GPR (see ``learn_primitive``).
+    """``[primitive]`` of a scenario config: the PDMP and its GPR (see :func:`learn_primitive`).
 
     Scenarios with other defaults or extra settings subclass it.
+
+    Attributes
+    ----------
+    n_phase_points : int
+        ``Lbar``, samples per demonstration for the PDMP's fit (3 to 100000).
+    energy_threshold : float
+        Share of the singular-value sum kept per state variable, in (0, 1].
+    n_kernels : int
+        Gaussian kernels per basis function (2 to 10000).
+    basis_fit : str
+        ``"lwr"`` or ``"least_squares"``.
+    mapping : str
+        ``"gpr"``, the only mapping a model file holds.
+    n_steps : int
+        Samples of a planned trajectory (2 to 100000).
+    max_gp_variance : float
+        Largest normalized GP variance, in (0, 1], of a request the planner accepts as within
+        the demonstrated range.
+
+    Raises
+    ------
+    ValueError
+        If a field is out of its range or not one of its choices.
     """
 
     n_phase_points: int = 201
@@ -66,12 +89,20 @@ class PlanResult:
 
     Attributes
     ----------
-    times : (K + 1,) seconds from the start of the motion.
-    positions, velocities : (K + 1, N).
-    style : (L,) style vector used.
-    gp_variance : normalized predictive variance in [0, 1] (NaN for non-GP mappings).
-    duration_s : execution time ``tau``.
-    plan_time_ms : wall time of the online computation.
+    times : np.ndarray, shape (K + 1,)
+        Sample times from the start of the motion [s].
+    positions : np.ndarray, shape (K + 1, N)
+        Planned states.
+    velocities : np.ndarray, shape (K + 1, N)
+        Their velocities [unit/s].
+    style : np.ndarray, shape (L,)
+        Style vector used.
+    gp_variance : float
+        Normalized predictive variance in [0, 1] (NaN for non-GP mappings).
+    duration_s : float
+        Execution time ``tau`` [s].
+    plan_time_ms : float
+        Wall time of the online computation [ms].
     """
 
     times: np.ndarray
@@ -84,16 +115,28 @@ class PlanResult:
 
 
 class GeneralizedPrimitive:
-    """PDMP + environment-to-style mapping + fixed output grid.
+    """PDMP + environment-to-style mapping + fixed output grid (thesis Fig. 3.1).
 
     Parameters
     ----------
-    pdmp : fitted PDMP.
-    style_mapping : fitted mapping from env params (k,) to the style vector (L,).
-    duration_mapping : fitted mapping to the duration (1,), or None for a constant duration.
-    duration_s : the constant duration when ``duration_mapping`` is None.
-    n_steps : samples of a planned trajectory.
-    env_params_train : (M, k) environment parameters of the demonstrations.
+    pdmp : PDMP
+        The fitted primitive.
+    style_mapping : GPRMapping or LinearMapping or LWRMapping
+        Fitted mapping from environment parameters (k,) to the style vector (L,).
+    env_params_train : np.ndarray, shape (M, k)
+        Environment parameters of the demonstrations.
+    duration_s : float
+        The constant duration [s] when ``duration_mapping`` is None (also the floor's reference:
+        a predicted duration is at least a tenth of it).
+    n_steps : int
+        Samples of a planned trajectory.
+    duration_mapping : GPRMapping or LinearMapping or LWRMapping, optional
+        Fitted mapping to the duration (1,) [s], or None for a constant duration.
+
+    Raises
+    ------
+    ValueError
+        If ``env_params_train`` is not a finite matrix.
     """
 
     def __init__(
@@ -118,7 +161,18 @@ class GeneralizedPrimitive:
         return int(self.env_params_train.shape[1])
 
     def closed_form(self, duration_s: float | None = None) -> ClosedForm:
-        """The (cached) closed form for a duration (default: the constant one)."""
+        """The (cached) closed form for a duration.
+
+        Parameters
+        ----------
+        duration_s : float, optional
+            Execution time [s], rounded to 0.1 ms for the cache; None: the constant duration.
+
+        Returns
+        -------
+        ClosedForm
+            Over ``n_steps`` samples from 0 to the duration.
+        """
         duration = round(self.duration_s if duration_s is None else float(duration_s), 4)
         if duration not in self._closed_forms:
             if len(self._closed_forms) > 64:
@@ -127,23 +181,66 @@ class GeneralizedPrimitive:
         return self._closed_forms[duration]
 
     def style_for(self, env_params: np.ndarray) -> Prediction:
-        """Style vector (L,) and GP variance for one environment (k,)."""
+        """Style vector and GP variance for one environment (thesis eq. (3.6)).
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+
+        Returns
+        -------
+        Prediction
+            ``mean`` the style vector (L,), ``variance`` a float (None for non-GP mappings).
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k.
+        """
         env_params = as_vector(env_params, "env_params", self.n_env_params)
         return self.style_mapping.predict(env_params)
 
     def duration_for(self, env_params: np.ndarray) -> float:
+        """Execution time for one environment.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r`` (not checked here).
+
+        Returns
+        -------
+        float
+            The duration mapping's prediction [s], at least a tenth of the constant duration; the
+            constant duration without a duration mapping.
+        """
         if self.duration_mapping is None:
             return self.duration_s
         predicted = float(self.duration_mapping.predict(env_params).mean[0])
         return max(predicted, 0.1 * self.duration_s)
 
     def plan(self, env_params: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> PlanResult:
-        """Plan for one environment: ``q = Phi s(r) + Psi(q0, g)``.
+        """Plan for one environment: ``q = Phi s(r) + Psi(q0, g)`` (thesis eq. (3.6) and (4.6)).
 
         Parameters
         ----------
-        env_params : (k,) environment parameters ``r``.
-        q0, goal : (N,) start and goal.
+        env_params : np.ndarray, shape (k,)
+            Environment parameters ``r``.
+        q0 : np.ndarray, shape (N,)
+            Start.
+        goal : np.ndarray, shape (N,)
+            Goal.
+
+        Returns
+        -------
+        PlanResult
+            The trajectory from ``q0`` at rest, its style, variance and duration.
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
         """
         started = time.perf_counter()
         prediction = self.style_for(env_params)
@@ -177,11 +274,40 @@ def learn_primitive(
 ) -> GeneralizedPrimitive:
     """Fit a PDMP and its mapping to M demonstrations.
 
+    The style mapping is fitted to the PDMP's style matrix; a duration mapping only when the
+    demonstrations' durations differ (relative spread > 1e-6), else the median duration is used.
+
     Parameters
     ----------
-    times, positions : M arrays (T_m,) and (T_m, N).
-    env_params : (M, k) environment parameters of each demonstration's environment.
-    mapping : ``"gpr"`` (default), ``"linear"`` or ``"lwr"``.
+    times : sequence of M np.ndarray, each shape (T_m,)
+        Sample times of each demonstration [s], strictly increasing.
+    positions : sequence of M np.ndarray, each shape (T_m, N)
+        The demonstrations.
+    env_params : np.ndarray, shape (M, k)
+        Environment parameters of each demonstration's environment.
+    n_phase_points : int
+        ``Lbar`` of the :class:`PDMP`.
+    energy_threshold : float
+        Share of the singular-value sum kept per state variable, in (0, 1].
+    n_kernels : int
+        Gaussian kernels per basis function.
+    basis_fit : str
+        ``"lwr"`` or ``"least_squares"``.
+    mapping : str
+        ``"gpr"`` (default), ``"linear"`` or ``"lwr"``.
+    n_steps : int
+        Samples of a planned trajectory.
+
+    Returns
+    -------
+    GeneralizedPrimitive
+        The learned primitive.
+
+    Raises
+    ------
+    ValueError
+        If ``env_params`` does not have one row per demonstration, or as :meth:`PDMP.fit` and
+        the mappings' ``fit``.
     """
     env_params = as_matrix(env_params, "env_params")
     if env_params.shape[0] != len(positions):

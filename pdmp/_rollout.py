@@ -61,8 +61,29 @@ __all__ = ["ClosedForm", "Stepper", "transition", "exact_transition"]
 
 def exact_transition(dt: float, tau: float, gains: DMPGains
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact first-order-hold system ``x[k+1] = A x[k] + b0 u[k] + b1 u[k+1]`` (module
-    docstring): ``A`` (2, 2), ``b0``, ``b1`` (2,)."""
+    """Exact first-order-hold system ``x[k+1] = A x[k] + b0 u[k] + b1 u[k+1]`` (module docstring).
+
+    The continuous transformation system of one state variable, ``x = [q, qd]``, integrated
+    exactly over ``dt`` for an input linear between samples.
+
+    Parameters
+    ----------
+    dt : float
+        Step [s].
+    tau : float
+        Execution time of the primitive [s].
+    gains : DMPGains
+        ``a1`` and ``a2``.
+
+    Returns
+    -------
+    A : np.ndarray, shape (2, 2)
+        State transition ``exp(F dt)``.
+    b0 : np.ndarray, shape (2,)
+        Gain of the input at the step's start.
+    b1 : np.ndarray, shape (2,)
+        Gain of the input at the step's end.
+    """
     from scipy.linalg import expm
 
     c1, c2 = gains.a1 / tau**2, gains.a2 / tau
@@ -83,7 +104,27 @@ def _numerators(matrix: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def transition(dt: float, tau: float, gains: DMPGains) -> tuple[np.ndarray, np.ndarray]:
-    """Per-variable discrete system ``x[k+1] = A x[k] + b u[k]``: ``A`` (2, 2), ``b`` (2,)."""
+    """Per-variable discrete system ``x[k+1] = A x[k] + b u[k]`` of the semi-implicit Euler step.
+
+    Thesis eq. (4.3)-(4.4) discretized as :func:`pdmp.euler_step` does, for one state variable,
+    ``x = [q, qd]``.
+
+    Parameters
+    ----------
+    dt : float
+        Step [s].
+    tau : float
+        Execution time of the primitive [s].
+    gains : DMPGains
+        ``a1`` and ``a2``.
+
+    Returns
+    -------
+    A : np.ndarray, shape (2, 2)
+        State transition (module docstring).
+    b : np.ndarray, shape (2,)
+        Input gain ``[dt^2, dt]``.
+    """
     c1 = gains.a1 / tau**2
     c2 = gains.a2 / tau
     matrix = np.array(
@@ -93,24 +134,50 @@ def transition(dt: float, tau: float, gains: DMPGains) -> tuple[np.ndarray, np.n
 
 
 class ClosedForm:
-    """``q = Phi s + Psi`` for one PDMP over a fixed time grid.
+    """``q = Phi s + Psi`` for one PDMP over a fixed time grid (thesis eq. (4.6)-(4.8)).
 
     Parameters
     ----------
-    pdmp : a fitted :class:`PDMP`.
-    duration_s : ``tau``, the primitive's execution time in seconds.
-    n_steps : samples of the trajectory (K + 1), including the initial state.
-    start_time_s : time within the primitive of the first sample (0 for a fresh start).
-    end_time_s : time of the last sample; defaults to ``duration_s``.
+    pdmp : PDMP
+        A fitted primitive.
+    duration_s : float
+        ``tau``, the primitive's execution time [s] (> 0).
+    n_steps : int
+        Samples of the trajectory (K + 1), including the initial state (>= 2).
+    start_time_s : float
+        Time within the primitive of the first sample [s] (0 for a fresh start; > 0 for a
+        re-plan part-way), in ``[0, end_time_s)``.
+    end_time_s : float, optional
+        Time of the last sample [s]; defaults to ``duration_s``.
 
     Attributes
     ----------
-    times : (K + 1,) seconds since the primitive's start.
-    phi_positions : (K + 1, N, L) with ``q[k, n] = phi_positions[k, n] @ s + ...``; block sparse.
-    phi_positions_2d : the same as a C-contiguous ((K + 1) N, L) matrix (t-major rows).
-    phi_velocities, phi_velocities_2d : the same for the velocities.
-    psi_positions : (K + 1, 4) columns multiplying ``[q_init, qd_init, q0, goal]`` per variable.
-    psi_velocities : (K + 1, 4).
+    times : np.ndarray, shape (K + 1,)
+        Sample times since the primitive's start [s].
+    dt : float
+        Step between samples [s].
+    phase : np.ndarray, shape (K + 1,)
+        The phase at each sample.
+    phi_positions : np.ndarray, shape (K + 1, N, L)
+        ``Phi`` of the positions (eq. (4.7)): ``q[k, n] = phi_positions[k, n] @ s + ...``;
+        block sparse.
+    phi_positions_2d : np.ndarray, shape ((K + 1) N, L)
+        The same as a C-contiguous matrix (t-major rows).
+    phi_velocities, phi_velocities_2d : np.ndarray
+        The same for the velocities.
+    psi_positions : np.ndarray, shape (K + 1, 4)
+        ``Psi`` of the positions (eq. (4.8)): the columns multiplying
+        ``[q_init, qd_init, q0, goal]`` of each variable.
+    psi_velocities : np.ndarray, shape (K + 1, 4)
+        The same for the velocities.
+
+    Raises
+    ------
+    ValueError
+        If ``duration_s`` is not > 0, ``n_steps < 2`` or ``start_time_s`` is outside
+        ``[0, end_time_s)``.
+    RuntimeError
+        If ``pdmp`` is not fitted.
     """
 
     def __init__(
@@ -220,7 +287,31 @@ class ClosedForm:
         q_init: np.ndarray | None = None,
         qd_init: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The style-independent parts ``Psi`` of positions and velocities, each (K + 1, N)."""
+        """The style-independent parts ``Psi`` of positions and velocities (eq. (4.8)).
+
+        Parameters
+        ----------
+        q0 : np.ndarray, shape (N,)
+            Start of the primitive (the ``q0`` of its drift term).
+        goal : np.ndarray, shape (N,)
+            Goal.
+        q_init : np.ndarray, shape (N,), optional
+            Position at the first sample; defaults to ``q0``.
+        qd_init : np.ndarray, shape (N,), optional
+            Velocity at the first sample [unit/s]; defaults to 0 (a fresh start at rest).
+
+        Returns
+        -------
+        positions : np.ndarray, shape (K + 1, N)
+            ``Psi`` of the positions.
+        velocities : np.ndarray, shape (K + 1, N)
+            ``Psi`` of the velocities [unit/s].
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
+        """
         inputs = self._affine_inputs(q0, goal, q_init, qd_init)
         return self.psi_positions @ inputs, self.psi_velocities @ inputs
 
@@ -232,9 +323,30 @@ class ClosedForm:
         q_init: np.ndarray | None = None,
         qd_init: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Trajectory positions (K + 1, N): ``Phi s + Psi``.
+        """Trajectory positions ``Phi s + Psi`` (thesis eq. (4.6)).
 
-        ``q_init``/``qd_init`` default to ``q0`` at rest (a fresh start).
+        Parameters
+        ----------
+        style : np.ndarray, shape (L,)
+            Style vector.
+        q0 : np.ndarray, shape (N,)
+            Start of the primitive (the ``q0`` of its drift term).
+        goal : np.ndarray, shape (N,)
+            Goal.
+        q_init : np.ndarray, shape (N,), optional
+            Position at the first sample; defaults to ``q0``.
+        qd_init : np.ndarray, shape (N,), optional
+            Velocity at the first sample [unit/s]; defaults to 0 (a fresh start at rest).
+
+        Returns
+        -------
+        np.ndarray, shape (K + 1, N)
+            The positions at :attr:`times`.
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
         """
         style = np.asarray(style, dtype=float)
         if style.shape != (self.pdmp.n_styles,):
@@ -251,7 +363,31 @@ class ClosedForm:
         q_init: np.ndarray | None = None,
         qd_init: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Trajectory velocities (K + 1, N)."""
+        """Trajectory velocities ``Phi_v s + Psi_v``.
+
+        Parameters
+        ----------
+        style : np.ndarray, shape (L,)
+            Style vector.
+        q0 : np.ndarray, shape (N,)
+            Start of the primitive (the ``q0`` of its drift term).
+        goal : np.ndarray, shape (N,)
+            Goal.
+        q_init : np.ndarray, shape (N,), optional
+            Position at the first sample; defaults to ``q0``.
+        qd_init : np.ndarray, shape (N,), optional
+            Velocity at the first sample [unit/s]; defaults to 0 (a fresh start at rest).
+
+        Returns
+        -------
+        np.ndarray, shape (K + 1, N)
+            The velocities at :attr:`times` [unit/s].
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
+        """
         style = self.pdmp.check_style(style)
         inputs = self._affine_inputs(q0, goal, q_init, qd_init)
         shaped = (self.phi_velocities_2d @ style).reshape(self.n_steps, self.pdmp.n_dims)
@@ -263,10 +399,21 @@ class Stepper:
 
     Parameters
     ----------
-    pdmp : a fitted :class:`PDMP`.
-    style : (L,) style vector.
-    q0, goal : (N,) start and goal of the primitive.
-    duration_s : ``tau``.
+    pdmp : PDMP
+        A fitted primitive; its ``rollout`` option picks the Euler or the exact step.
+    style : np.ndarray, shape (L,)
+        Style vector.
+    q0 : np.ndarray, shape (N,)
+        Start of the primitive.
+    goal : np.ndarray, shape (N,)
+        Goal.
+    duration_s : float
+        ``tau`` [s] (> 0).
+
+    Raises
+    ------
+    ValueError
+        If ``duration_s`` is not > 0 or a vector is not finite or has the wrong length.
     """
 
     def __init__(
@@ -283,7 +430,31 @@ class Stepper:
     def step(
         self, q: np.ndarray, qd: np.ndarray, t: float, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """State after one step of ``dt`` seconds from ``(q, qd)`` at time ``t`` (each (N,))."""
+        """State after one step of ``dt`` seconds from ``(q, qd)`` at time ``t``.
+
+        Parameters
+        ----------
+        q : np.ndarray, shape (N,)
+            Measured position.
+        qd : np.ndarray, shape (N,)
+            Measured velocity [unit/s].
+        t : float
+            Time since the primitive's start [s] (sets the phase).
+        dt : float
+            Step [s] (> 0).
+
+        Returns
+        -------
+        q_next : np.ndarray, shape (N,)
+            Position at ``t + dt``.
+        qd_next : np.ndarray, shape (N,)
+            Velocity at ``t + dt``.
+
+        Raises
+        ------
+        ValueError
+            If ``dt`` is not > 0.
+        """
         check_positive(dt, "dt")
         chi = float(phase(t, self.duration_s, self.pdmp.gains))
         forcing = self.pdmp.forcing(chi, self.style)

@@ -23,7 +23,7 @@ TIE_ATOL = 1e-12
 
 
 def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL) -> np.ndarray:
-    """Rank (n,) of each value where near-equal values share a rank.
+    """Rank of each value where near-equal values share a rank.
 
     Scanning the values in ascending order, a new group starts at the first value more than
     ``atol + rtol * |first of the group|`` above the group's first value; ``-inf`` and ``+inf``
@@ -31,11 +31,17 @@ def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATO
 
     Parameters
     ----------
-    values : (n,) finite or infinite numbers (NaN sorts last, in a group of its own).
+    values : np.ndarray, shape (n,)
+        Finite or infinite numbers (NaN sorts last, in a group of its own); flattened.
+    rtol : float
+        Relative tie tolerance.
+    atol : float
+        Absolute tie tolerance.
 
     Returns
     -------
-    (n,) int: 0 for the smallest group, then 1, ...
+    np.ndarray of int, shape (n,)
+        0 for the smallest group, then 1, ...
     """
     values = np.asarray(values, dtype=float).ravel()
     order = np.argsort(values, kind="stable").tolist()
@@ -60,13 +66,42 @@ def tie_groups(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATO
 
 def stable_order(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL
                  ) -> np.ndarray:
-    """Indices (n,) sorting ``values`` ascending, near-ties in index order (see module)."""
+    """Indices sorting ``values`` ascending, near-ties in index order (see the module).
+
+    Parameters
+    ----------
+    values : np.ndarray, shape (n,)
+        The numbers to order; flattened.
+    rtol : float
+        Relative tie tolerance (:func:`tie_groups`).
+    atol : float
+        Absolute tie tolerance.
+
+    Returns
+    -------
+    np.ndarray of int, shape (n,)
+        The permutation: by tie group, then by index.
+    """
     values = np.asarray(values, dtype=float).ravel()
     return np.lexsort((np.arange(len(values)), tie_groups(values, rtol, atol)))
 
 
 def stable_argmin(values: np.ndarray, rtol: float = TIE_RTOL, atol: float = TIE_ATOL) -> int:
     """Lowest index whose value is within the tie tolerance of the minimum.
+
+    Parameters
+    ----------
+    values : np.ndarray, shape (n,)
+        The numbers to choose from; flattened; NaN entries are never chosen.
+    rtol : float
+        Relative tie tolerance: ``values <= min + atol + rtol * |min|`` count as tied.
+    atol : float
+        Absolute tie tolerance.
+
+    Returns
+    -------
+    int
+        The index; for an infinite minimum, the first index holding it.
 
     Raises
     ------
