@@ -31,7 +31,13 @@ class ConfigError(ValueError):
 
 
 def configs_dir() -> Path:
-    """The repository's ``configs/`` folder (beside the packages in a source checkout)."""
+    """The repository's ``configs/`` folder (beside the packages in a source checkout).
+
+    Returns
+    -------
+    Path
+        The absolute path (it may not exist in an installed package).
+    """
     return Path(__file__).resolve().parent.parent / "configs"
 
 
@@ -127,7 +133,28 @@ def _build(cls: type[T], data: dict[str, Any], prefix: str) -> T:
 
 
 def from_dict(cls: type[T], data: dict[str, Any], source: str = "<config>") -> T:
-    """Validate ``data`` against dataclass ``cls``; errors are prefixed by ``source``."""
+    """Validate ``data`` against dataclass ``cls``; errors are prefixed by ``source``.
+
+    Parameters
+    ----------
+    cls : type
+        The (frozen) dataclass of the schema; nested dataclass fields are tables.
+    data : dict of str to Any
+        The parsed table (e.g. from TOML).
+    source : str
+        Where ``data`` came from (a file name), first in error messages.
+
+    Returns
+    -------
+    T
+        An instance of ``cls``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` and the field: a missing or unknown field, a value of the wrong type,
+        or a ``ValueError`` of a ``__post_init__`` range check.
+    """
     try:
         return _build(cls, data, "")
     except ConfigError as error:
@@ -135,7 +162,25 @@ def from_dict(cls: type[T], data: dict[str, Any], source: str = "<config>") -> T
 
 
 def load_toml(cls: type[T], path: str | Path) -> T:
-    """Parse and validate a TOML file."""
+    """Parse and validate a TOML file.
+
+    Parameters
+    ----------
+    cls : type
+        The dataclass of the schema (:func:`from_dict`).
+    path : str or Path
+        The TOML file.
+
+    Returns
+    -------
+    T
+        An instance of ``cls``.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, not valid TOML, or does not match the schema.
+    """
     path = Path(path)
     try:
         with path.open("rb") as stream:
@@ -204,7 +249,18 @@ def parse_json(text: str, source: str) -> Any:
 
 
 def to_plain(config: Any) -> Any:
-    """Dataclasses, tuples and lists to JSON-able dicts and lists."""
+    """Dataclasses, tuples and lists to JSON-able dicts and lists.
+
+    Parameters
+    ----------
+    config : Any
+        A validated config (dataclasses nested in dicts, lists and tuples) or a plain value.
+
+    Returns
+    -------
+    Any
+        The same values as dicts (a dataclass by its field names), lists and scalars.
+    """
     if dataclasses.is_dataclass(config):
         return {f.name: to_plain(getattr(config, f.name)) for f in dataclasses.fields(config)}
     if isinstance(config, (list, tuple)):
@@ -215,6 +271,17 @@ def to_plain(config: Any) -> Any:
 
 
 def config_hash(config: Any) -> str:
-    """SHA-256 of the canonical JSON of a validated config."""
+    """SHA-256 of the canonical JSON of a validated config.
+
+    Parameters
+    ----------
+    config : Any
+        A validated config (:func:`to_plain` makes it JSON).
+
+    Returns
+    -------
+    str
+        The hex digest, stored in every model and demonstration cache.
+    """
     text = json.dumps(to_plain(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

@@ -50,6 +50,22 @@ def check_writable_target(path: Path) -> Path:
 
     A symbolic link is refused even when it points at a regular file: the rename would replace
     the link, not what it points to, which is never what the user meant.
+
+    Parameters
+    ----------
+    path : Path
+        The target to write.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`pathlib.Path`.
+
+    Raises
+    ------
+    FileWriteError
+        If ``path`` is a symbolic link, a directory, a device, a FIFO or a socket, or cannot be
+        inspected.
     """
     path = Path(path)
     try:
@@ -98,6 +114,18 @@ def _temporary_for(path: Path, write: Callable[[BinaryIO], None]) -> Path:
 def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> Path:
     """Call ``write(stream)`` on a temporary sibling of ``path``, then rename it into place.
 
+    Parameters
+    ----------
+    path : Path
+        The target (a regular file or none yet; its directory is made if missing).
+    write : callable
+        Writes the content to the binary stream it is given.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
     Raises
     ------
     FileWriteError
@@ -114,14 +142,52 @@ def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> Path:
 
 
 def write_text_atomically(path: Path, text: str) -> Path:
-    """:func:`write_atomically` of UTF-8 ``text``."""
+    """:func:`write_atomically` of UTF-8 ``text``.
+
+    Parameters
+    ----------
+    path : Path
+        The target.
+    text : str
+        The content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    FileWriteError
+        As :func:`write_atomically`.
+    """
     return write_atomically(path, lambda stream: stream.write(text.encode("utf-8")))
 
 
 def save_npz_atomically(
     path: Path, arrays: dict[str, np.ndarray], compressed: bool = False
 ) -> Path:
-    """``np.savez`` (or ``savez_compressed``) of ``arrays`` to ``path``, atomically."""
+    """``np.savez`` (or ``savez_compressed``) of ``arrays`` to ``path``, atomically.
+
+    Parameters
+    ----------
+    path : Path
+        The target ``.npz``.
+    arrays : dict of str to np.ndarray
+        The arrays, by name.
+    compressed : bool
+        Use ``np.savez_compressed``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    FileWriteError
+        As :func:`write_atomically`.
+    """
     save = np.savez_compressed if compressed else np.savez
     return write_atomically(path, lambda stream: save(stream, **arrays))
 
@@ -138,9 +204,20 @@ def write_together(writes: Mapping[Path, Callable[[BinaryIO], None]]) -> list[Pa
     journal is removed. A crash between two renames leaves the journal: the next
     :func:`finish_interrupted_writes` (called by the readers of such groups) completes them.
 
+    Parameters
+    ----------
+    writes : Mapping of Path to callable
+        Each target and the function that writes its content to a binary stream.
+
     Returns
     -------
-    The target paths, in the order given.
+    list of Path
+        The target paths, in the order given (empty for no writes).
+
+    Raises
+    ------
+    FileWriteError
+        If a target is not a regular file or a write fails; nothing changed.
     """
     targets = [check_writable_target(Path(path)) for path in writes]
     if not targets:
@@ -161,8 +238,18 @@ def write_together(writes: Mapping[Path, Callable[[BinaryIO], None]]) -> list[Pa
 
 
 def finish_interrupted_writes(first: Path) -> bool:
-    """Complete the renames of an interrupted :func:`write_together` whose first target is
-    ``first``; returns whether there was one to complete."""
+    """Complete the renames of an interrupted :func:`write_together`.
+
+    Parameters
+    ----------
+    first : Path
+        The group's first target (its journal lies beside it).
+
+    Returns
+    -------
+    bool
+        Whether there was a group to complete (a journal cut short is removed: False).
+    """
     journal = _journal_path(Path(first))
     try:
         plan = json.loads(journal.read_text())["renames"]

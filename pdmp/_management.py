@@ -89,17 +89,29 @@ class ManagementSettings:
 
     Attributes
     ----------
-    sampling : ``"grid"`` (a dense grid over the range; scenarios with few environment
-        parameters) or ``"sample"`` (a seeded uniform sample).
-    n_environments : environments of the range checked in every iteration.
-    seed : seed of the ``"sample"`` range.
-    max_iterations : at most this many checks (each followed by a fix when unsafe).
-    new_per_iteration : new demonstrations per iteration at unsafe and boundary environments
-        (replacements of removed demonstrations come on top).
-    min_separation : least distance of a new demonstration's environment to any other, in units
-        of the range's span per environment parameter (the GP needs distinct inputs).
-    neighbours : demonstrations nearest an unsafe environment that count as bordering it
-        (class-conflict rule); 0 means k + 1 for k environment parameters.
+    sampling : str
+        ``"grid"`` (a dense grid over the range; scenarios with few environment parameters) or
+        ``"sample"`` (a seeded uniform sample).
+    n_environments : int
+        Environments of the range checked in every iteration (>= 2).
+    seed : int
+        Seed of the ``"sample"`` range.
+    max_iterations : int
+        At most this many checks, each followed by a fix when unsafe (>= 1).
+    new_per_iteration : int
+        New demonstrations per iteration at unsafe and boundary environments (>= 1;
+        replacements of removed demonstrations come on top).
+    min_separation : float
+        Least distance of a new demonstration's environment to any other, in units of the
+        range's span per environment parameter, in (0, 1) (the GP needs distinct inputs).
+    neighbours : int
+        Demonstrations nearest an unsafe environment that count as bordering it (class-conflict
+        rule); 0 means k + 1 for k environment parameters.
+
+    Raises
+    ------
+    ValueError
+        If a field is out of its range or ``sampling`` is unknown.
     """
 
     sampling: str = "grid"
@@ -131,13 +143,23 @@ class SafetyConfig:
 
     Attributes
     ----------
-    unsafe_sets : the unsafe sets, each a table as read by :func:`parse_unsafe_sets`.
-    generator_clearance : metres (or the set's units) the generator keeps from every set, so the
-        PDMP's reproduction of a new demonstration stays out too.
-    constrain_demonstrations : the scenario's own demonstrations already respect the sets (the
-        demonstrator knew them; thesis Fig. 4.6); otherwise they ignore them (a set declared
-        after the demonstrations were made; thesis Fig. 4.3).
-    management : the loop's settings.
+    unsafe_sets : list of dict
+        The unsafe sets, each a table as read by :func:`parse_unsafe_sets` (checked when built,
+        without state names).
+    generator_clearance : float
+        Metres (or the set's units) the generator keeps from every set, so the PDMP's
+        reproduction of a new demonstration stays out too (>= 0).
+    constrain_demonstrations : bool
+        The scenario's own demonstrations already respect the sets (the demonstrator knew them;
+        thesis Fig. 4.6); otherwise they ignore them (a set declared after the demonstrations
+        were made; thesis Fig. 4.3).
+    management : ManagementSettings
+        The loop's settings.
+
+    Raises
+    ------
+    ValueError
+        If an unsafe set is malformed or ``generator_clearance`` is not finite and >= 0.
     """
 
     unsafe_sets: list[dict[str, Any]] = field(default_factory=list)
@@ -152,7 +174,23 @@ class SafetyConfig:
             raise ValueError(f"generator_clearance: must be finite and >= 0, got {clearance!r}")
 
     def sets(self, state_names: Sequence[str]) -> list[UnsafeSet]:
-        """The unsafe sets, their state names checked against ``state_names``."""
+        """The unsafe sets, their state names checked against ``state_names``.
+
+        Parameters
+        ----------
+        state_names : sequence of str
+            The scenario's state variables.
+
+        Returns
+        -------
+        list of UnsafeSet
+            The parsed sets.
+
+        Raises
+        ------
+        ValueError
+            If a set names an unknown state (``safety.unsafe_sets[i]...``).
+        """
         return parse_unsafe_sets(self.unsafe_sets, state_names, "safety.unsafe_sets")
 
 
@@ -177,22 +215,109 @@ class ManagedScenario(Protocol):
     name: str
     state_names: tuple[str, ...]
 
-    def features(self, env: Any) -> np.ndarray: ...
+    def features(self, env: Any) -> np.ndarray:
+        """The environment parameters ``r`` of an environment.
 
-    def start_goal(self, env: Any) -> tuple[np.ndarray, np.ndarray]: ...
+        Parameters
+        ----------
+        env : Any
+            An environment of the scenario.
 
-    def env_to_json(self, env: Any) -> dict[str, Any]: ...
+        Returns
+        -------
+        np.ndarray, shape (k,)
+            Its k environment parameters.
+        """
 
-    def primitive_settings(self) -> dict[str, Any]: ...
+    def start_goal(self, env: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Start and goal of the motion in an environment.
 
-    def environment_range(self, count: int, method: str, seed: int) -> list[Any]: ...
+        Parameters
+        ----------
+        env : Any
+            An environment of the scenario.
+
+        Returns
+        -------
+        q0 : np.ndarray, shape (N,)
+            The start.
+        goal : np.ndarray, shape (N,)
+            The goal.
+        """
+
+    def env_to_json(self, env: Any) -> dict[str, Any]:
+        """An environment as a JSON object, for reports (also its identity in the loop).
+
+        Parameters
+        ----------
+        env : Any
+            An environment of the scenario.
+
+        Returns
+        -------
+        dict of str to Any
+            Plain JSON values; two environments with the same object are the same.
+        """
+
+    def primitive_settings(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`pdmp.learn_primitive` for this scenario.
+
+        Returns
+        -------
+        dict of str to Any
+            E.g. ``n_phase_points``, ``n_kernels``, ``n_steps``.
+        """
+
+    def environment_range(self, count: int, method: str, seed: int) -> list[Any]:
+        """Environments covering the scenario's whole environment range.
+
+        Parameters
+        ----------
+        count : int
+            How many.
+        method : str
+            ``"grid"`` or ``"sample"``; a scenario may refuse ``"grid"`` when it has many
+            parameters.
+        seed : int
+            Seed of the ``"sample"`` range.
+
+        Returns
+        -------
+        list of Any
+            ``count`` environments.
+        """
 
     def make_demonstration(
         self,
         env: Any,
         unsafe_sets: Sequence[UnsafeSet] = (),
         initial_guess: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]: ...
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A demonstration in ``env`` that keeps out of ``unsafe_sets``.
+
+        Parameters
+        ----------
+        env : Any
+            An environment of the scenario.
+        unsafe_sets : sequence of UnsafeSet
+            Sets the demonstration must keep out of (each with its ``clearance``, else the
+            scenario's ``generator_clearance``).
+        initial_guess : np.ndarray, shape (T', N), optional
+            A nearby demonstration to continue from (same duration), so the new one passes
+            the sets the same way; a scenario may ignore it.
+
+        Returns
+        -------
+        times : np.ndarray, shape (T,)
+            Sample times [s].
+        positions : np.ndarray, shape (T, N)
+            The demonstration.
+
+        Raises
+        ------
+        RuntimeError or ValueError
+            When the generator finds no such demonstration.
+        """
 
 
 # ----------------------------------------------------------------------------- records
@@ -200,10 +325,25 @@ class ManagedScenario(Protocol):
 class ManagedDemo:
     """One demonstration of the managed set.
 
-    ``origin`` is one of ``original``, ``replacement`` (of an unsafe demonstration, same
-    environment), ``class-conflict`` (an original re-demonstrated with the sets),
-    ``unsafe-environment`` and ``boundary``; ``constrained`` tells whether it was made with the
-    unsafe sets; ``iteration`` is when it was added (0 for the originals).
+    Attributes
+    ----------
+    env : Any
+        The scenario's environment it was made in.
+    times : np.ndarray, shape (T,)
+        Sample times [s].
+    positions : np.ndarray, shape (T, N)
+        The demonstration.
+    origin : str
+        One of :data:`ORIGINS`: ``original``, ``replacement`` (of an unsafe demonstration, same
+        environment), ``class-conflict`` (an original re-demonstrated with the sets),
+        ``unsafe-environment``, ``boundary`` or ``stricter-clearance`` (remade with a larger
+        clearance after an unsafe reproduction).
+    constrained : bool
+        Whether it was made with the unsafe sets.
+    iteration : int
+        When it was added (0 for the originals).
+    label : str
+        The demonstration's label (e.g. an avoidance class), or "".
     """
 
     env: Any
@@ -218,11 +358,21 @@ class ManagedDemo:
 class ManagementError(RuntimeError):
     """The loop could not make every style over the range safe.
 
+    Parameters
+    ----------
+    message : str
+        What remains unsafe and what was tried.
+    remaining : list of dict
+        JSON objects of (up to 20) environments that stay unsafe.
+    report : dict of str to Any
+        The report so far (see :func:`manage_demonstrations`).
+    records : sequence of ManagedDemo
+        The demonstration set when the loop stopped.
+
     Attributes
     ----------
-    remaining : JSON objects of (up to 20) environments that stay unsafe.
-    report : the report so far (see :func:`manage_demonstrations`).
-    records : the demonstration set when the loop stopped.
+    remaining, report, records
+        The parameters of the same names (``records`` as a list).
     """
 
     def __init__(self, message: str, remaining: list[dict[str, Any]],
@@ -235,7 +385,25 @@ class ManagementError(RuntimeError):
 
 @dataclass
 class ManagementResult:
-    """The managed primitive and demonstrations, the starting point, and the report."""
+    """The managed primitive and demonstrations, the starting point, and the report.
+
+    Attributes
+    ----------
+    primitive : GeneralizedPrimitive
+        Learned from the managed demonstrations.
+    demos : DemoSet
+        The managed demonstrations.
+    records : list of ManagedDemo
+        The same with where each came from.
+    report : dict of str to Any
+        See :func:`manage_demonstrations`.
+    initial_primitive : GeneralizedPrimitive
+        Learned from the starting demonstrations.
+    initial_demos : DemoSet
+        The starting demonstrations.
+    range_envs : list of Any
+        The environments of the range that were checked.
+    """
 
     primitive: GeneralizedPrimitive
     demos: DemoSet
@@ -312,7 +480,28 @@ def check_range(
     envs: Sequence[Any],
     margins: bool = False,
 ) -> tuple[np.ndarray, SafetyResult]:
-    """Generalized styles (B, L) of ``envs`` and their safety (step 1 and 2 of the loop)."""
+    """Generalized styles of ``envs`` and their safety (steps 1 and 2 of the loop).
+
+    Parameters
+    ----------
+    scenario : ManagedScenario
+        Features, start and goal of an environment.
+    primitive : GeneralizedPrimitive
+        The primitive to check.
+    unsafe_sets : sequence of UnsafeSet
+        The static unsafe sets.
+    envs : sequence of Any
+        B environments of the scenario.
+    margins : bool
+        Also compute the exact style-space margins.
+
+    Returns
+    -------
+    styles : np.ndarray, shape (B, L)
+        The generalized styles.
+    result : SafetyResult
+        Their safety against ``unsafe_sets``.
+    """
     safety = PrimitiveSafety(primitive, unsafe_sets, scenario.state_names)
     features = np.array([scenario.features(env) for env in envs], dtype=float)
     q0, goal = _starts_goals(scenario, envs)
@@ -326,11 +515,30 @@ def obstacle_distances(
     styles: np.ndarray,
     durations_s: np.ndarray,
 ) -> np.ndarray:
-    """Least signed distance (B,) of each style's motion to its environment's own unsafe sets.
+    """Least signed distance of each style's motion to its environment's own unsafe sets.
 
     Uses the scenario's optional ``environment_unsafe_sets(env)`` (obstacles that depend on the
     environment, e.g. the hurdle of that height); inf for a scenario without it. Exact at every
     sampled step of the closed form, like the static criterion.
+
+    Parameters
+    ----------
+    scenario : Any
+        A :class:`ManagedScenario`, with or without ``environment_unsafe_sets``.
+    primitive : GeneralizedPrimitive
+        Supplies the closed forms.
+    envs : sequence of Any
+        B environments.
+    styles : np.ndarray, shape (B, L)
+        The style of each environment's motion.
+    durations_s : np.ndarray, shape (B,)
+        The duration of each motion [s].
+
+    Returns
+    -------
+    np.ndarray, shape (B,)
+        The least signed distance over every step and set, in the sets' units (<= 0: unsafe;
+        inf for an environment without its own sets).
     """
     out = np.full(len(envs), np.inf)
     if not hasattr(scenario, "environment_unsafe_sets"):
@@ -381,7 +589,26 @@ def demonstration_clearance(
     scenario: ManagedScenario, unsafe_sets: Sequence[UnsafeSet], times: np.ndarray,
     positions: np.ndarray,
 ) -> dict[str, float]:
-    """Least signed distance of a raw demonstration (its samples) to each unsafe set."""
+    """Least signed distance of a raw demonstration (its samples) to each unsafe set.
+
+    Velocities, for sets over them, are the finite-difference gradient of the samples.
+
+    Parameters
+    ----------
+    scenario : ManagedScenario
+        Features, start and goal of an environment.
+    unsafe_sets : sequence of UnsafeSet
+        The sets.
+    times : np.ndarray, shape (T,)
+        Sample times [s].
+    positions : np.ndarray, shape (T, N)
+        The demonstration.
+
+    Returns
+    -------
+    dict of str to float
+        Each set's label to the least signed distance, in the set's units (<= 0: unsafe).
+    """
     distances = trajectory_signed_distances(unsafe_sets, scenario.state_names, positions,
                                             _velocities(times, positions))
     return {name: float(values.min()) for name, values in distances.items()}
@@ -431,25 +658,39 @@ def manage_demonstrations(
 
     Parameters
     ----------
-    scenario : environment range, features, start/goal and the demonstration generator.
-    demos : the starting demonstrations.
-    unsafe_sets : the unsafe sets, in the scenario's state variables.
-    settings : the loop's knobs (default :class:`ManagementSettings`).
-    constrained : the starting demonstrations were made with these unsafe sets.
-    progress : log each iteration at INFO level.
+    scenario : ManagedScenario
+        Environment range, features, start/goal and the demonstration generator.
+    demos : DemoSet
+        The starting demonstrations.
+    unsafe_sets : sequence of UnsafeSet
+        The unsafe sets, in the scenario's state variables (at least one).
+    settings : ManagementSettings, optional
+        The loop's knobs (default ``ManagementSettings()``).
+    constrained : bool
+        The starting demonstrations were made with these unsafe sets.
+    progress : bool
+        Log each iteration at INFO level.
 
     Returns
     -------
-    ManagementResult whose ``report`` holds ``removed`` and ``added`` (counts) with
-    ``removed_demos``/``added_demos`` (environment, reason, iteration), ``iterations``,
-    ``initial_unsafe`` and ``final_unsafe`` (unsafe environments of the range at the first and
-    last check), ``initial_unsafe_demos``, ``criterion_s``, ``generator_s``, ``fit_s``,
-    ``final_min_margin`` (least style-space margin over the range) and ``history``.
+    ManagementResult
+        Its ``report`` holds ``removed`` and ``added`` (counts) with ``removed_demos`` /
+        ``added_demos`` (environment, reason, iteration), ``iterations``, ``initial_unsafe`` and
+        ``final_unsafe`` (unsafe environments of the range at the first and last check),
+        ``initial_unsafe_demos``, ``final_demos``, ``range_environments``, ``sampling``,
+        ``criterion_s``, ``generator_s``, ``fit_s`` [s], ``final_min_margin`` (least style-space
+        margin over the range), ``generator_failures`` and ``history``.
 
     Raises
     ------
-    ManagementError when unsafe environments remain after ``max_iterations`` checks, or when
-    the generator cannot produce a safe demonstration and nothing else can be done.
+    ValueError
+        If ``unsafe_sets`` is empty.
+    TypeError
+        If ``scenario`` lacks the :class:`ManagedScenario` methods.
+    ManagementError
+        When unsafe environments remain after ``max_iterations`` checks, fewer than 2
+        demonstrations are left, or the generator cannot produce a safe demonstration and
+        nothing else can be done.
     """
     settings = settings or ManagementSettings()
     unsafe_sets = list(unsafe_sets)
@@ -899,6 +1140,32 @@ def validate_safety(
     Uses the scenario's ``sample_environments`` and, when it has one, ``evaluate`` (obstacle
     clearance and goal): ``unsafe`` counts motions entering an unsafe set (exact, every step),
     ``failures`` motions the scenario's own evaluation rejects.
+
+    Parameters
+    ----------
+    scenario : Any
+        A :class:`ManagedScenario` with ``sample_environments(count, rng)`` and optionally
+        ``evaluate(env, positions) -> Evaluation``.
+    primitive : GeneralizedPrimitive
+        The primitive to validate.
+    unsafe_sets : sequence of UnsafeSet
+        The static unsafe sets.
+    n_envs : int
+        Environments to sample (>= 1).
+    seed : int
+        Seed of ``np.random.default_rng`` for the sample.
+
+    Returns
+    -------
+    dict of str to Any
+        ``envs``, ``seed``, ``unsafe`` and ``failures`` (counts), ``min_clearance_m`` (inf
+        without ``evaluate``), ``min_unsafe_set_distance`` and ``unsafe_examples`` (up to 10
+        environments as JSON).
+
+    Raises
+    ------
+    ValueError
+        If ``n_envs < 1``.
     """
     if n_envs < 1:
         raise ValueError(f"validate: need at least 1 environment, got {n_envs}")

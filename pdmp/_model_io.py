@@ -65,6 +65,18 @@ def _mapping_arrays(mapping: object) -> tuple[str, dict[str, np.ndarray]]:
 
 
 def arrays_hash(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes, in name order.
+
+    Parameters
+    ----------
+    arrays : dict of str to np.ndarray
+        The arrays of a model file (without ``meta``).
+
+    Returns
+    -------
+    str
+        The hex digest (``meta["arrays_sha256"]``).
+    """
     digest = hashlib.sha256()
     for name in sorted(arrays):
         array = np.ascontiguousarray(arrays[name])
@@ -99,7 +111,38 @@ def save_model(
     env_param_names: list[str],
     extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Write ``primitive`` (one, or one per class) to ``path`` atomically; returns the path."""
+    """Write ``primitive`` (one, or one per class) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file to write.
+    primitive : GeneralizedPrimitive or ClassifiedPrimitive
+        The learned model; its mappings must be GPRs.
+    scenario : str
+        The scenario's name, checked on load.
+    config_hash : str
+        Hash of the configuration the model was learned from (:func:`pdmp.config_hash`),
+        checked on load.
+    state_names : list of str
+        The N state variables, in order.
+    env_param_names : list of str
+        The k environment parameters, in order.
+    extra : dict of str to Any, optional
+        More JSON-able metadata, kept under ``meta["extra"]``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ModelFileError
+        If a mapping is not a :class:`GPRMapping`.
+    FileWriteError
+        If the file cannot be written.
+    """
     arrays = model_arrays(primitive, scenario, config_hash, state_names, env_param_names, extra)
     return save_npz_atomically(Path(path), arrays)
 
@@ -160,9 +203,33 @@ def read_checked(
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Read an archive written like :func:`save_model` and check its header.
 
-    Returns the metadata and the arrays (without ``meta``). Raises ``error`` (a
-    :class:`ModelFileError`) for a missing, truncated or corrupted file, another format or version,
-    an array checksum mismatch, or (when given) another scenario or config hash.
+    Parameters
+    ----------
+    path : Path
+        The archive (an interrupted group write is finished first).
+    format_name : str
+        The ``meta["format"]`` it must have.
+    format_version : int
+        The ``meta["format_version"]`` it must have.
+    scenario : str, optional
+        The scenario it must have been made for (None: any).
+    config_hash : str, optional
+        The configuration hash it must carry (None: any).
+    error : type of ModelFileError
+        The exception class to raise.
+
+    Returns
+    -------
+    meta : dict of str to Any
+        The metadata.
+    arrays : dict of str to np.ndarray
+        The arrays, without ``meta``.
+
+    Raises
+    ------
+    ModelFileError
+        (``error``) For a missing, truncated or corrupted file, another format or version, an
+        array checksum mismatch, or (when given) another scenario or config hash.
     """
     path = Path(path)
     finish_interrupted_writes(path)  # a model written with its demonstrations, cut by a crash
@@ -208,10 +275,29 @@ def read_checked(
 def load_model(
     path: str | Path, scenario: str | None = None, config_hash: str | None = None
 ) -> tuple[GeneralizedPrimitive | ClassifiedPrimitive, dict[str, Any]]:
-    """Read a model file; returns the primitive (or the per-class primitives) and its metadata.
+    """Read a model file: the primitive (or the per-class primitives) and its metadata.
 
-    Raises :class:`ModelFileError` for another format or version, a corrupted or truncated file,
-    or (when given) a different ``scenario`` or ``config_hash``.
+    Parameters
+    ----------
+    path : str or Path
+        The model file.
+    scenario : str, optional
+        The scenario it must have been learned for (None: any).
+    config_hash : str, optional
+        The configuration hash it must carry (None: any).
+
+    Returns
+    -------
+    primitive : GeneralizedPrimitive or ClassifiedPrimitive
+        A ClassifiedPrimitive when ``meta["classified"]`` is present.
+    meta : dict of str to Any
+        The file's metadata (module docstring).
+
+    Raises
+    ------
+    ModelFileError
+        For another format or version, a corrupted, truncated or incomplete file, or (when
+        given) a different ``scenario`` or ``config_hash``.
     """
     path = Path(path)
     meta, arrays = read_checked(path, FORMAT_NAME, FORMAT_VERSION, scenario, config_hash)

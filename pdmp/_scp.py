@@ -33,12 +33,20 @@ class ScpResult:
 
     Attributes
     ----------
-    z : (n,) the last accepted iterate.
-    cost : its cost ``0.5 z^T P z + c^T z``.
-    violation : ``max(0, -min g(z))``, the worst constraint violation.
-    iterations : QPs solved.
-    converged : the step became smaller than ``step_tol`` with ``violation <= feasibility_tol``.
-    message : why it stopped.
+    z : np.ndarray, shape (n,)
+        The last accepted iterate.
+    cost : float
+        Its cost ``0.5 z^T P z + c^T z``.
+    violation : float
+        ``max(0, -min g(z))``, the worst constraint violation.
+    iterations : int
+        QPs solved.
+    converged : bool
+        The step became smaller than ``step_tol`` (or the model promised no decrease, or the
+        trust region collapsed) with ``violation <= feasibility_tol``.
+    message : str
+        Why it stopped: ``"converged"``, ``"stalled infeasible"``, ``"trust region
+        collapsed"``, ``"the QP subproblem failed"`` or ``"iteration limit"``.
     """
 
     z: np.ndarray
@@ -66,20 +74,39 @@ def solve_scp(
 
     Parameters
     ----------
-    hessian : (n, n) symmetric positive definite ``P``.
-    linear : (n,) ``c``.
-    constraint : ``g(z) -> (m,)``, feasible where every entry is >= 0.
-    constraint_jacobian : ``J(z) -> (m, n)``.
-    z0 : (n,) start (need not be feasible).
-    penalty : ``mu``, price of a unit of violation; must exceed the constraints' multipliers.
-    trust_radius, max_trust_radius : first and largest step box half-width (units of ``z``).
-    step_tol : stop when the accepted step's largest entry is below this.
-    feasibility_tol : the violation allowed at convergence.
-    max_iterations : QPs at most.
+    hessian : np.ndarray, shape (n, n)
+        Symmetric positive definite ``P``.
+    linear : np.ndarray, shape (n,)
+        ``c``.
+    constraint : callable
+        ``g(z) -> (m,)``, feasible where every entry is >= 0.
+    constraint_jacobian : callable
+        ``J(z) -> (m, n)``, the Jacobian of ``g``.
+    z0 : np.ndarray, shape (n,)
+        Start (need not be feasible).
+    penalty : float
+        ``mu``, price of a unit of violation; must exceed the constraints' multipliers.
+    trust_radius : float
+        First step box half-width (units of ``z``).
+    max_trust_radius : float
+        Largest step box half-width.
+    step_tol : float
+        Stop when the step's largest entry is below this.
+    feasibility_tol : float
+        The violation allowed at convergence.
+    max_iterations : int
+        QPs at most.
 
     Returns
     -------
     ScpResult
+        The last accepted iterate and why the loop stopped (a failure is a result, not an
+        exception).
+
+    Raises
+    ------
+    ValueError
+        If ``hessian`` or ``linear`` does not fit the size of ``z0``.
     """
     from qpsolvers import solve_qp
 

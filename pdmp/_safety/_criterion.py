@@ -69,13 +69,25 @@ def preimage_distance(unsafe_set: UnsafeSet, jac: np.ndarray,
 
     Parameters
     ----------
-    jac : (m, L) ``A_t = Theta Phi_t``, how the set's coordinates move with the style.
-    offset : (m,) ``z0 = A_t s0 + b_t``, the coordinates of the current style's motion.
+    unsafe_set : UnsafeSet
+        The set, over m projected coordinates.
+    jac : np.ndarray, shape (m, L)
+        ``A_t = Theta Phi_t``, how the set's coordinates move with the style.
+    offset : np.ndarray, shape (m,)
+        ``z0 = A_t s0 + b_t``, the coordinates of the current style's motion.
 
     Returns
     -------
-    distance : 0 if ``offset`` is already inside, inf if no style reaches the set at this step.
-    delta : (L,) the change of style that reaches it (zeros when the distance is 0 or inf).
+    distance : float
+        0 if ``offset`` is already inside, inf if no style reaches the set at this step (style
+        space, Euclidean).
+    delta : np.ndarray, shape (L,)
+        The change of style that reaches it (zeros when the distance is 0 or inf).
+
+    Raises
+    ------
+    ValueError
+        If ``offset`` is not a finite vector of length m or ``jac`` is not (m, L).
     """
     jac = np.asarray(jac, dtype=float)
     offset = as_vector(offset, "offset", unsafe_set.dims)
@@ -94,17 +106,24 @@ class SafetyResult:
 
     Attributes
     ----------
-    safe : (B,) bool, no sampled step in any set.
-    unsafe_step_count : (B, S) int, steps inside each set.
-    first_unsafe_step : (B, S) int, first step inside each set, -1 if none.
-    signed_distance : (B, S), least signed distance to each set over the steps (< 0: depth
-        inside, in the set's units).
-    margin : (B,) smallest change of the style (Euclidean, style units) that makes the motion
-        unsafe; 0 for unsafe styles; None when not computed.
-    margin_set : (B,) int, set of the margin (for an unsafe style: the first set it enters; -1 if
-        no set is reachable); None when not computed.
-    margin_step : (B,) int, step of the margin (for an unsafe style: its first unsafe step in
-        that set); None when not computed.
+    safe : np.ndarray of bool, shape (B,)
+        No sampled step in any set.
+    unsafe_step_count : np.ndarray of int, shape (B, S)
+        Steps inside each set.
+    first_unsafe_step : np.ndarray of int, shape (B, S)
+        First step inside each set, -1 if none.
+    signed_distance : np.ndarray, shape (B, S)
+        Least signed distance to each set over the steps (< 0: depth inside), in the set's units
+        (m, m/s, rad).
+    margin : np.ndarray, shape (B,), or None
+        Smallest change of the style (Euclidean, in style space) that makes the motion unsafe; 0
+        for unsafe styles, inf if no set is reachable; None when not computed.
+    margin_set : np.ndarray of int, shape (B,), or None
+        Set of the margin (for an unsafe style: the first set it enters; -1 if no set is
+        reachable); None when not computed.
+    margin_step : np.ndarray of int, shape (B,), or None
+        Step of the margin (for an unsafe style: its first unsafe step in that set); None when
+        not computed.
     """
 
     safe: np.ndarray
@@ -123,7 +142,19 @@ class SafetyResult:
 
 @dataclass(frozen=True)
 class StyleSafety:
-    """Safety of one style: ``unsafe_steps`` maps each set's label to its unsafe step indices."""
+    """Safety of one style against each unsafe set.
+
+    Attributes
+    ----------
+    safe : bool
+        No sampled step in any set.
+    unsafe_steps : dict of str to np.ndarray of int
+        Each set's label to the indices of its unsafe steps.
+    signed_distance : dict of str to float
+        Each set's label to the least signed distance over the steps, in the set's units.
+    times : np.ndarray, shape (T,)
+        Sample times from the primitive's start [s].
+    """
 
     safe: bool
     unsafe_steps: dict[str, np.ndarray]
@@ -131,13 +162,32 @@ class StyleSafety:
     times: np.ndarray
 
     def unsafe_times(self) -> dict[str, np.ndarray]:
-        """Times in seconds (from the primitive's start) of the unsafe steps of each set."""
+        """Times of the unsafe steps of each set.
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            Each set's label to the times [s, from the primitive's start] of its unsafe steps.
+        """
         return {name: self.times[steps] for name, steps in self.unsafe_steps.items()}
 
 
 @dataclass(frozen=True)
 class StyleMargin:
-    """The margin of one style and the nearest style whose motion touches an unsafe set."""
+    """The margin of one style and the nearest style whose motion touches an unsafe set.
+
+    Attributes
+    ----------
+    distance : float
+        The margin, in style space (0 for an unsafe style; inf if no set is reachable).
+    set_name : str or None
+        Label of the set of the margin (None when no set is reachable).
+    step : int or None
+        Step of the margin (None when no set is reachable).
+    nearest_style : np.ndarray, shape (L,), or None
+        ``style + delta``, the nearest style whose motion touches the set (the style itself
+        when unsafe; None when no set is reachable).
+    """
 
     distance: float
     set_name: str | None
@@ -160,9 +210,18 @@ class SafetyCriterion:
 
     Parameters
     ----------
-    closed_form : the primitive's closed form for one duration and output grid.
-    unsafe_sets : the sets; each set's states are resolved against ``state_names``.
-    state_names : the N state variables of the primitive, in order.
+    closed_form : ClosedForm
+        The primitive's closed form for one duration and output grid.
+    unsafe_sets : sequence of UnsafeSet
+        The sets; each set's states are resolved against ``state_names``.
+    state_names : sequence of str
+        The N state variables of the primitive, in order.
+
+    Raises
+    ------
+    ValueError
+        If ``state_names`` does not have N names, an entry of ``unsafe_sets`` is not an unsafe
+        set, or a set names an unknown state.
     """
 
     def __init__(
@@ -236,7 +295,29 @@ class SafetyCriterion:
 
     def projected_states(self, styles: np.ndarray, q0: np.ndarray, goal: np.ndarray,
                          set_index: int) -> np.ndarray:
-        """``z_t`` (B, T, m) of set ``set_index`` for styles (B, L) and starts/goals (N,)/(B, N)."""
+        """The projected states ``z_t = A_t s + b_t`` of one set.
+
+        Parameters
+        ----------
+        styles : np.ndarray, shape (B, L)
+            Style vectors.
+        q0 : np.ndarray, shape (N,) or (B, N)
+            Start of the motion, shared or one per style (a fresh start at rest).
+        goal : np.ndarray, shape (N,) or (B, N)
+            Goal, shared or one per style.
+        set_index : int
+            Index of the set in ``unsafe_sets``.
+
+        Returns
+        -------
+        np.ndarray, shape (B, T, m)
+            The set's m coordinates at each of the T steps of each style's motion.
+
+        Raises
+        ------
+        ValueError
+            If ``styles`` is not (B, L) or an array is not finite.
+        """
         styles = self._check_styles(styles)
         tracks = self._tracks(styles, self._inputs(q0, goal, len(styles)))
         return self._project(tracks, set_index)
@@ -274,10 +355,26 @@ class SafetyCriterion:
 
         Parameters
         ----------
-        styles : (B, L).
-        q0, goal : (N,) shared, or (B, N) per style.
-        margins : also compute the exact margin of every style.
-        chunk : styles per block (bounds the memory to about ``chunk * T * m`` floats per set).
+        styles : np.ndarray, shape (B, L)
+            Style vectors.
+        q0 : np.ndarray, shape (N,) or (B, N)
+            Start of the motion, shared or one per style (a fresh start at rest).
+        goal : np.ndarray, shape (N,) or (B, N)
+            Goal, shared or one per style.
+        margins : bool
+            Also compute the exact margin of every style.
+        chunk : int
+            Styles per block (bounds the memory to about ``chunk * T * m`` floats per set).
+
+        Returns
+        -------
+        SafetyResult
+            ``margin``, ``margin_set`` and ``margin_step`` only with ``margins``.
+
+        Raises
+        ------
+        ValueError
+            If ``styles`` is not (B, L) or an array is not finite.
         """
         styles = self._check_styles(styles)
         count, n_sets = len(styles), len(self._sets)
@@ -387,7 +484,27 @@ class SafetyCriterion:
         return value, step
 
     def check(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> StyleSafety:
-        """Safety of one style (L,), with the unsafe steps of every set."""
+        """Safety of one style, with the unsafe steps of every set.
+
+        Parameters
+        ----------
+        style : np.ndarray, shape (L,)
+            Style vector.
+        q0 : np.ndarray, shape (N,)
+            Start of the motion (a fresh start at rest).
+        goal : np.ndarray, shape (N,)
+            Goal.
+
+        Returns
+        -------
+        StyleSafety
+            Per set label the unsafe steps and the least signed distance.
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
+        """
         style = as_vector(style, "style", self.n_styles)
         unsafe_steps, signed = {}, {}
         for k, data in enumerate(self._sets):
@@ -399,7 +516,27 @@ class SafetyCriterion:
         return StyleSafety(safe, unsafe_steps, signed, self.closed_form.times.copy())
 
     def margin(self, style: np.ndarray, q0: np.ndarray, goal: np.ndarray) -> StyleMargin:
-        """Margin of one style and the nearest style (L,) whose motion touches an unsafe set."""
+        """Margin of one style and the nearest style whose motion touches an unsafe set.
+
+        Parameters
+        ----------
+        style : np.ndarray, shape (L,)
+            Style vector.
+        q0 : np.ndarray, shape (N,)
+            Start of the motion (a fresh start at rest).
+        goal : np.ndarray, shape (N,)
+            Goal.
+
+        Returns
+        -------
+        StyleMargin
+            The margin (inf with no set, step and style when no set is reachable).
+
+        Raises
+        ------
+        ValueError
+            If a vector is not finite or has the wrong length.
+        """
         style = as_vector(style, "style", self.n_styles)
         result = self.evaluate(style[None, :], q0, goal, margins=True)
         distance = float(result.margin[0])
@@ -415,14 +552,19 @@ class SafetyCriterion:
 
 
 class PrimitiveSafety:
-    """The criterion for a generalizing primitive: styles from its mapping, one closed form per
-    duration (:meth:`GeneralizedPrimitive.closed_form`), one :class:`SafetyCriterion` each.
+    """The criterion for a generalizing primitive.
+
+    Styles come from its mapping, one closed form per duration
+    (:meth:`GeneralizedPrimitive.closed_form`), one :class:`SafetyCriterion` each.
 
     Parameters
     ----------
-    primitive : the PDMP with its environment-to-style mapping.
-    unsafe_sets : the unsafe sets.
-    state_names : the primitive's N state variables.
+    primitive : GeneralizedPrimitive
+        The PDMP with its environment-to-style mapping.
+    unsafe_sets : sequence of UnsafeSet
+        The unsafe sets.
+    state_names : sequence of str
+        The primitive's N state variables, in order.
     """
 
     def __init__(self, primitive: GeneralizedPrimitive, unsafe_sets: Sequence[UnsafeSet],
@@ -433,7 +575,24 @@ class PrimitiveSafety:
         self._criteria: dict[float, SafetyCriterion] = {}
 
     def criterion(self, duration_s: float | None = None) -> SafetyCriterion:
-        """The (cached) criterion of the closed form for ``duration_s`` (default: the constant)."""
+        """The (cached) criterion of the closed form for one duration.
+
+        Parameters
+        ----------
+        duration_s : float, optional
+            Execution time [s] (rounded as :meth:`GeneralizedPrimitive.closed_form` does); None:
+            the primitive's constant duration.
+
+        Returns
+        -------
+        SafetyCriterion
+            Over the primitive's output grid for that duration.
+
+        Raises
+        ------
+        ValueError
+            As :class:`SafetyCriterion`.
+        """
         closed = self.primitive.closed_form(duration_s)
         key = closed.duration_s
         if key not in self._criteria:
@@ -441,13 +600,55 @@ class PrimitiveSafety:
         return self._criteria[key]
 
     def styles(self, env_params: np.ndarray) -> np.ndarray:
-        """Generalized styles (B, L) for environment parameters (B, k)."""
+        """Generalized styles for B environments.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (B, k)
+            Environment parameters.
+
+        Returns
+        -------
+        np.ndarray, shape (B, L)
+            The mapping's mean styles.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite matrix of k columns.
+        """
         env_params = as_matrix(env_params, "env_params", self.primitive.n_env_params)
         return np.atleast_2d(self.primitive.style_mapping.predict(env_params).mean)
 
     def evaluate_styles(self, styles: np.ndarray, durations_s: np.ndarray, q0: np.ndarray,
                         goal: np.ndarray, margins: bool = False) -> SafetyResult:
-        """Safety of styles (B, L) run for durations (B,) from starts (B, N) to goals (B, N)."""
+        """Safety of styles run for their durations from their starts to their goals.
+
+        Styles whose durations agree to 0.1 ms share one criterion.
+
+        Parameters
+        ----------
+        styles : np.ndarray, shape (B, L)
+            Style vectors.
+        durations_s : np.ndarray, shape (B,)
+            Execution time of each [s] (a scalar is broadcast).
+        q0 : np.ndarray, shape (B, N)
+            Starts (an (N,) start is broadcast).
+        goal : np.ndarray, shape (B, N)
+            Goals (an (N,) goal is broadcast).
+        margins : bool
+            Also compute the exact margins.
+
+        Returns
+        -------
+        SafetyResult
+            For the B styles, in their order.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`SafetyCriterion.evaluate`.
+        """
         styles = np.asarray(styles, dtype=float)
         count = len(styles)
         durations = np.broadcast_to(np.asarray(durations_s, dtype=float), (count,))
@@ -464,7 +665,32 @@ class PrimitiveSafety:
 
     def evaluate_environments(self, env_params: np.ndarray, q0: np.ndarray, goal: np.ndarray,
                               margins: bool = False) -> tuple[np.ndarray, SafetyResult]:
-        """Generalized styles (B, L) for env params (B, k) and their safety."""
+        """Generalized styles for B environments and their safety.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (B, k)
+            Environment parameters.
+        q0 : np.ndarray, shape (N,) or (B, N)
+            Starts.
+        goal : np.ndarray, shape (N,) or (B, N)
+            Goals.
+        margins : bool
+            Also compute the exact margins.
+
+        Returns
+        -------
+        styles : np.ndarray, shape (B, L)
+            The mapping's styles.
+        result : SafetyResult
+            Their safety, each run for the primitive's duration for its environment.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite matrix of k columns, or as
+            :meth:`SafetyCriterion.evaluate`.
+        """
         env_params = as_matrix(env_params, "env_params", self.primitive.n_env_params)
         styles = self.styles(env_params)
         durations = np.array([self.primitive.duration_for(r) for r in env_params])
@@ -498,12 +724,28 @@ def trajectory_signed_distances(
     positions: np.ndarray,
     velocities: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """Signed distance (T,) of a sampled trajectory to each set, by label.
+    """Signed distance of a sampled trajectory to each set, by label.
 
     Parameters
     ----------
-    positions : (T, N) in the scenario's frame.
-    velocities : (T, N), needed only by sets over velocities.
+    unsafe_sets : sequence of UnsafeSet
+        The sets.
+    state_names : sequence of str
+        The N state variables, in order.
+    positions : np.ndarray, shape (T, N)
+        The trajectory's states in the scenario's frame.
+    velocities : np.ndarray, shape (T, N), optional
+        Their velocities, needed only by sets over velocities.
+
+    Returns
+    -------
+    dict of str to np.ndarray
+        Each set's label to its signed distance at each sample, shape (T,) (<= 0: unsafe).
+
+    Raises
+    ------
+    ValueError
+        If a set names an unknown state, or needs velocities and none are given.
     """
     positions = np.asarray(positions, dtype=float)
     out = {}

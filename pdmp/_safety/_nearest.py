@@ -27,14 +27,20 @@ __all__ = [
 # ----------------------------------------------------------------------------- thesis eq. 4.9
 @dataclass(frozen=True)
 class NearestStyle:
-    """Result of the thesis's QP: the style whose motion comes nearest an unsafe state.
+    """Result of the thesis's QP (eq. (4.9)): the style whose motion comes nearest an unsafe state.
 
     Attributes
     ----------
-    style : (L,).
-    step_distances : (S,) distance of the motion to the unsafe state at each chosen step.
-    steps : (S,) the chosen step indices.
-    objective : ``J`` at the optimum plus the constant ``||Psi - q_us||^2`` (the sum of squares).
+    style : np.ndarray, shape (L,)
+        The optimal style.
+    step_distances : np.ndarray, shape (S,)
+        Distance of its motion to the unsafe state at each chosen step, in the projected
+        states' units.
+    steps : np.ndarray of int, shape (S,)
+        The chosen step indices.
+    objective : float
+        The sum of squares ``sum_t ||Theta(Phi_t s + Psi_t) - q_us,t||^2`` at the optimum
+        (``J`` without its small regularization term).
     """
 
     style: np.ndarray
@@ -64,15 +70,15 @@ def nearest_style_to_state(
     style_lower: np.ndarray | None = None,
     style_upper: np.ndarray | None = None,
 ) -> NearestStyle:
-    """The thesis's QP (eq. 4.9): the style whose motion comes nearest an unsafe state.
+    r"""The thesis's QP (eq. (4.9)): the style whose motion comes nearest an unsafe state.
 
     Minimizes, over the style ``s`` (L,),
 
     .. math::
 
-        J(s) = \\sum_{t \\in steps} \\|\\Theta(\\Phi_t s + \\Psi_t) - q_{us,t}\\|^2
-             + \\epsilon \\|s - s_{ref}\\|^2
-             = \\tfrac12 s^T H s + h^T s + const,
+        J(s) = \sum_{t \in steps} \|\Theta(\Phi_t s + \Psi_t) - q_{us,t}\|^2
+             + \epsilon \|s - s_{ref}\|^2
+             = \tfrac12 s^T H s + h^T s + const,
 
     ``H = 2 Phi^T Theta^T Theta Phi + 2 eps I``, ``h = 2 Phi^T Theta^T (Psi - q_us) - 2 eps s_ref``
     (``Theta`` selects ``states``), solved by proxsuite through qpsolvers. The small ``eps`` picks,
@@ -81,11 +87,42 @@ def nearest_style_to_state(
 
     Parameters
     ----------
-    states : m projected state names (positions and/or ``<name>_dot``).
-    unsafe_state : (m,) the same unsafe state at every chosen step, or (S, m) one per step.
-    q0, goal : (N,) start and goal of the motion.
-    steps : step indices (default: every step, as in the thesis).
-    style_lower, style_upper : optional (L,) bounds on the style.
+    closed_form : ClosedForm
+        The primitive's closed form (``Phi``, ``Psi``) for one duration and output grid.
+    state_names : sequence of str
+        The N state variables of the primitive, in order.
+    states : sequence of str
+        The m projected state names (positions and/or ``<name>_dot``).
+    unsafe_state : np.ndarray, shape (m,) or (S, m)
+        The same unsafe state at every chosen step, or one per step.
+    q0 : np.ndarray, shape (N,)
+        Start of the motion (a fresh start at rest).
+    goal : np.ndarray, shape (N,)
+        Goal.
+    steps : sequence of int, optional
+        The S step indices (default: every step, as in the thesis).
+    reference_style : np.ndarray, shape (L,), optional
+        ``s_ref`` (default 0).
+    regularization : float
+        ``eps`` (>= 0).
+    style_lower : np.ndarray, shape (L,), optional
+        Lower bounds on the style.
+    style_upper : np.ndarray, shape (L,), optional
+        Upper bounds on the style.
+
+    Returns
+    -------
+    NearestStyle
+        The optimal style, its distance at each chosen step and the sum of squares.
+
+    Raises
+    ------
+    ValueError
+        If a state name is unknown, ``steps`` is empty or out of range, ``unsafe_state`` has the
+        wrong shape or is not finite, ``regularization`` is not a finite number >= 0, or a
+        vector is not finite or of length L.
+    RuntimeError
+        If the QP solver finds no solution.
     """
     n_styles = closed_form.pdmp.n_styles
     columns, velocity = resolve_states(states, state_names, "states")

@@ -114,13 +114,25 @@ def resolve_states(
 
     Parameters
     ----------
-    states : m names, each a state variable or ``<name>_dot``.
-    state_names : the N state variables of the scenario, in order.
+    states : sequence of str
+        m names, each a state variable or ``<name>_dot`` (its velocity).
+    state_names : sequence of str
+        The N state variables of the scenario, in order.
+    where : str
+        The field's name in error messages; entry i is ``where[i]``.
 
     Returns
     -------
-    columns : (m,) int, the state variable of each projected coordinate.
-    is_velocity : (m,) bool.
+    columns : np.ndarray of int, shape (m,)
+        The state variable of each projected coordinate.
+    is_velocity : np.ndarray of bool, shape (m,)
+        Whether the coordinate is that variable's velocity.
+
+    Raises
+    ------
+    ValueError
+        If a name is neither a state variable nor one's velocity (the message lists the known
+        names).
     """
     known = list(state_names)
     columns, velocity = [], []
@@ -144,12 +156,21 @@ def resolve_states(
 class UnsafeSet(abc.ABC):
     """A closed unsafe set in the projection ``states`` of the state.
 
-    Parameters
+    Attributes
     ----------
-    states : m state names (``"x"``, ``"x_dot"``); the set's coordinates ``z`` (m,).
-    name : label used in reports (defaults to the kind and index when parsed).
-    clearance : how far a demonstration generator keeps from this set, in the set's units (m,
-        m/s, rad); None: the scenario's ``generator_clearance``. Not part of the set itself.
+    states : tuple of str
+        m state names (``"x"``, ``"x_dot"``): the set's coordinates ``z`` (m,), distinct.
+    name : str
+        Label used in reports (defaults to the kind and index when parsed).
+    clearance : float or None
+        How far a demonstration generator keeps from this set, in the set's units (m, m/s,
+        rad), >= 0; None: the scenario's ``generator_clearance``. Not part of the set itself.
+
+    Raises
+    ------
+    ValueError
+        If ``states`` is not a non-empty list of distinct names, ``name`` is not a string, or
+        ``clearance`` is not a finite number >= 0.
     """
 
     states: tuple[str, ...]
@@ -175,28 +196,80 @@ class UnsafeSet(abc.ABC):
         return self.name or self.kind
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (...,) of points (..., m) to the set: <= 0 inside (unsafe)."""
+        """Signed distance of points to the set.
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (..., m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (...)
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         points = np.asarray(points, dtype=float)
         return self.signed_distance_of([points[..., i] for i in range(self.dims)])
 
     @abc.abstractmethod
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
-        """:meth:`signed_distance` from the m coordinates as separate arrays of one shape (fast:
-        no reduction over a short trailing axis)."""
+        """:meth:`signed_distance` from the m coordinates as separate arrays of one shape.
+
+        Fast: no reduction over a short trailing axis.
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
 
     @abc.abstractmethod
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
-        """Gradient (P, m) of :meth:`signed_distance` at points (P, m) (a sub-gradient on kinks)."""
+        """Gradient of :meth:`signed_distance` at points (a sub-gradient on kinks).
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
 
     @abc.abstractmethod
     def _prepare(self, jac: np.ndarray) -> _Prepared:
         """Style-independent data for the margin at every step, from ``A_t`` (T, m, L)."""
 
     def contains(self, points: np.ndarray) -> np.ndarray:
-        """Bool (...,): points (..., m) inside the closed set."""
+        """Whether points lie inside the closed set.
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (..., m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray of bool, shape (...)
+            ``signed_distance(points) <= 0``.
+        """
         return self.signed_distance(points) <= 0.0
 
     def to_json(self) -> dict[str, Any]:
+        """The set as a JSON object.
+
+        Returns
+        -------
+        dict of str to Any
+            ``type`` (the kind), ``states``, and ``name`` and ``clearance`` when set.
+        """
         data: dict[str, Any] = {"type": self.kind, "states": list(self.states)}
         if self.name:
             data["name"] = self.name
@@ -214,7 +287,24 @@ def _vector_field(instance: Any, name: str, length: int | None,
 
 @dataclass(frozen=True)
 class Ball(UnsafeSet):
-    """``||z - center|| <= radius`` is unsafe (``unsafe="inside"``), or ``>= radius``."""
+    """``||z - center|| <= radius`` is unsafe (``unsafe="inside"``), or ``>= radius``.
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    center : tuple of float
+        The centre (m,), in the set's units.
+    radius : float
+        The radius (> 0).
+    unsafe : str
+        ``"inside"`` (an obstacle) or ``"outside"`` (a workspace to stay in, a speed limit).
+
+    Raises
+    ------
+    ValueError
+        If ``center`` is not m finite numbers, ``radius`` is not > 0 or ``unsafe`` is unknown.
+    """
 
     center: tuple[float, ...] = ()
     radius: float = 0.0
@@ -233,11 +323,35 @@ class Ball(UnsafeSet):
         return self.unsafe == "inside"
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """``||z - c|| - r`` (inside unsafe) or ``r - ||z - c||`` (outside unsafe).
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         dist = np.sqrt(_sum_of_squares(c - m for c, m in zip(coordinates, self.center,
                                                               strict=True)))
         return dist - self.radius if self.inside else self.radius - dist
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """The unit vector from the centre (inside unsafe), or towards it (outside unsafe).
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
         offset = np.asarray(points, dtype=float) - np.asarray(self.center)
         norm = np.linalg.norm(offset, axis=-1, keepdims=True)
         unit = offset / np.maximum(norm, 1e-12)
@@ -247,6 +361,14 @@ class Ball(UnsafeSet):
         return _PreparedBall(jac, np.asarray(self.center), self.radius, self.inside)
 
     def to_json(self) -> dict[str, Any]:
+        """The ball as a JSON object (``center``, ``radius``, ``unsafe``).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         return {**super().to_json(), "center": list(self.center), "radius": self.radius,
                 "unsafe": self.unsafe}
 
@@ -276,7 +398,22 @@ def _box_gradient(points: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> n
 
 @dataclass(frozen=True)
 class Box(UnsafeSet):
-    """Axis-aligned box ``lower <= z <= upper`` (each (m,), finite, ``lower < upper``)."""
+    """Axis-aligned box ``lower <= z <= upper``.
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    lower : tuple of float
+        The lower corner (m,), finite.
+    upper : tuple of float
+        The upper corner (m,), finite, ``lower < upper`` in every coordinate.
+
+    Raises
+    ------
+    ValueError
+        If a corner is not m finite numbers or ``upper`` does not exceed ``lower``.
+    """
 
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
@@ -291,17 +428,50 @@ class Box(UnsafeSet):
                 raise ValueError(f"upper[{i}]: must exceed lower[{i}] = {low!r}, got {high!r}")
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """The exact signed distance to the box (outside: to its surface; inside: minus the depth).
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         return _rectangle_of([np.abs(c - 0.5 * (low + high)) - 0.5 * (high - low)
                               for c, low, high in zip(coordinates, self.lower, self.upper,
                                                       strict=True)])
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """Outside, the unit vector from the box's nearest point; inside, the outward normal of
+        the nearest face.
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
         return _box_gradient(points, np.asarray(self.lower), np.asarray(self.upper))
 
     def _prepare(self, jac: np.ndarray) -> _Prepared:
         return _PreparedBox(jac, np.asarray(self.lower), np.asarray(self.upper))
 
     def to_json(self) -> dict[str, Any]:
+        """The box as a JSON object (``lower``, ``upper``).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         return {**super().to_json(), "lower": list(self.lower), "upper": list(self.upper)}
 
 
@@ -309,8 +479,25 @@ class Box(UnsafeSet):
 class Cylinder(UnsafeSet):
     """Disk ``||z[:2] - center|| <= radius``, times ``axial_range[0] <= z[2] <= axial_range[1]``.
 
-    ``states`` has 2 names (an infinite cylinder: a disk in the plane) or 3 (the third is the axis;
-    ``axial_range`` is then required, finite, increasing).
+    ``states`` has 2 names (an infinite cylinder: a disk in the plane) or 3 (the third is the
+    axis; ``axial_range`` is then required, finite, increasing).
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    center : tuple of float
+        The axis's position in the first two coordinates (2,).
+    radius : float
+        The radius (> 0).
+    axial_range : tuple of float or None
+        ``(low, high)`` of the third coordinate, ``low < high``; None with 2 states.
+
+    Raises
+    ------
+    ValueError
+        If there are not 2 or 3 states, ``center`` is not 2 finite numbers, ``radius`` is not
+        > 0, or ``axial_range`` is missing with 3 states, given with 2, or not increasing.
     """
 
     center: tuple[float, ...] = ()
@@ -343,6 +530,18 @@ class Cylinder(UnsafeSet):
         return np.stack([radial, axial], axis=-1)
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """The exact signed distance to the solid cylinder (to the disk with 2 states).
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         radial = np.sqrt((coordinates[0] - self.center[0]) ** 2
                          + (coordinates[1] - self.center[1]) ** 2) - self.radius
         if self.dims == 2:
@@ -352,6 +551,18 @@ class Cylinder(UnsafeSet):
                               - 0.5 * (high - low)])
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """Gradient of the exact signed distance: radial, axial, or both at an edge (m = 2 or 3).
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
         points = np.asarray(points, dtype=float)
         rel = points[:, :2] - np.asarray(self.center)
         radial_dir = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-12)
@@ -373,6 +584,14 @@ class Cylinder(UnsafeSet):
         return _PreparedCylinder(jac, np.asarray(self.center), self.radius, self.axial_range)
 
     def to_json(self) -> dict[str, Any]:
+        """The cylinder as a JSON object (``center``, ``radius``, ``axial_range`` when set).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         data = {**super().to_json(), "center": list(self.center), "radius": self.radius}
         if self.axial_range is not None:
             data["axial_range"] = list(self.axial_range)
@@ -430,6 +649,29 @@ class BodyCylinder(UnsafeSet):
     ``|d q| + rho_j |d psi|`` (``rho_j`` the part's largest horizontal offset), see
     :class:`pdmp._safety._solvers._PreparedBody`. Conservative: the reported margin never exceeds
     the true one; the nearest style it reports touches the set (its distance is an upper bound).
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    center : tuple of float
+        The cylinder's axis ``(x, y)`` [m].
+    radius : float
+        The cylinder's radius [m] (> 0).
+    axial_range : tuple of float or None
+        ``(z_low, z_high)`` of the cylinder [m], increasing; None: infinite.
+    spheres : tuple of ((float, float, float), float)
+        Each sphere's body-frame offset [m] and radius [m] (>= 0); read from objects
+        ``{"offset", "radius"}`` or pairs.
+    capsules : tuple of ((float, float, float), (float, float, float), float)
+        Each capsule's body-frame start and end [m] (same height, different ends) and radius
+        [m] (>= 0); read from objects ``{"start", "end", "radius"}`` or triples.
+
+    Raises
+    ------
+    ValueError
+        If there are not 4 states, a number is out of range, a capsule is not horizontal or
+        has equal ends, or the body has no part.
     """
 
     center: tuple[float, ...] = ()
@@ -519,11 +761,34 @@ class BodyCylinder(UnsafeSet):
                                          else [px, py])
 
     def part_clearances(self, coordinates: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Each part's exact clearance (same shape as the coordinates) to the cylinder."""
+        """Each part's exact clearance to the cylinder.
+
+        Parameters
+        ----------
+        coordinates : sequence of 4 np.ndarray, all of one shape
+            ``x``, ``y``, ``z`` [m] of the body's reference point and its yaw ``psi`` [rad].
+
+        Returns
+        -------
+        list of J np.ndarray, the shape of the coordinates
+            The clearance of each part [m] (spheres first, then capsules): <= 0 touching.
+        """
         return [self._point_distance(px, py, pz) - r
                 for px, py, pz, _, _, r in self._nearest_points(coordinates)]
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """The least clearance over the body's parts (:meth:`part_clearances`), exact in sign.
+
+        Parameters
+        ----------
+        coordinates : sequence of 4 np.ndarray, all of one shape
+            ``x``, ``y``, ``z`` [m] of the body's reference point and its yaw ``psi`` [rad].
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance [m]: <= 0 where a part meets the cylinder (unsafe).
+        """
         parts = self.part_clearances(coordinates)
         out = parts[0]
         for part in parts[1:]:
@@ -546,10 +811,21 @@ class BodyCylinder(UnsafeSet):
         return out
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
-        """Gradient (P, 4) with respect to ``(x, y, z, psi)``: of the part with the least
-        clearance, ``d/dq = grad sd`` and ``d/dpsi = grad sd . (e_z x R_z(psi) o)`` at its nearest
-        point (the nearest point of a capsule moves along it, which leaves the first-order change
-        unchanged)."""
+        """Gradient with respect to ``(x, y, z, psi)`` of the part with the least clearance.
+
+        ``d/dq = grad sd`` and ``d/dpsi = grad sd . (e_z x R_z(psi) o)`` at its nearest point (the
+        nearest point of a capsule moves along it, which leaves the first-order change unchanged).
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, 4)
+            States ``(x, y, z, psi)`` of the body's reference point [m, m, m, rad].
+
+        Returns
+        -------
+        np.ndarray, shape (P, 4)
+            The gradient [1, 1, 1, m/rad].
+        """
         points = np.asarray(points, dtype=float)
         parts = self.part_clearances([points[:, i] for i in range(4)])
         binding = np.argmin(np.stack(parts, axis=1), axis=1)
@@ -562,8 +838,22 @@ class BodyCylinder(UnsafeSet):
         return grad
 
     def touching_translation(self, offset: np.ndarray, part: int) -> np.ndarray:
-        """The translation (3,) after which part ``part`` of the body at state ``offset`` (4,)
-        touches the cylinder: ``-c grad sd`` at its nearest point (``c`` its clearance)."""
+        """The translation after which one part of the body touches the cylinder.
+
+        ``-c grad sd`` at the part's nearest point, ``c`` its clearance.
+
+        Parameters
+        ----------
+        offset : np.ndarray, shape (4,)
+            The body's state ``(x, y, z, psi)`` [m, m, m, rad].
+        part : int
+            Index of the part (spheres first, then capsules).
+
+        Returns
+        -------
+        np.ndarray, shape (3,)
+            The translation [m].
+        """
         offset = np.asarray(offset, dtype=float)[None, :]
         clearance = self.part_clearances([offset[:, i] for i in range(4)])[part][0]
         point_grad, _ = self._point_gradients(offset)[part]
@@ -573,6 +863,15 @@ class BodyCylinder(UnsafeSet):
         return _PreparedBody(jac, self.part_clearances, self.reaches, self.touching_translation)
 
     def to_json(self) -> dict[str, Any]:
+        """The body and cylinder as a JSON object (``center``, ``radius``, ``axial_range`` when set,
+        ``spheres``, ``capsules``).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         data = {**super().to_json(), "center": list(self.center), "radius": self.radius}
         if self.axial_range is not None:
             data["axial_range"] = list(self.axial_range)
@@ -584,7 +883,22 @@ class BodyCylinder(UnsafeSet):
 
 @dataclass(frozen=True)
 class HalfSpace(UnsafeSet):
-    """``normal . z >= offset`` is unsafe (``normal`` (m,) nonzero)."""
+    """``normal . z >= offset`` is unsafe.
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    normal : tuple of float
+        The normal (m,), not all zeros; need not be a unit vector.
+    offset : float
+        The threshold on ``normal . z``.
+
+    Raises
+    ------
+    ValueError
+        If ``normal`` is not m finite numbers or is all zeros, or ``offset`` is not finite.
+    """
 
     normal: tuple[float, ...] = ()
     offset: float = 0.0
@@ -598,10 +912,34 @@ class HalfSpace(UnsafeSet):
         object.__setattr__(self, "offset", finite_number(self.offset, "offset"))
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """``(offset - normal . z) / ||normal||``, the Euclidean distance to the boundary plane.
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         projection = sum(n * c for n, c in zip(self.normal, coordinates, strict=True))
         return (self.offset - projection) / float(np.linalg.norm(self.normal))
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """``-normal / ||normal||`` at every point.
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
         normal = np.asarray(self.normal)
         return np.broadcast_to(-normal / np.linalg.norm(normal), np.shape(points)).copy()
 
@@ -610,14 +948,38 @@ class HalfSpace(UnsafeSet):
                                    np.array([self.offset]))
 
     def to_json(self) -> dict[str, Any]:
+        """The half-space as a JSON object (``normal``, ``offset``).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         return {**super().to_json(), "normal": list(self.normal), "offset": self.offset}
 
 
 @dataclass(frozen=True)
 class Bounds(UnsafeSet):
-    """Outside ``lower <= z <= upper`` is unsafe; ``-inf``/``inf`` (or JSON ``null``): no bound.
+    """Outside ``lower <= z <= upper`` is unsafe; ``-inf``/``inf``: no bound.
 
     A union of half-spaces ``z_i >= upper_i`` and ``z_i <= lower_i``; the boundary is unsafe.
+
+    The fields of :class:`UnsafeSet` (``states``, ``name``, ``clearance``) come first.
+
+    Attributes
+    ----------
+    lower : tuple of float
+        Lower bounds (m,), finite or ``-inf``.
+    upper : tuple of float
+        Upper bounds (m,), finite or ``inf`` (None, JSON ``null``, reads as ``inf``), each
+        above its lower bound.
+
+    Raises
+    ------
+    ValueError
+        If a bound is NaN or not a number, a lower bound is ``+inf``, an upper bound is
+        ``-inf``, an upper bound does not exceed its lower one, or every bound is infinite.
     """
 
     lower: tuple[float, ...] = ()
@@ -650,6 +1012,18 @@ class Bounds(UnsafeSet):
         return np.array(normals), np.array(offsets)
 
     def signed_distance_of(self, coordinates: Sequence[np.ndarray]) -> np.ndarray:
+        """Room to the nearest bound where all hold; minus the violations' norm where one breaks.
+
+        Parameters
+        ----------
+        coordinates : sequence of m np.ndarray, all of one shape
+            The set's m coordinates ``z``, each as its own array (in the order of ``states``).
+
+        Returns
+        -------
+        np.ndarray, the shape of the coordinates
+            The signed distance, in the set's units: <= 0 inside (unsafe).
+        """
         # room to each bound, < 0 where it is broken (inf for a missing bound)
         rooms = [np.minimum(c - low, high - c)
                  for c, low, high in zip(coordinates, self.lower, self.upper, strict=True)]
@@ -660,6 +1034,19 @@ class Bounds(UnsafeSet):
         return np.where(smallest > 0, smallest, -broken)
 
     def signed_distance_gradient(self, points: np.ndarray) -> np.ndarray:
+        """Where every bound holds, the unit vector away from the nearest bound; where one breaks,
+        the gradient of minus the violations' norm.
+
+        Parameters
+        ----------
+        points : np.ndarray, shape (P, m)
+            Points ``z`` of the projection.
+
+        Returns
+        -------
+        np.ndarray, shape (P, m)
+            The gradient of :meth:`signed_distance` at each point.
+        """
         points = np.asarray(points, dtype=float)
         lower, upper = np.asarray(self.lower), np.asarray(self.upper)
         to_low, to_high = points - lower, upper - points
@@ -682,6 +1069,14 @@ class Bounds(UnsafeSet):
         return _PreparedHalfSpaces(jac, normals, offsets)
 
     def to_json(self) -> dict[str, Any]:
+        """The bounds as a JSON object (``lower``, ``upper``; an infinite bound as ``null``).
+
+        Returns
+        -------
+        dict of str to Any
+            ``type``, ``states``, ``name`` and ``clearance`` when set, and this kind's fields, as
+            plain JSON values (:func:`parse_unsafe_sets` reads it back).
+        """
         def plain(values: tuple[float, ...]) -> list[float | None]:
             return [None if math.isinf(v) else v for v in values]
 
@@ -717,16 +1112,26 @@ def parse_unsafe_sets(
 
     Parameters
     ----------
-    data : a list of objects, or an object with key ``"unsafe_sets"`` holding that list. Each
-        object has ``type`` (``ball``, ``box``, ``cylinder``, ``body_cylinder``, ``half_space``,
-        ``bounds``),
-        ``states`` and the fields of its kind (see the classes); ``name`` is optional.
-    state_names : the scenario's state variables; when given, every state name is checked.
-    source : prefix of error messages (a file name, a config field).
+    data : list of dict, or dict
+        A list of objects, or an object with the one key ``"unsafe_sets"`` holding that list.
+        Each object has ``type`` (``ball``, ``box``, ``cylinder``, ``body_cylinder``,
+        ``half_space``, ``bounds``), ``states`` and the fields of its kind (see the classes);
+        ``name`` (default ``<type>-<index>``) and ``clearance`` are optional.
+    state_names : sequence of str, optional
+        The scenario's state variables; when given, every state name is checked.
+    source : str
+        Prefix of error messages (a file name, a config field).
+
+    Returns
+    -------
+    list of UnsafeSet
+        The sets, in order; their labels are unique.
 
     Raises
     ------
-    ValueError naming the field, e.g. ``unsafe_sets[0].radius: must be > 0, got -1.0``.
+    ValueError
+        Naming the field, e.g. ``unsafe_sets[0].radius: must be > 0, got -1.0``: an unknown
+        or missing field or type, a bad value, an unknown state, or a label used twice.
     """
     if isinstance(data, Mapping):
         unknown = set(data) - {"unsafe_sets"}
@@ -781,5 +1186,16 @@ def parse_unsafe_sets(
 
 
 def unsafe_sets_to_json(unsafe_sets: Sequence[UnsafeSet]) -> dict[str, Any]:
-    """The JSON object (``{"unsafe_sets": [...]}``) that :func:`parse_unsafe_sets` reads back."""
+    """The JSON object that :func:`parse_unsafe_sets` reads back.
+
+    Parameters
+    ----------
+    unsafe_sets : sequence of UnsafeSet
+        The sets.
+
+    Returns
+    -------
+    dict of str to Any
+        ``{"unsafe_sets": [set.to_json(), ...]}``.
+    """
     return {"unsafe_sets": [s.to_json() for s in unsafe_sets]}

@@ -42,12 +42,40 @@ DECISION_MODES = ("centroid", "criterion", "named")
 class NearestCentroid:
     """Supervised k-means: one centroid per label, the nearest one decides.
 
-    ``fit(features (M, k), labels (M,))`` normalizes each column by its training spread and sets
-    centroid ``c_j = mean of the normalized features labelled j``; ``predict(x (k,))`` returns the
-    label ``argmin_j |x_n - c_j|`` and the distances (J,).
+    :meth:`fit` normalizes each column by its training spread and sets centroid ``c_j = mean of
+    the normalized features labelled j``; :meth:`predict` returns the label
+    ``argmin_j |x_n - c_j|``.
+
+    Attributes
+    ----------
+    labels_ : list of str
+        The J labels, in order of first appearance (after :meth:`fit`, as all of these).
+    mean_, scale_ : np.ndarray, shape (k,)
+        The normalization.
+    centroids_ : np.ndarray, shape (J, k)
+        The centroids, in normalized units.
     """
 
     def fit(self, features: np.ndarray, labels: Sequence[str]) -> NearestCentroid:
+        """Normalize the features and compute one centroid per label.
+
+        Parameters
+        ----------
+        features : np.ndarray, shape (M, k)
+            Decision features of M labelled samples.
+        labels : sequence of str
+            The label of each sample (M).
+
+        Returns
+        -------
+        NearestCentroid
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            If ``features`` is not finite, or the counts differ or are zero.
+        """
         features = as_matrix(features, "decision_features")
         labels = [str(label) for label in labels]
         if len(labels) != features.shape[0]:
@@ -72,13 +100,47 @@ class NearestCentroid:
         return int(self.centroids_.shape[1])
 
     def distances(self, features: np.ndarray) -> np.ndarray:
-        """Distance (J,) of one feature vector (k,) to every centroid, normalized units."""
+        """Distance of one feature vector to every centroid, in normalized units.
+
+        Parameters
+        ----------
+        features : np.ndarray, shape (k,)
+            Decision features.
+
+        Returns
+        -------
+        np.ndarray, shape (J,)
+            Euclidean distance to each centroid, in the order of ``labels_``.
+
+        Raises
+        ------
+        ValueError
+            If ``features`` is not a finite vector of length k.
+        """
         features = as_vector(features, "decision_features", self.n_features)
         normalized = (features - self.mean_) / self.scale_
         return np.linalg.norm(self.centroids_ - normalized, axis=1)
 
     def predict(self, features: np.ndarray, allowed: Sequence[str] | None = None) -> str:
-        """Label of the nearest centroid, optionally among ``allowed`` labels only."""
+        """Label of the nearest centroid, optionally among ``allowed`` labels only.
+
+        Parameters
+        ----------
+        features : np.ndarray, shape (k,)
+            Decision features.
+        allowed : sequence of str, optional
+            Labels to choose from (None: all).
+
+        Returns
+        -------
+        str
+            The label; near ties go to the first label (:func:`pdmp.stable_argmin`).
+
+        Raises
+        ------
+        ValueError
+            If ``features`` is not a finite vector of length k or no allowed label is known.
+        """
         distances = self.distances(features)
         if allowed is not None:
             mask = np.array([label in allowed for label in self.labels_])
@@ -93,16 +155,27 @@ class PhaseDecider:
 
     Parameters
     ----------
-    mode : ``"centroid"`` (nearest centroid on decision features), ``"criterion"`` (the
+    mode : str
+        ``"centroid"`` (nearest centroid on decision features), ``"criterion"`` (the
         demonstrated successor across a crossing of the segmentation criterion) or ``"named"``
         (the mission names every phase; no decision data needed).
-    criterion : the segmentation criterion (``"criterion"`` needs a zcv or zcp one).
+    criterion : SegmentationCriterion, optional
+        The segmentation criterion (``"criterion"`` needs a zcv or zcp one).
 
-    Attributes (after :meth:`fit`)
-    ------------------------------
-    successors_ : phase -> phases that followed it in some demonstration ("" = mission start).
-    signatures_ : phase -> sign (+1/-1) of the criterion quantity during it (0: inconsistent).
-    centroids_ : the :class:`NearestCentroid` (centroid mode).
+    Attributes
+    ----------
+    successors_ : dict of str to list of str
+        Phase -> phases that followed it in some demonstration ("" = mission start), after
+        :meth:`fit` as all of these.
+    signatures_ : dict of str to int
+        Phase -> sign (+1/-1) of the criterion quantity during it (0: inconsistent).
+    centroids_ : NearestCentroid or None
+        The centroids (centroid mode).
+
+    Raises
+    ------
+    ValueError
+        If ``mode`` is unknown, or ``"criterion"`` without a zero-crossing criterion.
     """
 
     def __init__(self, mode: str = "named", criterion: SegmentationCriterion | None = None
@@ -124,7 +197,25 @@ class PhaseDecider:
         segments: Sequence[Sequence[Segment]],
         phase_data: Mapping[str, PhaseData] | None = None,
     ) -> PhaseDecider:
-        """Learn transitions, signatures and (centroid mode) centroids from the segments."""
+        """Learn transitions, signatures and (centroid mode) centroids from the segments.
+
+        Parameters
+        ----------
+        segments : sequence of sequence of Segment
+            Each demonstration's segments, in order.
+        phase_data : Mapping of str to PhaseData, optional
+            Per phase its pooled data; centroid mode needs its ``decision_features``.
+
+        Returns
+        -------
+        PhaseDecider
+            ``self``, fitted.
+
+        Raises
+        ------
+        ValueError
+            In centroid mode, if a phase has no decision features.
+        """
         successors: dict[str, list[str]] = {}
         for demo_segments in segments:
             previous = ""
@@ -158,12 +249,33 @@ class PhaseDecider:
         decision_features: np.ndarray | None = None,
         known: Sequence[str] | None = None,
     ) -> str:
-        """The next phase after ``previous`` (None at the mission start).
+        """The next phase after ``previous``.
 
         ``centroid``: nearest centroid of ``decision_features`` over all phases (so phases may
-        repeat and recombine in orders never demonstrated). ``criterion``: among the
-        demonstrated successors of ``previous``, the one whose criterion sign is opposite to
-        ``previous``'s (a crossing ended it); a single successor is taken as is.
+        repeat and recombine in orders never demonstrated). ``criterion``: among the demonstrated
+        successors of ``previous``, the one whose criterion sign is opposite to ``previous``'s (a
+        crossing ended it); a single successor is taken as is.
+
+        Parameters
+        ----------
+        previous : str or None
+            The phase that completed (None at the mission start).
+        decision_features : np.ndarray, shape (k,), optional
+            What lies ahead (centroid mode).
+        known : sequence of str, optional
+            Unused: no mode reads it (and no caller in this repository passes it).
+
+        Returns
+        -------
+        str
+            The next phase.
+
+        Raises
+        ------
+        ValueError
+            In centroid mode without ``decision_features``; in named mode always (the mission must
+            name the phase); in criterion mode when no demonstrated phase follows ``previous`` or
+            the signs cannot choose among its successors.
         """
         if self.mode == "centroid":
             if decision_features is None:
@@ -190,6 +302,14 @@ class PhaseDecider:
         return matching[0]
 
     def to_json(self) -> dict[str, Any]:
+        """The decision data as a JSON object (for the model file).
+
+        Returns
+        -------
+        dict of str to Any
+            ``mode``, ``successors``, ``signatures``, ``criterion`` (its fields, or None) and, in
+            centroid mode, ``centroid_labels``.
+        """
         data: dict[str, Any] = {
             "mode": self.mode,
             "successors": self.successors_,
@@ -205,6 +325,13 @@ class PhaseDecider:
         return data
 
     def centroid_arrays(self) -> dict[str, np.ndarray]:
+        """The centroids' arrays (for the model file).
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            ``mean``, ``scale`` and ``centroids``; empty without centroids.
+        """
         if self.centroids_ is None:
             return {}
         return {"mean": self.centroids_.mean_, "scale": self.centroids_.scale_,
@@ -212,6 +339,20 @@ class PhaseDecider:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], arrays: dict[str, np.ndarray]) -> PhaseDecider:
+        """Inverse of :meth:`to_json` and :meth:`centroid_arrays`.
+
+        Parameters
+        ----------
+        data : dict of str to Any
+            What :meth:`to_json` wrote.
+        arrays : dict of str to np.ndarray
+            What :meth:`centroid_arrays` wrote.
+
+        Returns
+        -------
+        PhaseDecider
+            The fitted decider.
+        """
         criterion = None if data.get("criterion") is None else SegmentationCriterion(
             **data["criterion"])
         decider = cls(data["mode"], criterion)
@@ -230,13 +371,28 @@ class PhaseDecider:
 class PhaseMonitor:
     """Online phase tracking on a stream of measured states by the segmentation criterion.
 
-    ``update(q, qd)`` returns the name of the new phase when the watched quantity crosses zero
+    :meth:`update` returns the name of the new phase when the watched quantity crosses zero
     (leaves the hysteresis band on the other side), else None.
 
     Parameters
     ----------
-    decider : a fitted :class:`PhaseDecider` with a zcv/zcp criterion.
-    first_phase : the phase the stream starts in (default: decided from the mission start).
+    decider : PhaseDecider
+        A fitted decider with a zcv/zcp criterion.
+    first_phase : str, optional
+        The phase the stream starts in (default: decided from the mission start).
+
+    Attributes
+    ----------
+    phase : str
+        The current phase.
+    history : list of str
+        Every phase so far, the first included.
+
+    Raises
+    ------
+    ValueError
+        If the decider has no zero-crossing criterion, or as :meth:`PhaseDecider.decide` when
+        the first phase is decided.
     """
 
     def __init__(self, decider: PhaseDecider, first_phase: str | None = None) -> None:
@@ -249,7 +405,26 @@ class PhaseMonitor:
         self.history: list[str] = [self.phase]
 
     def update(self, q: np.ndarray, qd: np.ndarray) -> str | None:
-        """Feed one measured state (N,), (N,); returns the new phase on a completed phase."""
+        """Feed one measured state.
+
+        Parameters
+        ----------
+        q : np.ndarray, shape (N,)
+            Measured position.
+        qd : np.ndarray, shape (N,)
+            Measured velocity [unit/s].
+
+        Returns
+        -------
+        str or None
+            The new phase when this state completes the current one (the criterion's sign flips
+            outside its band), else None.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`PhaseDecider.decide` when the next phase is decided.
+        """
         sign = self.criterion.sign(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
         if sign == 0:
             return None

@@ -26,15 +26,63 @@ class WorldFrame:
     """The identity phase frame: phases are learned and planned in world coordinates."""
 
     def positions_to_local(self, positions: np.ndarray) -> np.ndarray:
+        """World positions in the phase frame: a copy (the identity).
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in world coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         return np.asarray(positions, dtype=float).copy()
 
     def positions_to_world(self, positions: np.ndarray) -> np.ndarray:
+        """Phase-frame positions in the world: a copy (the identity).
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in phase-frame coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         return np.asarray(positions, dtype=float).copy()
 
     def velocities_to_local(self, velocities: np.ndarray) -> np.ndarray:
+        """World velocities in the phase frame: a copy (the identity).
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in world coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         return np.asarray(velocities, dtype=float).copy()
 
     def velocities_to_world(self, velocities: np.ndarray) -> np.ndarray:
+        """Phase-frame velocities in the world: a copy (the identity).
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in phase-frame coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         return np.asarray(velocities, dtype=float).copy()
 
 
@@ -49,7 +97,19 @@ class PlanarFrame:
 
     Parameters
     ----------
-    anchor : (N,) the world state whose pose becomes the origin of the frame.
+    anchor : np.ndarray, shape (N,)
+        The world state whose pose ``(x0, y0, theta0)`` becomes the origin of the frame.
+    x_index : int
+        Index of ``x`` [m] in the state.
+    y_index : int
+        Index of ``y`` [m].
+    heading_index : int
+        Index of the heading ``theta`` [rad] (not wrapped here).
+
+    Raises
+    ------
+    ValueError
+        If ``anchor`` is not a finite vector or an index lies outside it.
     """
 
     def __init__(self, anchor: np.ndarray, x_index: int = 0, y_index: int = 1,
@@ -73,6 +133,18 @@ class PlanarFrame:
         return out
 
     def positions_to_local(self, positions: np.ndarray) -> np.ndarray:
+        """World states in the frame: ``(x, y)`` shifted and turned, ``theta`` less ``theta0``.
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in world coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         out = np.array(positions, dtype=float, copy=True)
         flat = out.reshape(-1, out.shape[-1])
         flat[:, self.x_index] -= self.origin[0]
@@ -81,6 +153,18 @@ class PlanarFrame:
         return self._rotate(out, self._to_world.T)
 
     def positions_to_world(self, positions: np.ndarray) -> np.ndarray:
+        """Frame states in the world: the inverse of :meth:`positions_to_local`.
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in phase-frame coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         out = self._rotate(positions, self._to_world)
         flat = out.reshape(-1, out.shape[-1])
         flat[:, self.x_index] += self.origin[0]
@@ -89,9 +173,33 @@ class PlanarFrame:
         return out
 
     def velocities_to_local(self, velocities: np.ndarray) -> np.ndarray:
+        """World velocities in the frame: ``(xd, yd)`` turned by ``-theta0``, the rest unchanged.
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in world coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         return self._rotate(velocities, self._to_world.T)
 
     def velocities_to_world(self, velocities: np.ndarray) -> np.ndarray:
+        """Frame velocities in the world: ``(xd, yd)`` turned by ``theta0``, the rest unchanged.
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in phase-frame coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         return self._rotate(velocities, self._to_world)
 
 
@@ -105,8 +213,16 @@ class TranslationFrame:
 
     Parameters
     ----------
-    anchor : (N,) the world state whose position centroid becomes the origin.
-    xy_pairs : R pairs of indices ``(x_index, y_index)``.
+    anchor : np.ndarray, shape (N,)
+        The world state whose position centroid becomes the origin.
+    xy_pairs : sequence of R (int, int)
+        The indices ``(x_index, y_index)`` of each planar position [m] in the state.
+
+    Raises
+    ------
+    ValueError
+        If ``anchor`` is not a finite vector, or ``xy_pairs`` is empty or an index lies outside
+        the state.
     """
 
     def __init__(self, anchor: np.ndarray, xy_pairs: Sequence[Sequence[int]]) -> None:
@@ -126,15 +242,63 @@ class TranslationFrame:
         return out
 
     def positions_to_local(self, positions: np.ndarray) -> np.ndarray:
+        """World states in the frame: every ``(x_r, y_r)`` less the centroid.
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in world coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         return self._shift(positions, -1.0)
 
     def positions_to_world(self, positions: np.ndarray) -> np.ndarray:
+        """Frame states in the world: every ``(x_r, y_r)`` plus the centroid.
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (..., N)
+            States in phase-frame coordinates.
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         return self._shift(positions, 1.0)
 
     def velocities_to_local(self, velocities: np.ndarray) -> np.ndarray:
+        """World velocities in the frame: a copy (a translation leaves them unchanged).
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in world coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in phase-frame coordinates (a new array).
+        """
         return np.asarray(velocities, dtype=float).copy()
 
     def velocities_to_world(self, velocities: np.ndarray) -> np.ndarray:
+        """Frame velocities in the world: a copy (a translation leaves them unchanged).
+
+        Parameters
+        ----------
+        velocities : np.ndarray, shape (..., N)
+            Velocities in phase-frame coordinates [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (..., N)
+            The same in world coordinates (a new array).
+        """
         return np.asarray(velocities, dtype=float).copy()
 
 
@@ -142,11 +306,28 @@ class TranslationFrame:
 class FrameRule:
     """Which frame a phase is learned and planned in.
 
-    ``kind = "world"``: the identity (phases keep world coordinates; an arm in a fixed workcell).
-    ``kind = "planar"``: a :class:`PlanarFrame` anchored at the phase's start pose, so a phase
-    learned once runs from wherever the previous one ended (a vehicle's course, recombined).
-    ``kind = "translation"``: a :class:`TranslationFrame` at the centroid of the ``xy_pairs``
-    positions of the phase's start state (a team of robots moving along a fixed mission axis).
+    Attributes
+    ----------
+    kind : str
+        ``"world"``: the identity (phases keep world coordinates; an arm in a fixed workcell).
+        ``"planar"``: a :class:`PlanarFrame` anchored at the phase's start pose, so a phase
+        learned once runs from wherever the previous one ended (a vehicle's course, recombined).
+        ``"translation"``: a :class:`TranslationFrame` at the centroid of the ``xy_pairs``
+        positions of the phase's start state (a team of robots moving along a fixed mission
+        axis).
+    x_index : int
+        Index of ``x`` in the state (``"planar"``).
+    y_index : int
+        Index of ``y`` (``"planar"``).
+    heading_index : int
+        Index of the heading (``"planar"``).
+    xy_pairs : tuple of (int, int)
+        Index pairs of the planar positions (``"translation"``, at least one).
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is unknown or a translation frame has no pair.
     """
 
     kind: str = "world"
@@ -165,7 +346,23 @@ class FrameRule:
             raise ValueError("xy_pairs: a translation frame needs at least one (x, y) pair")
 
     def at(self, anchor: np.ndarray) -> WorldFrame | PlanarFrame | TranslationFrame:
-        """The frame anchored at a world state (N,)."""
+        """The frame anchored at a world state.
+
+        Parameters
+        ----------
+        anchor : np.ndarray, shape (N,)
+            The phase's start state in world coordinates.
+
+        Returns
+        -------
+        WorldFrame or PlanarFrame or TranslationFrame
+            The frame of ``kind``.
+
+        Raises
+        ------
+        ValueError
+            As :class:`PlanarFrame` or :class:`TranslationFrame`.
+        """
         if self.kind == "world":
             return WorldFrame()
         if self.kind == "translation":

@@ -27,8 +27,21 @@ __all__ = [
 def demonstration_counts(per_phase_counts: Sequence[int]) -> dict[str, int]:
     """Thesis Table 5.1 for sub-tasks needing ``M_1 .. M_L`` demonstrations each.
 
-    Returns ``pdmp_fixed_order = prod M_i``, ``pdmp_free_order = prod M_i * L!`` and
-    ``seg_pdmp = max M_i``.
+    Parameters
+    ----------
+    per_phase_counts : sequence of int
+        ``M_i``, the demonstrations each of the L sub-tasks needs (>= 1).
+
+    Returns
+    -------
+    dict of str to int
+        ``sub_tasks = L``, ``pdmp_fixed_order = prod M_i``, ``pdmp_free_order = prod M_i * L!``
+        and ``seg_pdmp = max M_i``.
+
+    Raises
+    ------
+    ValueError
+        If the list is empty or a count is < 1.
     """
     counts = [int(c) for c in per_phase_counts]
     if not counts or any(c < 1 for c in counts):
@@ -40,10 +53,31 @@ def demonstration_counts(per_phase_counts: Sequence[int]) -> dict[str, int]:
 
 def max_steps(positions: Sequence[np.ndarray], times: Sequence[np.ndarray], dt_s: float
               ) -> tuple[np.ndarray, np.ndarray]:
-    """Largest per-sample position and velocity steps (N,) of trajectories resampled at ``dt_s``.
+    """Largest per-sample position and velocity steps of trajectories resampled at ``dt_s``.
 
     The reference of :func:`switch_jumps`: how much a variable moves, and its velocity changes,
     in one sample period anywhere in (say) the demonstrations.
+
+    Parameters
+    ----------
+    positions : sequence of np.ndarray, each shape (T_m, N)
+        The trajectories.
+    times : sequence of np.ndarray, each shape (T_m,)
+        Their strictly increasing sample times [s].
+    dt_s : float
+        The sample period to resample at [s].
+
+    Returns
+    -------
+    position_step : np.ndarray, shape (N,)
+        Largest ``|q[k+1] - q[k]|`` of each variable.
+    velocity_step : np.ndarray, shape (N,)
+        Largest ``|qd[k+1] - qd[k]|`` of each variable [unit/s].
+
+    Raises
+    ------
+    ValueError
+        If a trajectory cannot be resampled (:func:`pdmp.resample_uniform`).
     """
     position_steps, velocity_steps = [], []
     for t, q in zip(times, positions, strict=True):
@@ -67,9 +101,29 @@ def switch_jumps(
     ``|q_n[b+1] - q_n[b]|`` and the velocity step ``|qd_n[b+1] - qd_n[b]|``, each divided by a
     reference step of that variable: given (e.g. :func:`max_steps` of the demonstrations at the
     plan's period), else the largest step over the plan's samples away from any switch (which a
-    badly restarted phase also inflates, so prefer a reference). Returns per switch the sample
-    ``index``, ``position_ratio`` and ``velocity_ratio`` (the worst variable; near or below 1:
-    the switch is as smooth as the reference motion) and the raw steps (N,) as lists.
+    badly restarted phase also inflates, so prefer a reference).
+
+    Parameters
+    ----------
+    plan : MissionPlan
+        The planned mission.
+    reference_position_step : np.ndarray, shape (N,), optional
+        Reference position step of each variable.
+    reference_velocity_step : np.ndarray, shape (N,), optional
+        Reference velocity step of each variable [unit/s].
+
+    Returns
+    -------
+    list of dict
+        Per switch the sample ``index``, ``position_ratio`` and ``velocity_ratio`` (the worst
+        variable; near or below 1: the switch is as smooth as the reference motion) and the raw
+        steps ``position_step`` and ``velocity_step`` (N values each, as lists).
+
+    Raises
+    ------
+    ValueError
+        If a reference is missing and the plan has no sample away from a switch, or a given
+        reference is not a finite vector of length N.
     """
     dq = np.abs(np.diff(plan.positions, axis=0))  # (T - 1, N)
     dv = np.abs(np.diff(plan.velocities, axis=0))

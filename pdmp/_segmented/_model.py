@@ -91,15 +91,29 @@ class SegModelError(ModelFileError):
 class SegSettings:
     """Learning and planning settings shared by every phase.
 
-    Parameters
+    Attributes
     ----------
-    n_phase_points, energy_threshold, n_kernels, basis_fit : the per-phase PDMP (see
-        :class:`pdmp._parametric.PDMP`).
-    velocity_compensation : subtract each segment's initial-velocity free response before fitting
-        (see the module docstring); off, a segment that starts moving is fitted as if at rest.
-    hit_goal_exactly : solve the attractor so that each phase's last sample is on its target.
-    min_duration_fraction : a predicted ``t_p`` is clipped below at this fraction of the
-        shortest demonstrated one.
+    n_phase_points : int
+        ``Lbar`` of each phase's PDMP (>= 3; see :class:`pdmp.PDMP`).
+    energy_threshold : float
+        Share of the singular-value sum kept per state variable, in (0, 1].
+    n_kernels : int
+        Gaussian kernels per basis function (>= 2).
+    basis_fit : str
+        ``"lwr"`` or ``"least_squares"``.
+    velocity_compensation : bool
+        Subtract each segment's initial-velocity free response before fitting (see the module
+        docstring); off, a segment that starts moving is fitted as if at rest.
+    hit_goal_exactly : bool
+        Solve the attractor so that each phase's last sample is on its target.
+    min_duration_fraction : float
+        In (0, 1]: a predicted ``t_p`` is clipped below at this fraction of the shortest
+        demonstrated one.
+
+    Raises
+    ------
+    ValueError
+        If a field is out of its range or ``basis_fit`` is unknown.
     """
 
     n_phase_points: int = 201
@@ -127,14 +141,29 @@ def velocity_free_response(duration_s: float, n_samples: int, start_velocity: np
                            gains: DMPGains) -> np.ndarray:
     """Position part of the free response ``x_k = A^k [0, v0]`` on a uniform grid.
 
+    ``A`` is the semi-implicit Euler step of :func:`pdmp.transition` at ``dt = tau /
+    (n_samples - 1)``.
+
     Parameters
     ----------
-    duration_s : ``tau``; the grid is ``n_samples`` points over ``[0, tau]``.
-    start_velocity : (N,) ``v0``.
+    duration_s : float
+        ``tau`` [s] (> 0); the grid is ``n_samples`` points over ``[0, tau]``.
+    n_samples : int
+        Grid points (>= 2).
+    start_velocity : np.ndarray, shape (N,)
+        ``v0`` [unit/s].
+    gains : DMPGains
+        The phase PDMP's gains.
 
     Returns
     -------
-    positions : (n_samples, N), zero at k = 0.
+    np.ndarray, shape (n_samples, N)
+        The positions of the free response, zero at k = 0.
+
+    Raises
+    ------
+    ValueError
+        If ``duration_s`` is not > 0 or ``start_velocity`` is not a finite vector.
     """
     check_positive(duration_s, "duration_s")
     start_velocity = as_vector(start_velocity, "start_velocity")
@@ -150,8 +179,19 @@ def velocity_free_response(duration_s: float, n_samples: int, start_velocity: np
 
 @dataclass(frozen=True)
 class PhasePrediction:
-    """GPR outputs for one phase in one environment: style (L_p,), ``t_p`` (s), ``g_p`` (N,)
-    in the phase frame, and the normalized GP variance of the style prediction."""
+    """GPR outputs for one phase in one environment.
+
+    Attributes
+    ----------
+    style : np.ndarray, shape (L_p,)
+        The style vector.
+    duration_s : float
+        ``t_p`` [s], clipped below at the phase's ``min_duration_s`` (eq. (5.2)).
+    goal : np.ndarray, shape (N,)
+        The regional goal ``g_p`` in the phase frame (eq. (5.3)).
+    variance : float
+        The normalized GP variance of the style prediction, in [0, 1].
+    """
 
     style: np.ndarray
     duration_s: float
@@ -160,7 +200,17 @@ class PhasePrediction:
 
 
 class ClassMappings(NamedTuple):
-    """The three GPRs of one class of a phase (from the continuous environment parameters)."""
+    """The three GPRs of one class of a phase (from the continuous environment parameters).
+
+    Attributes
+    ----------
+    style : GPRMapping
+        To the style vector (L_p,).
+    time : GPRMapping
+        To the execution time ``t_p`` (1,) [s].
+    goal : GPRMapping
+        To the regional goal ``g_p`` (N,), in the phase frame.
+    """
 
     style: GPRMapping
     time: GPRMapping
@@ -181,12 +231,22 @@ class PhaseModel:
 
     Parameters
     ----------
-    pdmp : fitted on the phase's (velocity-compensated) segments, in the phase frame.
-    mappings : class key (values of the class columns) -> :class:`ClassMappings`, each fitted
-        from the continuous columns ``r_c`` to the style (L_p,), ``t_p`` (1,) and ``g_p`` (N,).
-    env_params_train : (M_p, k_p) all columns.
-    class_columns : indices of the categorical columns (empty: one class).
-    min_duration_s : lower clip of predicted execution times.
+    pdmp : PDMP
+        Fitted on the phase's (velocity-compensated) segments, in the phase frame.
+    mappings : Mapping of tuple of float to ClassMappings
+        Class key (values of the class columns) -> the class's GPRs, each fitted from the
+        continuous columns ``r_c`` to the style (L_p,), ``t_p`` (1,) and ``g_p`` (N,).
+    env_params_train : np.ndarray, shape (M_p, k_p)
+        The demonstrations' environment parameters, all columns.
+    class_columns : sequence of int
+        Indices of the categorical columns (empty: one class).
+    min_duration_s : float
+        Lower clip of predicted execution times [s].
+
+    Raises
+    ------
+    ValueError
+        If ``env_params_train`` is not a finite matrix.
     """
 
     def __init__(self, pdmp: PDMP, mappings: Mapping[tuple[float, ...], ClassMappings],
@@ -207,7 +267,31 @@ class PhaseModel:
     @classmethod
     def fit(cls, data: PhaseData, settings: SegSettings, name: str = "phase",
             class_columns: Sequence[int] = ()) -> PhaseModel:
-        """Fit the phase's PDMP (after velocity compensation) and its GPRs per class."""
+        """Fit the phase's PDMP (after velocity compensation) and its GPRs per class.
+
+        Parameters
+        ----------
+        data : PhaseData
+            The phase's segments in their phase frames.
+        settings : SegSettings
+            The learning settings.
+        name : str
+            The phase's name, for messages.
+        class_columns : sequence of int
+            Indices of the categorical environment-parameter columns.
+
+        Returns
+        -------
+        PhaseModel
+            The fitted phase.
+
+        Raises
+        ------
+        ValueError
+            With fewer than 2 segments (or fewer than 2 in a class), a class column out of range, no
+            continuous column left, a segment that is not finite or of zero duration, or a GPR that
+            cannot be fitted.
+        """
         count = len(data.positions)
         if count < 2:
             raise ValueError(
@@ -267,7 +351,26 @@ class PhaseModel:
                    settings.min_duration_fraction * float(np.min(durations)))
 
     def mappings_for(self, env_params: np.ndarray) -> tuple[ClassMappings, np.ndarray]:
-        """The class's GPRs and the continuous inputs for environment parameters (k_p,)."""
+        """The class's GPRs and the continuous inputs for one environment.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k_p,)
+            The phase's environment parameters.
+
+        Returns
+        -------
+        mappings : ClassMappings
+            The GPRs of the class the class columns name.
+        inputs : np.ndarray, shape (k_p - len(class_columns),)
+            The continuous columns.
+
+        Raises
+        ------
+        ValueError
+            If ``env_params`` is not a finite vector of length k_p or its class was never
+            demonstrated for this phase.
+        """
         env_params = as_vector(env_params, "env_params", self.n_env_params)
         key = _class_key(env_params[list(self.class_columns)])
         if key not in self.mappings:
@@ -278,7 +381,23 @@ class PhaseModel:
         return self.mappings[key], env_params[list(self.continuous_columns)]
 
     def predict(self, env_params: np.ndarray) -> PhasePrediction:
-        """Style, ``t_p`` (eq. 5.2) and ``g_p`` (eq. 5.3) for environment parameters (k_p,)."""
+        """Style, ``t_p`` (eq. (5.2)) and ``g_p`` (eq. (5.3)) for one environment.
+
+        Parameters
+        ----------
+        env_params : np.ndarray, shape (k_p,)
+            The phase's environment parameters.
+
+        Returns
+        -------
+        PhasePrediction
+            The GPR outputs, ``t_p`` clipped below at ``min_duration_s``.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`mappings_for`.
+        """
         mappings, inputs = self.mappings_for(env_params)
         style = mappings.style.predict(inputs)
         duration = float(mappings.time.predict_mean(inputs)[0])
@@ -287,6 +406,15 @@ class PhaseModel:
                                max(duration, self.min_duration_s), goal, float(style.variance))
 
     def to_arrays(self) -> dict[str, np.ndarray]:
+        """The phase as named arrays (for the model file).
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            ``pdmp.*`` (:meth:`PDMP.to_arrays`), ``class_keys``, ``class_columns``,
+            ``class<j>.{style,time,goal}_map.*`` (:meth:`GPRMapping.to_arrays`),
+            ``env_params_train`` and ``min_duration_s``.
+        """
         arrays = {f"pdmp.{k}": v for k, v in self.pdmp.to_arrays().items()}
         keys = list(self.mappings)
         arrays["class_keys"] = np.array(keys, dtype=float).reshape(len(keys), -1)
@@ -301,6 +429,24 @@ class PhaseModel:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> PhaseModel:
+        """Inverse of :meth:`to_arrays`.
+
+        Parameters
+        ----------
+        arrays : dict of str to np.ndarray
+            What :meth:`to_arrays` wrote.
+
+        Returns
+        -------
+        PhaseModel
+            The fitted phase.
+
+        Raises
+        ------
+        ValueError
+            If the style mappings' outputs do not match the PDMP's style length, or as
+            :meth:`PDMP.from_arrays` and :meth:`GPRMapping.from_arrays`.
+        """
         def part(prefix: str) -> dict[str, np.ndarray]:
             return {k[len(prefix) + 1:]: v for k, v in arrays.items()
                     if k.startswith(prefix + ".")}
@@ -324,12 +470,17 @@ class PhaseRequest:
 
     Attributes
     ----------
-    env_params : (k_p,) environment parameters of this phase.
-    phase : the phase name, or None to decide it online.
-    decision_features : (k_d,) for the centroid decision (when ``phase`` is None).
-    goal : (N,) world-frame target end state overriding the GPR regional goal (a via-point or
-        the mission goal), or None.
-    goal_mask : (N,) bools, which entries of ``goal`` apply (default: all).
+    env_params : np.ndarray, shape (k_p,)
+        Environment parameters of this phase.
+    phase : str or None
+        The phase name, or None to decide it online.
+    decision_features : np.ndarray, shape (k_d,), or None
+        Features for the centroid decision (when ``phase`` is None).
+    goal : np.ndarray, shape (N,), or None
+        World-frame target end state overriding the GPR regional goal (a via-point or the
+        mission goal).
+    goal_mask : np.ndarray of bool, shape (N,), or None
+        Which entries of ``goal`` apply (default: all).
     """
 
     env_params: np.ndarray
@@ -345,14 +496,22 @@ class PhasePlan:
 
     Attributes
     ----------
-    phase : name.
-    start_index, end_index : its first and last sample in the mission arrays.
-    duration_s : ``t_p`` used.
-    target : (N,) world-frame end state aimed at (GPR regional goal or override).
-    used_override : whether the target came from the request (via-point or mission goal).
-    style : (L_p,).
-    gp_variance : normalized GP variance of the style prediction.
-    plan_time_ms, decision_time_ms : wall time of the phase's plan and of its decision.
+    phase : str
+        Its name.
+    start_index, end_index : int
+        Its first and last sample in the mission arrays.
+    duration_s : float
+        ``t_p`` used [s].
+    target : np.ndarray, shape (N,)
+        World-frame end state aimed at (GPR regional goal or override).
+    used_override : bool
+        Whether the target came from the request (via-point or mission goal).
+    style : np.ndarray, shape (L_p,)
+        The style vector used.
+    gp_variance : float
+        Normalized GP variance of the style prediction.
+    plan_time_ms, decision_time_ms : float
+        Wall time of the phase's plan and of its decision [ms].
     """
 
     phase: str
@@ -373,10 +532,16 @@ class MissionPlan:
 
     Attributes
     ----------
-    times : (T,) seconds from the mission start.
-    positions, velocities : (T, N).
-    phases : the planned phases in order.
-    plan_time_ms : wall time of the whole plan (decisions included).
+    times : np.ndarray, shape (T,)
+        Seconds from the mission start.
+    positions : np.ndarray, shape (T, N)
+        The planned states.
+    velocities : np.ndarray, shape (T, N)
+        Their velocities [unit/s].
+    phases : list of PhasePlan
+        The planned phases in order.
+    plan_time_ms : float
+        Wall time of the whole plan, decisions included [ms].
     """
 
     times: np.ndarray
@@ -395,7 +560,13 @@ class MissionPlan:
         return [p.phase for p in self.phases]
 
     def phase_column(self) -> np.ndarray:
-        """(T,) index of the phase each sample belongs to (a switch sample ends its phase)."""
+        """Index of the phase each sample belongs to (a switch sample ends its phase).
+
+        Returns
+        -------
+        np.ndarray, shape (T,)
+            The phase index of each sample, as floats.
+        """
         column = np.zeros(len(self.times))
         for i, item in enumerate(self.phases):
             column[item.start_index + (1 if i else 0):item.end_index + 1] = i
@@ -407,10 +578,19 @@ class SegPDMP:
 
     Parameters
     ----------
-    phases : phase name -> fitted model.
-    decider : the phase decision.
-    frame_rule : the phase frames the models were learned in.
-    settings : the settings they were learned with.
+    phases : Mapping of str to PhaseModel
+        Phase name -> fitted model (at least one, all with the same N).
+    decider : PhaseDecider
+        The (fitted) phase decision.
+    frame_rule : FrameRule
+        The phase frames the models were learned in.
+    settings : SegSettings
+        The settings they were learned with.
+
+    Raises
+    ------
+    ValueError
+        If there is no phase or the phases' state dimensions differ.
     """
 
     def __init__(self, phases: Mapping[str, PhaseModel], decider: PhaseDecider,
@@ -441,14 +621,31 @@ class SegPDMP:
 
         Parameters
         ----------
-        segments : per demonstration, its segments.
-        env_params : per demonstration, one (k_p,) vector per segment.
-        settings : learning settings (defaults of :class:`SegSettings`).
-        frame_rule : phase frames (default: world).
-        decider : the (unfitted) phase decision (default: the mission names the phases).
-        decision_features : per demonstration, one (k_d,) vector per segment (centroid mode).
-        class_columns : categorical environment-parameter columns of every phase (see
-            :class:`PhaseModel`).
+        segments : sequence of sequence of Segment
+            Per demonstration, its segments.
+        env_params : sequence of sequence of np.ndarray, each shape (k_p,)
+            Per demonstration, one vector per segment.
+        settings : SegSettings, optional
+            Learning settings (default ``SegSettings()``).
+        frame_rule : FrameRule, optional
+            Phase frames (default: world).
+        decider : PhaseDecider, optional
+            The (unfitted) phase decision (default: the mission names the phases).
+        decision_features : sequence of sequence of np.ndarray, each shape (k_d,), optional
+            Per demonstration, one vector per segment (centroid mode).
+        class_columns : sequence of int
+            Categorical environment-parameter columns of every phase (see :class:`PhaseModel`).
+
+        Returns
+        -------
+        SegPDMP
+            The fitted model.
+
+        Raises
+        ------
+        ValueError
+            With no demonstration, or as :func:`collect_phase_data`, :meth:`PhaseModel.fit` and
+            :meth:`PhaseDecider.fit`.
         """
         settings = settings or SegSettings()
         frame_rule = frame_rule or FrameRule()
@@ -462,7 +659,14 @@ class SegPDMP:
         return cls(models, decider, frame_rule, settings)
 
     def summary(self) -> dict[str, Any]:
-        """Per phase: demonstrations, styles per variable, classes; and the decision mode."""
+        """Per phase: demonstrations, styles per variable, classes; and the decision mode.
+
+        Returns
+        -------
+        dict of str to Any
+            ``phases`` (name -> ``demos``, ``styles_per_dim``, ``classes``), ``phase_decision``
+            (the decider's mode) and ``frame`` (the frame rule's kind).
+        """
         return {
             "phases": {name: {"demos": model.pdmp.n_demos,
                               "styles_per_dim": list(model.pdmp.styles_per_dim_),
@@ -493,17 +697,35 @@ class SegPDMP:
 
         Parameters
         ----------
-        phase : its name.
-        env_params : (k_p,).
-        q_init, qd_init : (N,) initial state in the phase frame (``q0 = q_init``).
-        dt_s : sample period; the phase has ``round(t_p / dt_s) + 1`` samples.
-        target : (N,) end state in the phase frame; default the GPR regional goal ``g_p``.
+        phase : str
+            Its name.
+        env_params : np.ndarray, shape (k_p,)
+            The phase's environment parameters.
+        q_init : np.ndarray, shape (N,)
+            Initial position in the phase frame (also the primitive's ``q0``).
+        qd_init : np.ndarray, shape (N,)
+            Initial velocity in the phase frame [unit/s].
+        dt_s : float
+            Sample period [s] (> 0); the phase has ``round(t_p / dt_s) + 1`` samples (at least 3).
+        target : np.ndarray, shape (N,), optional
+            End state in the phase frame; default the GPR regional goal ``g_p``.
 
         Returns
         -------
-        positions, velocities : (K + 1, N) in the phase frame.
-        prediction : the GPR outputs.
-        target : (N,) the end state aimed at.
+        positions : np.ndarray, shape (K + 1, N)
+            In the phase frame.
+        velocities : np.ndarray, shape (K + 1, N)
+            In the phase frame [unit/s].
+        prediction : PhasePrediction
+            The GPR outputs.
+        target : np.ndarray, shape (N,)
+            The end state aimed at.
+
+        Raises
+        ------
+        ValueError
+            If ``phase`` is unknown, ``dt_s`` is not > 0, or a vector is not finite or has the
+            wrong length (or as :meth:`PhaseModel.predict`).
         """
         model = self._phase_model(phase)
         return self._rollout(model, model.predict(env_params), q_init, qd_init, dt_s, target)
@@ -547,15 +769,29 @@ class SegPDMP:
 
         Parameters
         ----------
-        requests : the mission's steps (a phase may repeat; any order).
-        q_init, qd_init : (N,) world-frame initial state (velocity default: rest).
-        anchor : (N,) world state the first phase frame is anchored at (default ``q_init``; a
-            start offset is an anchor on the nominal start and ``q_init`` beside it).
-        dt_s : sample period of the whole mission (s).
+        requests : sequence of PhaseRequest
+            The mission's steps (a phase may repeat; any order).
+        q_init : np.ndarray, shape (N,)
+            World-frame initial position.
+        qd_init : np.ndarray, shape (N,), optional
+            World-frame initial velocity [unit/s] (default: rest).
+        anchor : np.ndarray, shape (N,), optional
+            World state the first phase frame is anchored at (default ``q_init``; a start offset is
+            an anchor on the nominal start and ``q_init`` beside it).
+        dt_s : float
+            Sample period of the whole mission [s] (> 0).
 
         Returns
         -------
-        MissionPlan on a uniform grid; consecutive phases share their switch sample.
+        MissionPlan
+            On a uniform grid; consecutive phases share their switch sample.
+
+        Raises
+        ------
+        ValueError
+            If ``dt_s`` is not > 0, ``requests`` is empty, a vector is not finite or has the wrong
+            length, or a request fails (the message names ``requests[i]``: an unknown or undecidable
+            phase, a bad goal mask, or as :meth:`plan_phase`).
         """
         started = time.perf_counter()
         check_positive(dt_s, "dt_s")
@@ -629,7 +865,16 @@ class SegPDMP:
 
     # ------------------------------------------------------------------ persistence
     def to_arrays(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        """(JSON-able description, named arrays) of the whole model."""
+        """The whole model as a JSON-able description and named arrays.
+
+        Returns
+        -------
+        description : dict of str to Any
+            ``phases`` (names in order), ``decider`` (:meth:`PhaseDecider.to_json`),
+            ``frame_rule`` and ``settings`` (their fields).
+        arrays : dict of str to np.ndarray
+            ``phase<i>.*`` (:meth:`PhaseModel.to_arrays`) and ``decider.*`` (the centroids).
+        """
         arrays: dict[str, np.ndarray] = {}
         names = list(self.phases)
         for i, name in enumerate(names):
@@ -650,6 +895,26 @@ class SegPDMP:
 
     @classmethod
     def from_arrays(cls, description: dict[str, Any], arrays: dict[str, np.ndarray]) -> SegPDMP:
+        """Inverse of :meth:`to_arrays`.
+
+        Parameters
+        ----------
+        description : dict of str to Any
+            The description :meth:`to_arrays` wrote.
+        arrays : dict of str to np.ndarray
+            The arrays it wrote.
+
+        Returns
+        -------
+        SegPDMP
+            The fitted model.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`PhaseModel.from_arrays` and the settings' classes (a ``KeyError`` or
+            ``TypeError`` for a missing or unknown field).
+        """
         phases = {}
         for i, name in enumerate(description["phases"]):
             prefix = f"phase{i}."
@@ -666,7 +931,27 @@ class SegPDMP:
 # ---------------------------------------------------------------------------------- files
 def save_seg_model(path: str | Path, model: SegPDMP, scenario: str, config_hash: str,
                    extra: dict[str, Any] | None = None) -> Path:
-    """Write a seg-PDMP to an ``.npz`` (arrays + JSON ``meta``) atomically; returns the path."""
+    """Write a seg-PDMP to an ``.npz`` (arrays + JSON ``meta``) atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    model : SegPDMP
+        The fitted model.
+    scenario : str
+        The scenario's name, checked on load.
+    config_hash : str
+        Hash of the configuration the model was learned from (:func:`pdmp.config_hash`),
+        checked on load.
+    extra : dict of str to Any, optional
+        More JSON-able metadata, kept under ``meta["extra"]``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     description, arrays = model.to_arrays()
     meta = {
@@ -685,7 +970,31 @@ def save_seg_model(path: str | Path, model: SegPDMP, scenario: str, config_hash:
 
 def load_seg_model(path: str | Path, scenario: str | None = None,
                    config_hash: str | None = None) -> tuple[SegPDMP, dict[str, Any]]:
-    """Read a seg-PDMP model file; checks format, version, checksum, scenario and config."""
+    """Read a seg-PDMP model file; checks format, version, checksum, scenario and config.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file.
+    scenario : str, optional
+        The scenario it must have been learned for (None: any).
+    config_hash : str, optional
+        The configuration hash it must carry (None: any).
+
+    Returns
+    -------
+    model : SegPDMP
+        The model.
+    meta : dict of str to Any
+        The file's metadata (``format``, ``format_version``, ``scenario``, ``config_hash``,
+        ``model``, ``arrays_sha256``, ``extra``).
+
+    Raises
+    ------
+    SegModelError
+        If the file is missing, damaged, of another format or version, for another scenario or
+        configuration, or incomplete.
+    """
     path = Path(path)
     meta, arrays = read_checked(path, SEG_FORMAT_NAME, SEG_FORMAT_VERSION, scenario, config_hash,
                                 error=SegModelError)

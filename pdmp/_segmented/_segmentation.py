@@ -59,7 +59,23 @@ def _check_label(label: str, where: str) -> str:
 
 
 def encode_label_runs(labels: Sequence[str]) -> str:
-    """Per-sample labels as a run-length string ``"P:812;S:843;U:901"`` (label:count)."""
+    """Per-sample labels as a run-length string ``"P:812;S:843;U:901"`` (label:count).
+
+    Parameters
+    ----------
+    labels : sequence of str
+        One label per sample, non-empty strings without ``:`` or ``;``.
+
+    Returns
+    -------
+    str
+        The runs, ``;``-separated.
+
+    Raises
+    ------
+    SegmentationError
+        If ``labels`` is empty or a label is not a non-empty string or holds ``:`` or ``;``.
+    """
     if len(labels) == 0:
         raise SegmentationError("labels: empty")
     runs: list[list[Any]] = []
@@ -73,7 +89,23 @@ def encode_label_runs(labels: Sequence[str]) -> str:
 
 
 def decode_label_runs(text: str) -> list[tuple[str, int]]:
-    """Inverse of :func:`encode_label_runs`: a list of ``(label, count)``."""
+    """Inverse of :func:`encode_label_runs`.
+
+    Parameters
+    ----------
+    text : str
+        A run-length string such as ``"A:10;B:5"``.
+
+    Returns
+    -------
+    list of (str, int)
+        ``(label, count)`` of each run, counts >= 1.
+
+    Raises
+    ------
+    SegmentationError
+        If ``text`` is not a non-empty string of ``label:count`` items.
+    """
     if not isinstance(text, str) or not text:
         raise SegmentationError(f"label runs: expected a string like 'A:10;B:5', got {text!r}")
     runs = []
@@ -86,7 +118,25 @@ def decode_label_runs(text: str) -> list[tuple[str, int]]:
 
 
 def labels_from_runs(text: str, n_samples: int | None = None) -> np.ndarray:
-    """Per-sample labels (T,) from a run-length string; checks the total against ``n_samples``."""
+    """Per-sample labels from a run-length string.
+
+    Parameters
+    ----------
+    text : str
+        A run-length string (:func:`encode_label_runs`).
+    n_samples : int, optional
+        The demonstration's sample count T, checked against the runs' total.
+
+    Returns
+    -------
+    np.ndarray of object (str), shape (T,)
+        The label of each sample.
+
+    Raises
+    ------
+    SegmentationError
+        If ``text`` is malformed or its total differs from ``n_samples``.
+    """
     runs = decode_label_runs(text)
     labels = np.array([label for label, count in runs for _ in range(count)], dtype=object)
     if n_samples is not None and labels.shape[0] != n_samples:
@@ -101,15 +151,26 @@ def labels_from_runs(text: str, n_samples: int | None = None) -> np.ndarray:
 class SegmentationCriterion:
     """How demonstrations are cut into phases.
 
-    Parameters
+    Attributes
     ----------
-    method : ``"zcv"`` (zero-crossing velocity), ``"zcp"`` (zero-crossing position) or
-        ``"labels"`` (explicit per-sample labels).
-    variable : index of the state variable whose velocity or position is watched.
-    level : the position level of ``"zcp"`` (in the variable's unit).
-    threshold : hysteresis: the watched quantity must exceed ``threshold`` in magnitude on both
+    method : str
+        ``"zcv"`` (zero-crossing velocity), ``"zcp"`` (zero-crossing position) or ``"labels"``
+        (explicit per-sample labels).
+    variable : int
+        Index (>= 0) of the state variable whose velocity or position is watched.
+    level : float
+        The position level of ``"zcp"`` (in the variable's unit).
+    threshold : float
+        Hysteresis (>= 0): the watched quantity must exceed ``threshold`` in magnitude on both
         sides of a crossing (unit of the variable for ``"zcp"``, per second for ``"zcv"``).
-    min_phase_s : segments shorter than this (seconds) are merged into their neighbour.
+    min_phase_s : float
+        Segments shorter than this [s] (>= 0) are merged into their neighbour.
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is unknown, ``variable`` is not an integer >= 0, or a number is not finite
+        (``threshold`` and ``min_phase_s`` also >= 0).
     """
 
     method: str = "labels"
@@ -140,6 +201,13 @@ class SegmentationCriterion:
         return self.method != "labels"
 
     def describe(self) -> str:
+        """The criterion in words, for messages.
+
+        Returns
+        -------
+        str
+            E.g. ``"zero-crossing velocity of variable 1"``, or ``"labels"``.
+        """
         if self.method == "zcv":
             return f"zero-crossing velocity of variable {self.variable}"
         if self.method == "zcp":
@@ -147,7 +215,25 @@ class SegmentationCriterion:
         return "labels"
 
     def quantity(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-        """The watched quantity (T,): ``qd_v`` for zcv, ``q_v - level`` for zcp."""
+        """The watched quantity: ``qd_v`` for zcv, ``q_v - level`` for zcp.
+
+        Parameters
+        ----------
+        positions : np.ndarray, shape (T, N)
+            States.
+        velocities : np.ndarray, shape (T, N)
+            Their velocities [unit/s].
+
+        Returns
+        -------
+        np.ndarray, shape (T,)
+            The quantity at each sample.
+
+        Raises
+        ------
+        ValueError
+            For a ``"labels"`` criterion, or when ``variable`` is not a column of the state.
+        """
         if not self.is_physical:
             raise ValueError("criterion: 'labels' has no state quantity to watch")
         if self.variable >= positions.shape[1]:
@@ -159,7 +245,25 @@ class SegmentationCriterion:
         return positions[:, self.variable] - self.level
 
     def sign(self, q: np.ndarray, qd: np.ndarray) -> int:
-        """Sign (-1, 0, +1) of the watched quantity at one state (N,), 0 inside the hysteresis."""
+        """Sign of the watched quantity at one state, 0 inside the hysteresis band.
+
+        Parameters
+        ----------
+        q : np.ndarray, shape (N,)
+            Position.
+        qd : np.ndarray, shape (N,)
+            Velocity [unit/s].
+
+        Returns
+        -------
+        int
+            +1 above ``threshold``, -1 below ``-threshold``, else 0.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`quantity`.
+        """
         value = float(self.quantity(np.atleast_2d(q), np.atleast_2d(qd))[0])
         if value > self.threshold:
             return 1
@@ -170,7 +274,24 @@ class SegmentationCriterion:
     def crossings(self, times: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """Sample indices where the watched quantity changes sign (with hysteresis).
 
-        Returns the index (in 1..T-2) of the sample nearest to each zero crossing.
+        Velocities are the finite-difference gradient of the samples.
+
+        Parameters
+        ----------
+        times : np.ndarray, shape (T,)
+            Strictly increasing sample times [s].
+        positions : np.ndarray, shape (T, N)
+            The demonstration.
+
+        Returns
+        -------
+        np.ndarray of int
+            The index (in 1..T-2) of the sample nearest to zero in each crossing, in time order.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`quantity`.
         """
         velocities = np.gradient(positions, times, axis=0)
         value = self.quantity(positions, velocities)
@@ -194,12 +315,16 @@ class Segment:
 
     Attributes
     ----------
-    phase : phase name.
-    times : (T_s,) seconds since the segment's start.
-    positions : (T_s, N) in the demonstration's (world) frame.
-    start_velocity, end_velocity : (N,) world-frame velocities at the segment's ends.
-    start_index, end_index : sample indices in the demonstration (the end sample is shared with
-        the next segment).
+    phase : str
+        Phase name.
+    times : np.ndarray, shape (T_s,)
+        Seconds since the segment's start.
+    positions : np.ndarray, shape (T_s, N)
+        The segment in the demonstration's (world) frame.
+    start_velocity, end_velocity : np.ndarray, shape (N,)
+        World-frame velocities at the segment's ends [unit/s].
+    start_index, end_index : int
+        Sample indices in the demonstration (the end sample is shared with the next segment).
     """
 
     phase: str
@@ -242,24 +367,33 @@ def segment_demonstration(
 
     Parameters
     ----------
-    times : (T,) seconds, strictly increasing.
-    positions : (T, N).
-    criterion : the segmentation criterion.
-    labels : per-sample labels (T,) or their run-length string; required for ``"labels"``.
-    phase_names : the phase of each segment in order, required for ``"zcv"``/``"zcp"`` (the
-        count found must match); for ``"labels"`` the labels name the phases (checked against
+    times : np.ndarray, shape (T,)
+        Strictly increasing sample times [s] (T >= 5).
+    positions : np.ndarray, shape (T, N)
+        The demonstration.
+    criterion : SegmentationCriterion
+        The segmentation criterion.
+    labels : sequence of str or str, optional
+        Per-sample labels (T,) or their run-length string; required for ``"labels"``.
+    phase_names : sequence of str, optional
+        The phase of each segment in order, required for ``"zcv"``/``"zcp"`` (the count found
+        must match); for ``"labels"`` the labels name the phases (checked against
         ``phase_names`` when given).
-    name : how errors refer to this demonstration.
+    name : str
+        How errors refer to this demonstration.
 
     Returns
     -------
-    segments : list of :class:`Segment`, in time order.
+    list of Segment
+        The segments, in time order.
 
     Raises
     ------
     SegmentationError
-        No boundary detected, a phase count that does not match ``phase_names``, missing or
-        mismatched labels.
+        Bad samples, no boundary detected, a phase count that does not match ``phase_names``,
+        missing or mismatched labels, or a phase of fewer than 3 samples.
+    ValueError
+        If ``times`` or ``positions`` is not finite.
     """
     times = as_vector(times, f"{name} times")
     positions = as_matrix(positions, f"{name} positions")
@@ -348,11 +482,21 @@ class PhaseData:
 
     Attributes
     ----------
-    times : M_p arrays (T_m,) seconds from the segment's start.
-    positions : M_p arrays (T_m, N), each in the frame anchored at its first state.
-    start_velocities : (M_p, N) velocity at each segment's start, in its phase frame.
-    env_params : (M_p, k_p) environment parameters of each segment.
-    decision_features : (M_p, k_d) features for the centroid decision, or None.
+    times : list of M_p np.ndarray, each shape (T_m,)
+        Seconds from each segment's start.
+    positions : list of M_p np.ndarray, each shape (T_m, N)
+        Each segment in the frame anchored at its first state.
+    start_velocities : np.ndarray, shape (M_p, N)
+        Velocity at each segment's start, in its phase frame [unit/s].
+    env_params : np.ndarray, shape (M_p, k_p)
+        Environment parameters of each segment.
+    decision_features : np.ndarray, shape (M_p, k_d), or None
+        Features for the centroid decision.
+
+    Raises
+    ------
+    ValueError
+        If the counts differ or an array is not finite.
     """
 
     times: list[np.ndarray]
@@ -395,15 +539,26 @@ def collect_phase_data(
 
     Parameters
     ----------
-    segments : per demonstration, its segments (from :func:`segment_demonstration`).
-    env_params : per demonstration, one (k_p,) vector per segment (the phase's environment
-        parameters; every segment of a phase must have the same k_p).
-    frame_rule : phase frames (default: world).
-    decision_features : per demonstration, one (k_d,) vector per segment, or None.
+    segments : sequence of sequence of Segment
+        Per demonstration, its segments (from :func:`segment_demonstration`).
+    env_params : sequence of sequence of np.ndarray, each shape (k_p,)
+        Per demonstration, one vector per segment (the phase's environment parameters; every
+        segment of a phase must have the same k_p).
+    frame_rule : FrameRule, optional
+        Phase frames (default: world).
+    decision_features : sequence of sequence of np.ndarray, each shape (k_d,), optional
+        Per demonstration, one vector per segment.
 
     Returns
     -------
-    phases : phase name -> :class:`PhaseData`, in order of first appearance.
+    dict of str to PhaseData
+        Phase name -> its data, in order of first appearance.
+
+    Raises
+    ------
+    ValueError
+        If the counts do not match, a vector is not finite, or a phase's segments have
+        environment parameters of different lengths.
     """
     frame_rule = frame_rule or FrameRule()
     if len(env_params) != len(segments):
