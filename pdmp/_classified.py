@@ -1,4 +1,4 @@
-"""Homotopy-class-aware generalization (DESIGN.md §1.3): decide the class, then regress within it.
+"""Homotopy-class-aware generalization (thesis 3.4): decide the class, then regress within it.
 
 Demonstrations that pass an obstacle on different sides (over, left, right) are different
 homotopy classes. One regression over all of them interpolates between a left and a right pass

@@ -1,6 +1,6 @@
 """Dynamic movement primitives: canonical system, transformation system, single-demo DMP.
 
-Notation (DESIGN.md §1.1, thesis eq. 2.1-2.4 and 3.1 with its typos fixed):
+Notation (thesis eq. 2.1-2.4 and 3.1, with its typos fixed):
 
 .. math::
 
@@ -52,7 +52,7 @@ class DMPGains:
     Parameters
     ----------
     spring : float
-        ``a1`` of DESIGN.md §1.1 (1/s^2 after division by ``tau^2``, dimensionless here).
+        ``a1`` of eq. (2.1) (1/s^2 after division by ``tau^2``, dimensionless here).
     damping : float or None
         ``a2``; ``None`` gives critical damping ``2 * sqrt(a1)``.
     phase_decay : float
@@ -109,7 +109,7 @@ def acceleration(
     tau: float,
     gains: DMPGains,
 ) -> np.ndarray:
-    """Transformation system solved for ``qdd`` (thesis eq. (3.1) as fixed in DESIGN.md §1.1).
+    """Transformation system solved for ``qdd`` (thesis eq. (3.1), its typos fixed).
 
     ``qdd = (a1 (g - q) - a2 tau qd - a1 (g - q0) chi + a1 f) / tau^2``.
 
@@ -191,7 +191,7 @@ def target_forcing(
 ) -> np.ndarray:
     """Target forcing term of a demonstration sampled uniformly over ``[0, tau]``.
 
-    Inverts the discrete step exactly (DESIGN.md §1.1 with discrete derivatives)::
+    Inverts the discrete step exactly (eq. (2.1) with discrete derivatives)::
 
         qd[0] = 0,  qd[k] = (q[k] - q[k-1]) / dt,  qdd[k] = (qd[k+1] - qd[k]) / dt
         f[k]  = (tau^2 qdd[k] - a1 (g - q[k]) + a2 tau qd[k] + a1 (g - q0) chi[k]) / a1
@@ -239,7 +239,7 @@ def target_forcing(
 def spline_target_forcing(
     times: np.ndarray, positions: np.ndarray, n_samples: int, gains: DMPGains
 ) -> np.ndarray:
-    """Target forcing term from continuous derivatives (DESIGN.md §1.1, no discrete step).
+    """Target forcing term from continuous derivatives (eq. (2.1), no discrete step).
 
     A cubic spline ``q(t)`` (not-a-knot) through the demonstration's own samples gives ``q``,
     ``qd`` and ``qdd`` at ``n_samples`` times uniform over ``[t_0, t_end]``, and

@@ -1,4 +1,4 @@
-"""Safety criterion in style space (thesis 4.1, DESIGN.md §1.5): which style vectors make the motion
+"""Safety criterion in style space (thesis 4.1): which style vectors make the motion
 unsafe. Re-exports only:
 
 * :mod:`pdmp._safety._sets` — the unsafe sets, their parsing and JSON;

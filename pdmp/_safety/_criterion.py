@@ -1,4 +1,4 @@
-"""Safety criterion in style space (thesis 4.1, eq. 4.6; DESIGN.md §1.5): which style vectors
+"""Safety criterion in style space (thesis 4.1, eq. 4.6): which style vectors
 make the motion unsafe, and by how much a safe one may change.
 
 Exact safety of a style vector

@@ -1,4 +1,4 @@
-"""The thesis's QP (thesis 4.1, eq. 4.9; DESIGN.md §1.5): the style whose motion comes nearest an
+"""The thesis's QP (thesis 4.1, eq. 4.9): the style whose motion comes nearest an
 unsafe state.
 
 :func:`nearest_style_to_state` finds the style whose motion comes nearest a given unsafe state

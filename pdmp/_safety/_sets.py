@@ -1,4 +1,4 @@
-"""Unsafe sets (thesis 4.1, DESIGN.md §1.5): closed sets in a projection of the state.
+"""Unsafe sets (thesis 4.1): closed sets in a projection of the state.
 
 Unsafe sets
 -----------

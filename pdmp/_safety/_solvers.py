@@ -1,4 +1,4 @@
-"""Exact one-step margin solvers (thesis 4.1, eq. 4.6; DESIGN.md §1.5): the least style change
+"""Exact one-step margin solvers (thesis 4.1, eq. 4.6): the least style change
 that puts the motion in an unsafe set at one step.
 
 Safety margin

@@ -1,4 +1,4 @@
-"""Seg-PDMPs: a mission cut into phases, one PDMP per phase (thesis chapter 5, DESIGN.md §1.6).
+"""Seg-PDMPs: a mission cut into phases, one PDMP per phase (thesis chapter 5).
 Re-exports only:
 
 * :mod:`pdmp._segmented._segmentation` — segmentation (thesis 5.2), label runs, per-phase data;

@@ -1,4 +1,4 @@
-"""Phase decision (thesis 5.3, DESIGN.md §1.6): which phase comes next when one completes.
+"""Phase decision (thesis 5.3): which phase comes next when one completes.
 
 Offline, the decision data: the phase transitions seen in the demonstrations, the sign of the
 segmentation quantity during each phase, and the centroid of each phase's decision features

@@ -1,4 +1,4 @@
-"""Phase frames (thesis 5.4, DESIGN.md §1.6): the frame anchored at a segment's first state in
+"""Phase frames (thesis 5.4): the frame anchored at a segment's first state in
 which a phase is learned and planned, so a phase learned once runs from wherever the previous one
 ended (:class:`FrameRule`; the identity by default).
 """

@@ -1,4 +1,4 @@
-"""Analysis of seg-PDMPs (thesis 5, Table 5.1; DESIGN.md §1.6): demonstrations needed, and the
+"""Analysis of seg-PDMPs (thesis 5, Table 5.1): demonstrations needed, and the
 continuity of a planned mission at its phase switches.
 """
 

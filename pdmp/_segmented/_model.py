@@ -1,4 +1,4 @@
-"""Seg-PDMP models (thesis 5.4-5.5, eq. 5.1-5.3; DESIGN.md §1.6): one PDMP and its GPRs per phase,
+"""Seg-PDMP models (thesis 5.4-5.5, eq. 5.1-5.3): one PDMP and its GPRs per phase,
 the mission planned phase by phase, and the model file.
 
 Per phase
@@ -227,7 +227,7 @@ class PhaseModel:
     Environment-parameter columns listed in ``class_columns`` are categorical (a homotopy class,
     such as the side a course turns to): the PDMP basis is shared by the whole phase, but each
     class has its own three GPRs over the remaining (continuous) columns, so a regression never
-    blends two classes (DESIGN.md §1.3: decide the class first, then regress within it).
+    blends two classes (thesis 3.4: decide the class first, then regress within it).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Segmentation of demonstrations into phases (thesis 5.2, DESIGN.md §1.6) and the per-phase
+"""Segmentation of demonstrations into phases (thesis 5.2) and the per-phase
 training data in phase frames (thesis 5.4).
 
 **Segmentation** (thesis 5.2) of every demonstration ``q_d(t)`` (T, N) into phases, by one of

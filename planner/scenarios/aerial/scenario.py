@@ -5,7 +5,7 @@ eta21]`` (N = 7, world frame: x from start to goal, y left, z up; metres, radian
 are the JSON objects of :mod:`.environment` (start and goal poses, boxes and cylinders); their
 k = 8 features are the primary obstacle's edges in the travel frame and the end yaws.
 
-Generalization (DESIGN.md §1.3)
+Generalization (thesis 3.4)
 -------------------------------
 The 24 OMPL demonstrations (:mod:`.demos`) pass their obstacle over, left or right: three
 homotopy classes. One GPR over all of them would blend a left and a right pass into a motion
@@ -228,7 +228,7 @@ class AerialTransport(DemonstrationSources, Scenario):
 
     # --------------------------------------------------------------- learning and planning
     def learn_planner(self, demos: DemoSet) -> ClassifiedPrimitive:
-        """One GPR-generalized PDMP per homotopy class (DESIGN.md §1.3), never blended."""
+        """One GPR-generalized PDMP per homotopy class (thesis 3.4), never blended."""
         if not demos.labels or len(demos.labels) != len(demos):
             raise ValueError("demos: every aerial demonstration needs its avoidance label")
         classes: dict[str, list[int]] = {}

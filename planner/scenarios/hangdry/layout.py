@@ -1,7 +1,7 @@
 """Where the team stands at the end of each phase: the mission's via-points, from the world.
 
 The demonstration optimizer ends every phase on these states, and the online planner aims every
-phase at them (DESIGN.md §1.6: via-points are the regional goals of the phases they end), so they
+phase at them (thesis 5: via-points are the regional goals of the phases they end), so they
 are computed from what is sensed (the pile, the obstacles, the hanger) and never learned.
 
 Formation
