@@ -221,7 +221,7 @@ def encode_frame(command_id: int, payload: bytes = b"") -> bytes:
     """
     if isinstance(command_id, bool) or not isinstance(command_id, int) \
             or not 0 <= command_id <= 0xFF:
-        raise AriaError(f"command_id must be an int in [0, 255], got {command_id!r}")
+        raise AriaError(f"command_id: must be an int in [0, 255], got {command_id!r}")
     payload = bytes(payload)
     if len(payload) > MAX_PAYLOAD:
         raise AriaError(
@@ -257,11 +257,11 @@ def encode_packet(command_id: int, arg: int | str | None = None) -> bytes:
     if arg is None:
         return encode_frame(command_id)
     if isinstance(arg, bool) or not isinstance(arg, int | str):
-        raise AriaError(f"arg of command {command_id} must be an int or a str, got "
+        raise AriaError(f"arg of command {command_id}: must be an int or a str, got "
                         f"{type(arg).__name__}")
     if isinstance(arg, int):
         if abs(arg) > _MAX_INT_MAGNITUDE:
-            raise AriaError(f"arg of command {command_id} must be in "
+            raise AriaError(f"arg of command {command_id}: must be in "
                             f"[-{_MAX_INT_MAGNITUDE}, {_MAX_INT_MAGNITUDE}], got {arg}")
         magnitude = abs(arg)
         kind = ARG_INT if arg >= 0 else ARG_NEG_INT
@@ -269,7 +269,7 @@ def encode_packet(command_id: int, arg: int | str | None = None) -> bytes:
     try:
         text = arg.encode("latin-1")
     except UnicodeEncodeError:
-        raise AriaError(f"string arg of command {command_id} must be Latin-1") from None
+        raise AriaError(f"string arg of command {command_id}: must be Latin-1") from None
     if len(text) > _MAX_STRING:
         raise AriaError(f"string arg of command {command_id} has {len(text)} characters, "
                         f"more than {_MAX_STRING}")
@@ -282,7 +282,7 @@ def encode_sync2_reply(name: str, robot_class: str = "Pioneer", subclass: str = 
     for field_name, text in (("name", name), ("robot_class", robot_class),
                              ("subclass", subclass)):
         if not isinstance(text, str) or "\0" in text:
-            raise AriaError(f"SYNC2 {field_name} must be a str without NUL, got {text!r}")
+            raise AriaError(f"SYNC2 {field_name}: must be a str without NUL, got {text!r}")
         parts.append(text.encode("latin-1") + b"\0")
     return encode_frame(SYNC2, b"".join(parts))
 
@@ -296,7 +296,7 @@ def decode_sync2_reply(packet: Packet) -> tuple[str, str, str]:
         If the packet is not a SYNC2 echo.
     """
     if packet.command_id != SYNC2:
-        raise AriaError(f"SYNC2 reply must have ID {SYNC2}, got {packet.command_id}")
+        raise AriaError(f"SYNC2 reply ID: must be {SYNC2}, got {packet.command_id}")
     strings = [chunk.decode("latin-1") for chunk in packet.payload.split(b"\0")]
     strings += ["", "", ""]
     return strings[0], strings[1], strings[2]
@@ -381,19 +381,19 @@ class PacketReader:
 # ------------------------------------------------------------------------------------ SIP
 def _u8(value: int, field_name: str) -> bytes:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFF:
-        raise AriaError(f"SIP {field_name} must be an int in [0, 255], got {value!r}")
+        raise AriaError(f"SIP {field_name}: must be an int in [0, 255], got {value!r}")
     return bytes([value])
 
 
 def _u16(value: int, field_name: str) -> bytes:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFFFF:
-        raise AriaError(f"SIP {field_name} must be an int in [0, 65535], got {value!r}")
+        raise AriaError(f"SIP {field_name}: must be an int in [0, 65535], got {value!r}")
     return value.to_bytes(2, "little")
 
 
 def _i16(value: int, field_name: str) -> bytes:
     if isinstance(value, bool) or not isinstance(value, int) or not -0x8000 <= value <= 0x7FFF:
-        raise AriaError(f"SIP {field_name} must be an int in [-32768, 32767], got {value!r}")
+        raise AriaError(f"SIP {field_name}: must be an int in [-32768, 32767], got {value!r}")
     return value.to_bytes(2, "little", signed=True)
 
 
@@ -508,7 +508,7 @@ def encode_sip(sip: Sip) -> bytes:
         the packet too long.
     """
     if not 0 <= sip.x_raw <= _POSITION_MASK or not 0 <= sip.y_raw <= _POSITION_MASK:
-        raise AriaError(f"SIP x_raw and y_raw must be 15-bit (0..{_POSITION_MASK}), got "
+        raise AriaError(f"SIP x_raw and y_raw: must be 15-bit (0..{_POSITION_MASK}), got "
                         f"{sip.x_raw}, {sip.y_raw}")
     parts = [
         _u16(sip.x_raw, "x_raw"), _u16(sip.y_raw, "y_raw"), _i16(sip.theta_raw, "theta_raw"),
@@ -522,7 +522,7 @@ def encode_sip(sip: Sip) -> bytes:
     tail = [getattr(sip, name) for name, _ in _SIP_TAIL]
     group = tail[:_SIP_TAIL_GROUP]
     if any(value is None for value in group) and any(value is not None for value in group):
-        raise AriaError("SIP analog_port, analog, digital_in and digital_out must all be given "
+        raise AriaError("SIP analog_port, analog, digital_in and digital_out: must all be given "
                         "or all be None")
     for (name, encoder), value in zip(_SIP_TAIL, tail, strict=True):
         if value is None:
@@ -569,7 +569,7 @@ def decode_sip(packet: Packet) -> Sip:
         If the ID is not a SIP's or the payload is shorter than its fields (named).
     """
     if packet.command_id not in SIP_IDS:
-        raise AriaError(f"SIP must have an ID in 0x30..0x34, got {packet.command_id:#04x}")
+        raise AriaError(f"SIP ID: must be in 0x30..0x34, got {packet.command_id:#04x}")
     cursor = _Cursor(packet.payload)
     values: dict[str, object] = {
         "moving": packet.command_id == SIP_MOVING,
@@ -652,7 +652,7 @@ class RobotParams:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) \
                     or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"RobotParams.{name} must be a positive number, got {value!r}")
+                raise ValueError(f"RobotParams.{name}: must be a positive number, got {value!r}")
 
     # The robot side (encode) and the host side (decode) of each SIP quantity.
     def position_raw(self, coordinate_m: float) -> int:

@@ -99,7 +99,7 @@ class AerialSetpoint:
         object.__setattr__(self, "arm_joints_rad",
                            finite_vector(self.arm_joints_rad, 2, "AerialSetpoint.arm_joints_rad"))
         if not math.isfinite(float(self.yaw_rad)):
-            raise ValueError("AerialSetpoint.yaw_rad must be finite")
+            raise ValueError(f"AerialSetpoint.yaw_rad: must be finite, got {self.yaw_rad!r}")
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
 
 
@@ -122,7 +122,7 @@ class GroundSetpoint:
         for name in ("linear_m_s", "angular_rad_s"):
             value = float(getattr(self, name))
             if not math.isfinite(value):
-                raise ValueError(f"GroundSetpoint.{name} must be finite")
+                raise ValueError(f"GroundSetpoint.{name}: must be finite, got {value!r}")
             object.__setattr__(self, name, value)
 
 
@@ -145,7 +145,7 @@ class HoldSetpoint:
         object.__setattr__(self, "position_m",
                            finite_vector(self.position_m, 3, "HoldSetpoint.position_m"))
         if not math.isfinite(float(self.yaw_rad)):
-            raise ValueError("HoldSetpoint.yaw_rad must be finite")
+            raise ValueError(f"HoldSetpoint.yaw_rad: must be finite, got {self.yaw_rad!r}")
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
 
 
@@ -165,7 +165,7 @@ class ArmSetpoint:
     def __post_init__(self) -> None:
         joints = np.asarray(self.joints_rad, dtype=float)
         if joints.ndim != 1 or joints.shape[0] not in ARM_LENGTHS:
-            raise ValueError(f"ArmSetpoint.joints_rad must have shape (2,) or (4,), "
+            raise ValueError(f"ArmSetpoint.joints_rad: must have shape (2,) or (4,), "
                              f"got {joints.shape}")
         object.__setattr__(self, "joints_rad",
                            finite_vector(joints, joints.shape[0], "ArmSetpoint.joints_rad"))
@@ -226,14 +226,14 @@ def parse_command(command: schema.Command) -> Setpoint:
     values = np.asarray(command.values, dtype=float)
     if command.kind == "arm":
         if values.shape not in ((2,), (4,)):
-            raise ValueError(f"Command.values of kind 'arm' must have 2 (aerial) or 4 (ground) "
-                             f"joint values, got {values.shape[0]}")
+            raise ValueError(f"Command.values: must have 2 (aerial) or 4 (ground) joint values "
+                             f"for kind 'arm', got {values.shape[0]}")
         return ArmSetpoint(values)
     expected = {"position": AERIAL_POSITION_LENGTH, "velocity": GROUND_VELOCITY_LENGTH,
                 "hold": HOLD_LENGTH}[command.kind]
     if values.shape != (expected,):
         raise ValueError(
-            f"Command.values of kind {command.kind!r} must have {expected} values, "
+            f"Command.values: must have {expected} values for kind {command.kind!r}, "
             f"got {values.shape[0]}"
         )
     if command.kind == "position":

@@ -27,7 +27,7 @@ def matrix_from_quaternion_xyzw(quaternion_xyzw: np.ndarray) -> np.ndarray:
     q = np.asarray(quaternion_xyzw, dtype=float)
     norm = np.linalg.norm(q)
     if q.shape != (4,) or not np.isfinite(norm) or norm < 1e-12:
-        raise ValueError(f"quaternion_xyzw must be a finite non-zero 4-vector, got {q!r}")
+        raise ValueError(f"quaternion_xyzw: must be a finite non-zero 4-vector, got {q!r}")
     x, y, z, w = q / norm
     return np.array(
         [

@@ -109,7 +109,7 @@ def validate_part(value: str, field: str) -> str:
         ``/ * $ # ?``.
     """
     if not isinstance(value, str):
-        raise ValueError(f"{field} must be a str, got {type(value).__name__}")
+        raise ValueError(f"{field}: must be a str, got {type(value).__name__}")
     if value in _VALID_PARTS:  # robot ids repeat in every message: check each once
         return value
     _check_part(value, field)
@@ -124,12 +124,13 @@ _VALID_PARTS: set[str] = set()
 
 def _check_part(value: str, field: str) -> None:
     if not value:
-        raise ValueError(f"{field} must not be empty")
+        raise ValueError(f"{field}: must not be empty")
     if value != value.strip():
-        raise ValueError(f"{field} {value!r} must not start or end with whitespace")
+        raise ValueError(f"{field}: must not start or end with whitespace, got {value!r}")
     bad = sorted(set(value) & _FORBIDDEN_CHARACTERS)
     if bad:
-        raise ValueError(f"{field} {value!r} must not contain {' '.join(repr(c) for c in bad)}")
+        raise ValueError(f"{field}: must not contain {' '.join(repr(c) for c in bad)}, "
+                         f"got {value!r}")
 
 
 def _validate_entity_stream(entity: str, stream: str) -> None:
@@ -192,11 +193,12 @@ def parse_key(key: str) -> KeyParts:
         If ``key`` does not have exactly four valid chunks or names an unknown stream.
     """
     if not isinstance(key, str):
-        raise ValueError(f"key must be a str, got {type(key).__name__}")
+        raise ValueError(f"key: must be a str, got {type(key).__name__}")
     chunks = key.split("/")
     if len(chunks) != 4:
         raise ValueError(
-            f"key {key!r} must have 4 chunks <namespace>/<entity>/<id>/<stream>, has {len(chunks)}"
+            f"key: must have 4 chunks <namespace>/<entity>/<id>/<stream>, got {key!r} "
+            f"({len(chunks)})"
         )
     namespace, entity, entity_id, stream = chunks
     build_key(entity, entity_id, stream, namespace)

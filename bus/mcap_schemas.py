@@ -276,7 +276,7 @@ def message_from_json(type_name: str, values: Mapping[str, Any]) -> schema.Messa
         raise schema.MessageError(f"unknown message type {type_name!r}; known: "
                                   f"{sorted(schema.MESSAGE_TYPES)}")
     if not isinstance(values, Mapping):
-        raise schema.MessageError(f"{type_name} JSON must be an object")
+        raise schema.MessageError(f"{type_name} JSON: must be an object")
     expected = [item.name for item in fields(cls)]
     if set(values) != set(expected):
         raise schema.MessageError(

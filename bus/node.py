@@ -283,9 +283,9 @@ class Bus:
         ``key`` must be a concrete key expression (no wildcard); the payload is not checked.
         """
         if not isinstance(payload, bytes | bytearray | memoryview):
-            raise ValueError(f"payload must be bytes, got {type(payload).__name__}")
+            raise ValueError(f"payload: must be bytes, got {type(payload).__name__}")
         if any(c in key for c in "*$") or not key:
-            raise ValueError(f"key {key!r} must be concrete (no wildcard)")
+            raise ValueError(f"key: must be concrete (no wildcard), got {key!r}")
         self._check_output(key)
         self._put(key, bytes(payload), block)
 
@@ -347,9 +347,9 @@ class Bus:
             Handle to stop the subscription.
         """
         if msg_type is not None and msg_type not in schema.MESSAGE_TYPES.values():
-            raise ValueError(f"msg_type must be a bus.schema message type, got {msg_type!r}")
+            raise ValueError(f"msg_type: must be a bus.schema message type, got {msg_type!r}")
         if not callable(callback):
-            raise ValueError("callback must be callable")
+            raise ValueError("callback: must be callable")
 
         put, decode = zenoh.SampleKind.PUT, schema.decode
 
@@ -382,9 +382,9 @@ class Bus:
         """Subscribe without a callback: messages wait (the newest ``capacity``) until
         :meth:`PolledSubscription.poll` (see there; otherwise as :meth:`subscribe`)."""
         if msg_type is not None and msg_type not in schema.MESSAGE_TYPES.values():
-            raise ValueError(f"msg_type must be a bus.schema message type, got {msg_type!r}")
+            raise ValueError(f"msg_type: must be a bus.schema message type, got {msg_type!r}")
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
-            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+            raise ValueError(f"capacity: must be an int >= 1, got {capacity!r}")
         try:
             key = zenoh.KeyExpr(key_expr)
         except zenoh.ZError as error:
@@ -424,7 +424,7 @@ class Bus:
     def _tap(self, key_expr: str, callback: TapCallback, inputs: list[tuple[str, ...]] | None,
              check: bool) -> Subscription:
         if not callable(callback):
-            raise ValueError("callback must be callable")
+            raise ValueError("callback: must be callable")
 
         def on_sample(sample: zenoh.Sample) -> None:
             receive_time_ns = time.time_ns()

@@ -167,11 +167,11 @@ class RecordingWriter:
     @staticmethod
     def _check(key: Any, payload: Any, log_time_ns: Any) -> None:
         if not isinstance(key, str) or not key:
-            raise ValueError(f"key must be a non-empty str, got {key!r}")
+            raise ValueError(f"key: must be a non-empty str, got {key!r}")
         if not isinstance(payload, bytes | bytearray | memoryview):
-            raise ValueError(f"payload must be bytes, got {type(payload).__name__}")
+            raise ValueError(f"payload: must be bytes, got {type(payload).__name__}")
         if isinstance(log_time_ns, bool) or not isinstance(log_time_ns, int) or log_time_ns < 0:
-            raise ValueError(f"log_time_ns must be an int >= 0, got {log_time_ns!r}")
+            raise ValueError(f"log_time_ns: must be an int >= 0, got {log_time_ns!r}")
 
     def _records(self, key: str, payload: bytes, log_time_ns: int
                  ) -> list[tuple[str, str, dict[str, str], bytes, int]]:
@@ -502,7 +502,7 @@ def convert(source: str | Path, output: str | Path, *, compact: bool = True,
     if not source.is_file():
         raise ValueError(f"convert: no such recording {source}")
     if output.exists() and output.resolve() == source.resolve():
-        raise ValueError("convert: the output must be another file than the source")
+        raise ValueError(f"convert output: must be another file than the source, got {output}")
     with RecordingWriter(output, compact=compact, foxglove=foxglove) as writer:
         batch = []
         for log_time_ns, key, _kind, payload in _iter_records(source):
@@ -578,9 +578,10 @@ class Player:
             or not math.isfinite(speed)
             or speed <= 0.0
         ):
-            raise ValueError(f"speed must be a finite number > 0 or None, got {speed!r}")
+            raise ValueError(f"speed: must be a finite number > 0 or None, got {speed!r}")
         if isinstance(patterns, str):
-            raise ValueError("patterns must be a sequence of key expressions, not one str")
+            raise ValueError(f"patterns: must be a sequence of key expressions, "
+                             f"got one str {patterns!r}")
         self.path = Path(path)
         if not self.path.is_file():
             raise ValueError(f"recording {str(self.path)!r} does not exist")

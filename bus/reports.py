@@ -59,19 +59,19 @@ _float = _real
 
 def _int(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise MessageError(f"{name} must be an int, got {_type_name(value)}")
+        raise MessageError(f"{name}: must be an int, got {_type_name(value)}")
     return int(value)
 
 
 def _bool(value: Any, name: str) -> bool:
     if not isinstance(value, bool | np.bool_):
-        raise MessageError(f"{name} must be a bool, got {_type_name(value)}")
+        raise MessageError(f"{name}: must be a bool, got {_type_name(value)}")
     return bool(value)
 
 
 def _str(value: Any, name: str) -> str:
     if not isinstance(value, str):
-        raise MessageError(f"{name} must be a str, got {_type_name(value)}")
+        raise MessageError(f"{name}: must be a str, got {_type_name(value)}")
     return value
 
 
@@ -85,7 +85,7 @@ def _optional(check: _Check) -> _Check:
 def _list_of(check: _Check) -> _Check:
     def items(value: Any, name: str) -> list[Any]:
         if not isinstance(value, list | tuple):
-            raise MessageError(f"{name} must be a list, got {_type_name(value)}")
+            raise MessageError(f"{name}: must be a list, got {_type_name(value)}")
         return [check(item, f"{name}[{index}]") for index, item in enumerate(value)]
 
     return items
@@ -114,7 +114,7 @@ def _evaluation(value: Any, name: str) -> dict[str, float | bool | None]:
     result = _dict_of(_measure)(value, name)
     if "success" in result and not (result["success"] is None
                                     or isinstance(result["success"], bool)):
-        raise MessageError(f"{name}['success'] must be a bool or None, got "
+        raise MessageError(f"{name}['success']: must be a bool or None, got "
                            f"{_type_name(result['success'])}")
     return result
 
@@ -122,14 +122,14 @@ def _evaluation(value: Any, name: str) -> dict[str, float | bool | None]:
 def _pair(value: Any, name: str) -> list[str]:
     pair = _list_of(_str)(value, name)
     if len(pair) != 2:
-        raise MessageError(f"{name} must hold 2 names, got {len(pair)}")
+        raise MessageError(f"{name}: must hold 2 names, got {len(pair)}")
     return pair
 
 
 def _vector3(value: Any, name: str) -> list[float]:
     vector = _list_of(_float)(value, name)
     if len(vector) != 3:
-        raise MessageError(f"{name} must hold 3 numbers, got {len(vector)}")
+        raise MessageError(f"{name}: must hold 3 numbers, got {len(vector)}")
     return vector
 
 
@@ -180,7 +180,7 @@ class _Typed:
         """
         source = cls.SOURCE if source is None else source
         if not isinstance(data, Mapping):
-            raise MessageError(f"{source} must be a dict, got {_type_name(data)}")
+            raise MessageError(f"{source}: must be a dict, got {_type_name(data)}")
         values: dict[str, Any] = {}
         declared = set()
         for spec in fields(cls):  # type: ignore[arg-type]
@@ -193,7 +193,7 @@ class _Typed:
         extra = {}
         for key, value in data.items():
             if not isinstance(key, str):
-                raise MessageError(f"{source} keys must be str, got {key!r}")
+                raise MessageError(f"{source}: must have str keys, got {key!r}")
             if key not in declared:
                 extra[key] = _json(value, f"{source}.{key}")
         return cls(**values, extra=extra)

@@ -93,24 +93,24 @@ _real = real
 def _stamp(value: Any, field_name: str) -> float:
     number = _real(value, field_name)
     if number < 0.0:
-        raise MessageError(f"{field_name} must be >= 0 s of simulation time, got {number}")
+        raise MessageError(f"{field_name}: must be >= 0 s of simulation time, got {number}")
     return number
 
 
 def _integer(value: Any, field_name: str, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise MessageError(f"{field_name} must be an int, got {type(value).__name__}")
+        raise MessageError(f"{field_name}: must be an int, got {type(value).__name__}")
     number = int(value)
     if number < minimum:
-        raise MessageError(f"{field_name} must be >= {minimum}, got {number}")
+        raise MessageError(f"{field_name}: must be >= {minimum}, got {number}")
     return number
 
 
 def _text(value: Any, field_name: str, allow_empty: bool = True) -> str:
     if not isinstance(value, str):
-        raise MessageError(f"{field_name} must be a str, got {type(value).__name__}")
+        raise MessageError(f"{field_name}: must be a str, got {type(value).__name__}")
     if not allow_empty and not value:
-        raise MessageError(f"{field_name} must not be empty")
+        raise MessageError(f"{field_name}: must not be empty")
     return value
 
 
@@ -125,13 +125,13 @@ def _identifier(value: Any, field_name: str) -> str:
 def _choice(value: Any, field_name: str, allowed: tuple[str, ...]) -> str:
     _text(value, field_name)
     if value not in allowed:
-        raise MessageError(f"{field_name} must be one of {list(allowed)}, got {value!r}")
+        raise MessageError(f"{field_name}: must be one of {list(allowed)}, got {value!r}")
     return value
 
 
 def _names(value: Any, field_name: str) -> tuple[str, ...]:
     if isinstance(value, str) or not isinstance(value, list | tuple):
-        raise MessageError(f"{field_name} must be a list of str, got {type(value).__name__}")
+        raise MessageError(f"{field_name}: must be a list of str, got {type(value).__name__}")
     names = tuple(
         _text(name, f"{field_name}[{i}]", allow_empty=False) for i, name in enumerate(value)
     )
@@ -157,14 +157,14 @@ def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.nda
         finite = (all(map(math.isfinite, value.ravel().tolist())) if value.size <= 32
                   else bool(np.isfinite(value).all()))
         if not finite:
-            raise MessageError(f"{field_name} must be finite (no NaN or inf)")
+            raise MessageError(f"{field_name}: must be finite (no NaN or inf)")
         return value
     try:
         array = np.asarray(value)
     except (TypeError, ValueError) as error:
-        raise MessageError(f"{field_name} must be an array of numbers: {error}") from None
+        raise MessageError(f"{field_name}: must be an array of numbers ({error})") from None
     if array.dtype.kind not in "iuf":
-        raise MessageError(f"{field_name} must hold real numbers, got dtype {array.dtype}")
+        raise MessageError(f"{field_name}: must hold real numbers, got dtype {array.dtype}")
     if array.dtype != np.float64:
         array = array.astype(np.float64)
     if array.ndim != len(shape) or any(
@@ -176,9 +176,9 @@ def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.nda
             + ", ".join("n" if s is None else str(s) for s in shape)
             + (",)" if len(shape) == 1 else ")")
         )
-        raise MessageError(f"{field_name} must have shape {expected_text}, got {array.shape}")
+        raise MessageError(f"{field_name}: must have shape {expected_text}, got {array.shape}")
     if not np.isfinite(array).all():
-        raise MessageError(f"{field_name} must be finite (no NaN or inf)")
+        raise MessageError(f"{field_name}: must be finite (no NaN or inf)")
     return array
 
 
@@ -322,12 +322,12 @@ class Obstacles(Message):
         name = "Obstacles.obstacles"
         if not isinstance(self.obstacles, list | tuple):
             raise MessageError(
-                f"{name} must be a list of dict, got {type(self.obstacles).__name__}"
+                f"{name}: must be a list of dict, got {type(self.obstacles).__name__}"
             )
         specs = []
         for i, spec in enumerate(self.obstacles):
             if not isinstance(spec, Mapping) or not spec:
-                raise MessageError(f"{name}[{i}] must be a non-empty dict, got {spec!r}")
+                raise MessageError(f"{name}[{i}]: must be a non-empty dict, got {spec!r}")
             specs.append(_canonical_json(spec, f"{name}[{i}]"))
         self._set("obstacles", specs)
 
@@ -381,7 +381,7 @@ class RobotState(Message):
         norm = _norm(self.quaternion_xyzw)
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
             raise MessageError(
-                f"{'RobotState.quaternion_xyzw'} must have unit norm, got norm {norm:.6g}"
+                f"{'RobotState.quaternion_xyzw'}: must have unit norm, got norm {norm:.6g}"
             )
 
     def _contents_valid(self) -> bool:
@@ -442,22 +442,22 @@ class Trajectory(Message):
         self._set("t0_s", _real(self.t0_s, "Trajectory.t0_s"))
         dt_s = _real(self.dt_s, "Trajectory.dt_s")
         if dt_s <= 0.0:
-            raise MessageError(f"{'Trajectory.dt_s'} must be > 0, got {dt_s}")
+            raise MessageError(f"{'Trajectory.dt_s'}: must be > 0, got {dt_s}")
         self._set("dt_s", dt_s)
         names = list(_names(self.state_names, "Trajectory.state_names"))
         if len(set(names)) != len(names):
-            raise MessageError(f"{'Trajectory.state_names'} must be unique, got {names}")
+            raise MessageError(f"{'Trajectory.state_names'}: must be unique, got {names}")
         self._set("state_names", names)
         n = len(names)
         if n == 0:
-            raise MessageError(f"{'Trajectory.state_names'} must name at least one variable")
+            raise MessageError(f"{'Trajectory.state_names'}: must name at least one variable")
         positions = _array(self.positions, "Trajectory.positions", (None, n))
         velocities = _array(self.velocities, "Trajectory.velocities", (None, n))
         if positions.shape[0] == 0:
-            raise MessageError(f"{'Trajectory.positions'} must have at least one sample")
+            raise MessageError(f"{'Trajectory.positions'}: must have at least one sample")
         if velocities.shape != positions.shape:
             raise MessageError(
-                f"{'Trajectory.velocities'} must have the shape of positions "
+                f"{'Trajectory.velocities'}: must have the shape of positions "
                 f"{positions.shape}, got {velocities.shape}"
             )
         self._set("positions", positions)
@@ -505,7 +505,7 @@ class Command(Message):
         self._set("kind", _choice(self.kind, "Command.kind", COMMAND_KINDS))
         values = _array(self.values, "Command.values", (None,))
         if self.kind != "hold" and values.shape[0] == 0:
-            raise MessageError(f"{'Command.values'} must not be empty for kind {self.kind!r}")
+            raise MessageError(f"{'Command.values'}: must not be empty for kind {self.kind!r}")
         self._set("values", values)
 
 
@@ -574,13 +574,13 @@ class Phase(Message):
         self._set("index", _integer(self.index, "Phase.index"))
         if self.index >= len(sequence):
             raise MessageError(
-                f"{'Phase.index'} must be < len(sequence) = {len(sequence)}, "
+                f"{'Phase.index'}: must be < len(sequence) = {len(sequence)}, "
                 f"got {self.index}"
             )
         if sequence[self.index] != self.phase:
             raise MessageError(
-                f"{'Phase.phase'} {self.phase!r} must equal sequence[{self.index}] "
-                f"= {sequence[self.index]!r}"
+                f"{'Phase.phase'}: must equal sequence[{self.index}] "
+                f"= {sequence[self.index]!r}, got {self.phase!r}"
             )
         self._set("sequence", sequence)
 
@@ -613,7 +613,7 @@ class MissionStatus(Message):
         self._set("state", _choice(self.state, "MissionStatus.state", MISSION_STATES))
         if not isinstance(self.summary, Mapping):
             raise MessageError(
-                f"{'MissionStatus.summary'} must be a dict, got {type(self.summary).__name__}"
+                f"{'MissionStatus.summary'}: must be a dict, got {type(self.summary).__name__}"
             )
         self._set("summary", _canonical_json(self.summary, "MissionStatus.summary"))
         MissionReport.from_dict(self.summary, "MissionStatus.summary")  # typed fields checked
@@ -1001,7 +1001,7 @@ def _metadata_bytes(scalar_items: tuple[tuple[str, Any], ...],
 
 
 def _reject_constant(constant: str) -> None:
-    raise MessageError(f"metadata must not contain {constant}")
+    raise MessageError(f"metadata: must not contain {constant}")
 
 
 def _bounded_int(literal: str) -> int:
@@ -1023,12 +1023,12 @@ def _parse_metadata(raw: memoryview, type_name: str) -> tuple[dict[str, Any], li
         raise MessageError(f"{type_name} metadata is nested too deeply") from None
     if not isinstance(metadata, dict) or set(metadata) != {"fields", "arrays"}:
         raise MessageError(
-            f"{type_name} metadata must be an object with exactly 'fields' and 'arrays'"
+            f"{type_name} metadata: must be an object with exactly 'fields' and 'arrays'"
         )
     if not isinstance(metadata["fields"], dict):
-        raise MessageError(f"{type_name} metadata 'fields' must be an object")
+        raise MessageError(f"{type_name} metadata 'fields': must be an object")
     if not isinstance(metadata["arrays"], list):
-        raise MessageError(f"{type_name} metadata 'arrays' must be a list")
+        raise MessageError(f"{type_name} metadata 'arrays': must be a list")
     return metadata["fields"], metadata["arrays"]
 
 
@@ -1038,31 +1038,31 @@ def _array_layout(descriptors: list[Any], cls: type[Message]) -> list[tuple[str,
     for i, descriptor in enumerate(descriptors):
         if not isinstance(descriptor, dict) or set(descriptor) != {"name", "dtype", "shape"}:
             raise MessageError(
-                f"{cls.TYPE_NAME} array descriptor {i} must have exactly name, dtype, shape"
+                f"{cls.TYPE_NAME} array descriptor {i}: must have exactly name, dtype, shape"
             )
         name, dtype, shape = descriptor["name"], descriptor["dtype"], descriptor["shape"]
         if name not in cls.ARRAYS:
             raise MessageError(f"{cls.TYPE_NAME} has no array field {name!r}")
         if dtype != ARRAY_DTYPE:
             raise MessageError(
-                f"{cls.TYPE_NAME}.{name} must have dtype {ARRAY_DTYPE!r}, got {dtype!r}"
+                f"{cls.TYPE_NAME}.{name}: must have dtype {ARRAY_DTYPE!r}, got {dtype!r}"
             )
         if not isinstance(shape, list) or not all(
             isinstance(size, int) and not isinstance(size, bool) and size >= 0 for size in shape
         ):
             raise MessageError(
-                f"{cls.TYPE_NAME}.{name} shape must be a list of ints >= 0, got {shape!r}"
+                f"{cls.TYPE_NAME}.{name} shape: must be a list of ints >= 0, got {shape!r}"
             )
         if len(shape) != len(cls.ARRAYS[name]):
             raise MessageError(
-                f"{cls.TYPE_NAME}.{name} must have {len(cls.ARRAYS[name])} dimensions, "
+                f"{cls.TYPE_NAME}.{name}: must have {len(cls.ARRAYS[name])} dimensions, "
                 f"got shape {tuple(shape)}"
             )
         layout.append((name, tuple(shape)))
     names = [name for name, _ in layout]
     if names != list(cls.ARRAYS):
         raise MessageError(
-            f"{cls.TYPE_NAME} arrays must be {list(cls.ARRAYS)} in this order, got {names}"
+            f"{cls.TYPE_NAME} arrays: must be {list(cls.ARRAYS)} in this order, got {names}"
         )
     return layout
 
@@ -1112,7 +1112,7 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
         payload, malformed metadata, wrong array names, dtypes or shapes, invalid fields.
     """
     if not isinstance(payload, bytes | bytearray | memoryview):
-        raise MessageError(f"payload must be bytes, got {type(payload).__name__}")
+        raise MessageError(f"payload: must be bytes, got {type(payload).__name__}")
     view = memoryview(payload).cast("B")
     size = len(view)
     if size >= _PREFIX.size:

@@ -102,7 +102,7 @@ def rendezvous_endpoints(port: int = DEFAULT_PEER_PORT) -> tuple[list[str], list
         The rendezvous port.
     """
     if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
-        raise ValueError(f"peer port must be an int in 1..65535, got {port!r}")
+        raise ValueError(f"peer port: must be an int in 1..65535, got {port!r}")
     rendezvous = f"tcp/127.0.0.1:{port}"
     listen = [f"{rendezvous}#exit_on_failure=false", "tcp/127.0.0.1:0"]
     return listen, [rendezvous]
@@ -169,12 +169,12 @@ def parse_endpoints(value: str | Sequence[str], source: str) -> list[str]:
     endpoints = []
     for item in items:
         if not isinstance(item, str):
-            raise ValueError(f"{source}: endpoint must be a str, got {type(item).__name__}")
+            raise ValueError(f"{source}: endpoint: must be a str, got {type(item).__name__}")
         endpoint = item.strip()
         if not _ENDPOINT_PATTERN.match(endpoint):
             raise ValueError(
-                f"{source}: endpoint {item!r} must look like <protocol>/<address>, "
-                f"e.g. tcp/127.0.0.1:7447"
+                f"{source}: endpoint: must look like <protocol>/<address> "
+                f"(e.g. tcp/127.0.0.1:7447), got {item!r}"
             )
         endpoints.append(endpoint)
     if not endpoints:
@@ -268,7 +268,7 @@ def session_config(
         if peer_port is None and env.get(ENV_PEER_PORT):
             text = env[ENV_PEER_PORT].strip()
             if not text.isdigit():
-                raise ValueError(f"{ENV_PEER_PORT}: port must be an integer, got {text!r}")
+                raise ValueError(f"{ENV_PEER_PORT}: must be an integer port, got {text!r}")
             peer_port = int(text)
         tree = default_config_dict(mode, DEFAULT_PEER_PORT if peer_port is None else peer_port)
         config = zenoh.Config.from_json5(json.dumps(tree))

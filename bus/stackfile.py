@@ -72,7 +72,7 @@ def _check_key(key: str, namespace: str, where: str) -> str:
         raise ValueError(f"{where}: expected a key string, got {key!r}")
     parts = key.split("/")
     if len(parts) != 3:
-        raise ValueError(f"{where}: key {key!r} must be <entity>/<id>/<stream>")
+        raise ValueError(f"{where}: key: must be <entity>/<id>/<stream>, got {key!r}")
     entity, entity_id, stream = parts
     if key == "mission/physics/status":
         # the key of the physics report before it became a message type of its own
@@ -342,8 +342,8 @@ def load_stack(name_or_path: str | Path) -> StackSpec:
                "planner", "agent", "process", "hosts", "routers"}
     document = dict(document)
     if "mission" in document and isinstance(document["mission"], dict):
-        raise ValueError(f"{source}: 'mission' must be the adapter name; put its settings in "
-                         "[mission_settings]")
+        raise ValueError(f"{source}: mission: must be the adapter name (put its settings in "
+                         "[mission_settings]), got a table")
     unknown = set(document) - allowed
     if unknown:
         raise ValueError(f"{source}: unknown top-level key(s) {sorted(unknown)}")

@@ -1,9 +1,10 @@
 """Input checks of the stack's side, one module: the wire's (messages and the typed reports
 they carry: :class:`MessageError`, :func:`real`, :func:`canonical_json`) and the processes'
 (sim, drivers, command layouts: :func:`finite_number`, :func:`positive_number`,
-:func:`finite_vector`, which raise a plain ``ValueError``). One message style, ``<field> must
-...``, naming the field. The method (``pdmp``) has its own, in ``pdmp._checks``: it imports
-nothing of the stack."""
+:func:`non_negative_number`, :func:`finite_numbers`, :func:`finite_vector`, which raise a plain
+``ValueError``). One message style, the method's: the field name, a colon, what was expected,
+then what was got (``"speed: must be > 0, got -1"``). The method (``pdmp``) has its own module,
+``pdmp._checks``, in that style: it imports nothing of the stack."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["MessageError", "real", "canonical_json", "str_keyed", "finite_number",
-           "positive_number", "finite_vector"]
+           "positive_number", "non_negative_number", "finite_numbers", "finite_vector"]
 
 
 class MessageError(ValueError):
@@ -27,13 +28,13 @@ def real(value: Any, field_name: str) -> float:
     Raises
     ------
     MessageError
-        ``<field_name> must be a real number`` or ``<field_name> must be finite``.
+        ``<field_name>: must be a real number`` or ``<field_name>: must be finite``.
     """
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise MessageError(f"{field_name} must be a real number, got {type(value).__name__}")
+        raise MessageError(f"{field_name}: must be a real number, got {type(value).__name__}")
     number = float(value)
     if not math.isfinite(number):
-        raise MessageError(f"{field_name} must be finite, got {number}")
+        raise MessageError(f"{field_name}: must be finite, got {number}")
     return number
 
 
@@ -51,7 +52,7 @@ def canonical_json(value: Any, field_name: str) -> Any:
         return [canonical_json(item, f"{field_name}[{i}]") for i, item in enumerate(value)]
     if isinstance(value, Mapping):
         return str_keyed(value, field_name, canonical_json)
-    raise MessageError(f"{field_name} must be JSON-able, got {type(value).__name__}")
+    raise MessageError(f"{field_name}: must be JSON-able, got {type(value).__name__}")
 
 
 def str_keyed(value: Any, field_name: str, check: Any) -> dict[str, Any]:
@@ -61,15 +62,15 @@ def str_keyed(value: Any, field_name: str, check: Any) -> dict[str, Any]:
     Raises
     ------
     MessageError
-        ``<field_name> must be a dict`` or ``<field_name> keys must be str``; or what ``check``
-        raises.
+        ``<field_name>: must be a dict`` or ``<field_name>: must have str keys``; or what
+        ``check`` raises.
     """
     if not isinstance(value, Mapping):
-        raise MessageError(f"{field_name} must be a dict, got {type(value).__name__}")
+        raise MessageError(f"{field_name}: must be a dict, got {type(value).__name__}")
     result = {}
     for key, item in value.items():
         if not isinstance(key, str):
-            raise MessageError(f"{field_name} keys must be str, got {key!r}")
+            raise MessageError(f"{field_name}: must have str keys, got {key!r}")
         result[key] = check(item, f"{field_name}[{key!r}]")
     return result
 
@@ -84,15 +85,31 @@ def finite_number(value: object, field_name: str) -> float:
     try:
         return real(value, field_name)
     except MessageError:  # a file's or a process's input, not a message: a plain ValueError
-        raise ValueError(f"{field_name} must be a finite number, got {value!r}") from None
+        raise ValueError(f"{field_name}: must be a finite number, got {value!r}") from None
 
 
 def positive_number(value: object, field_name: str) -> float:
     """``value`` as a finite float > 0, or ValueError."""
     number = finite_number(value, field_name)
     if number <= 0.0:
-        raise ValueError(f"{field_name} must be positive, got {value!r}")
+        raise ValueError(f"{field_name}: must be > 0, got {value!r}")
     return number
+
+
+def non_negative_number(value: object, field_name: str) -> float:
+    """``value`` as a finite float >= 0, or ValueError."""
+    number = finite_number(value, field_name)
+    if number < 0.0:
+        raise ValueError(f"{field_name}: must be >= 0, got {value!r}")
+    return number
+
+
+def finite_numbers(values: object, field_name: str) -> tuple[float, ...]:
+    """``values``, a list or tuple of any length (a file's, parsed JSON), as finite floats; an
+    entry is checked by :func:`finite_number` as ``<field_name>[i]``, or ValueError."""
+    if not isinstance(values, list | tuple):
+        raise ValueError(f"{field_name}: must be a list of finite numbers, got {values!r}")
+    return tuple(finite_number(value, f"{field_name}[{i}]") for i, value in enumerate(values))
 
 
 def finite_vector(values: object, length: int, field_name: str) -> np.ndarray:
@@ -105,9 +122,9 @@ def finite_vector(values: object, length: int, field_name: str) -> np.ndarray:
     try:
         vector = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{field_name} must be {length} finite numbers, got {values!r}") from None
+        raise ValueError(f"{field_name}: must be {length} finite numbers, got {values!r}") from None
     if vector.shape != (length,):
-        raise ValueError(f"{field_name} must have shape ({length},), got {vector.shape}")
+        raise ValueError(f"{field_name}: must have shape ({length},), got {vector.shape}")
     if not np.all(np.isfinite(vector)):
-        raise ValueError(f"{field_name} must be finite, got {values!r}")
+        raise ValueError(f"{field_name}: must be finite, got {values!r}")
     return vector

@@ -92,7 +92,7 @@ class Driver(abc.ABC):
 
     def __init__(self, robot_id: str) -> None:
         if not isinstance(robot_id, str) or not robot_id:
-            raise ValueError(f"robot_id must be a non-empty str, got {robot_id!r}")
+            raise ValueError(f"robot_id: must be a non-empty str, got {robot_id!r}")
         self.robot_id = robot_id
         self._closed = False
 

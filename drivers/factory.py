@@ -36,7 +36,7 @@ def make_driver(kind: str, robot_id: str, **options: object) -> Driver:
         Unknown kind, missing or unknown option, or a bad URL.
     """
     if kind not in DRIVER_KINDS:
-        raise ValueError(f"driver must be one of {list(DRIVER_KINDS)}, got {kind!r}")
+        raise ValueError(f"driver: must be one of {list(DRIVER_KINDS)}, got {kind!r}")
     allowed = {"sim": {"bus", "namespace"}, "px4": {"url", "settings", "arm_link"},
                "pioneer": {"url", "settings", "arm_link"}}[kind]
     unknown = set(options) - allowed

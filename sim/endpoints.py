@@ -73,13 +73,13 @@ class EndpointSpec:
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot_id, str) or not self.robot_id:
-            raise ValueError(f"endpoint robot id must be a non-empty str, got {self.robot_id!r}")
+            raise ValueError(f"endpoint robot id: must be a non-empty str, got {self.robot_id!r}")
         if self.protocol not in PROTOCOLS:
-            raise ValueError(f"endpoint of {self.robot_id!r}: protocol must be one of "
+            raise ValueError(f"endpoint of {self.robot_id!r}: protocol: must be one of "
                              f"{list(PROTOCOLS)}, got {self.protocol!r}")
         if isinstance(self.port, bool) or not isinstance(self.port, int) or not (
                 1 <= self.port <= 65535):
-            raise ValueError(f"endpoint of {self.robot_id!r}: port must be an int in 1..65535, "
+            raise ValueError(f"endpoint of {self.robot_id!r}: port: must be an int in 1..65535, "
                              f"got {self.port!r}")
 
     @classmethod

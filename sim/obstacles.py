@@ -142,7 +142,7 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
         or ``z_min >= z_max``; the message names the field.
     """
     if not isinstance(spec, Mapping):
-        raise ValueError(f"obstacle spec must be a mapping, got {type(spec).__name__}")
+        raise ValueError(f"obstacle spec: must be a mapping, got {type(spec).__name__}")
     unknown = set(spec) - set(_SHAPE_FIELDS) - {"name"}
     if unknown:
         raise ValueError(f"obstacle spec has unknown keys {sorted(unknown)}")
@@ -152,10 +152,10 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
     kind = shapes[0]
     name = spec.get("name")
     if name is not None and (not isinstance(name, str) or not name):
-        raise ValueError(f"obstacle spec 'name' must be a non-empty string, got {name!r}")
+        raise ValueError(f"obstacle spec 'name': must be a non-empty string, got {name!r}")
     fields = spec[kind]
     if not isinstance(fields, Mapping):
-        raise ValueError(f"obstacle spec '{kind}' must be a mapping")
+        raise ValueError(f"obstacle spec '{kind}': must be a mapping")
     expected = set(_SHAPE_FIELDS[kind])
     if set(fields) != expected:
         raise ValueError(
@@ -164,13 +164,13 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
     if kind == "box":
         half_size = finite_vector(fields["half_size"], 3, "box.half_size")
         if np.any(half_size <= 0.0):
-            raise ValueError(f"box.half_size must be positive, got {half_size}")
+            raise ValueError(f"box.half_size: must be > 0, got {half_size}")
         return name, BoxSpec(finite_vector(fields["center"], 3, "box.center"), half_size)
     if kind == "cylinder":
         z_min = finite_number(fields["z_min"], "cylinder.z_min")
         z_max = finite_number(fields["z_max"], "cylinder.z_max")
         if z_min >= z_max:
-            raise ValueError(f"cylinder.z_min {z_min} must be below cylinder.z_max {z_max}")
+            raise ValueError(f"cylinder.z_min: must be below cylinder.z_max {z_max}, got {z_min}")
         return name, CylinderSpec(
             finite_vector(fields["center"], 2, "cylinder.center"),
             positive_number(fields["radius"], "cylinder.radius"),
@@ -180,7 +180,7 @@ def parse_obstacle_spec(spec: Mapping) -> tuple[str | None, ObstacleSpec]:
     if kind == "pile":
         half_size = finite_vector(fields["half_size"], 2, "pile.half_size")
         if np.any(half_size <= 0.0):
-            raise ValueError(f"pile.half_size must be positive, got {half_size}")
+            raise ValueError(f"pile.half_size: must be > 0, got {half_size}")
         return name, PileSpec(finite_vector(fields["center"], 2, "pile.center"), half_size,
                               positive_number(fields["height"], "pile.height"))
     return name, HangerSpec(

@@ -474,4 +474,4 @@ def _restore_released_contacts(
 
 def _check_end_index(end_index: int) -> None:
     if end_index not in (0, 1):
-        raise ValueError(f"end_index must be 0 or 1, got {end_index!r}")
+        raise ValueError(f"end_index: must be 0 or 1, got {end_index!r}")

@@ -146,7 +146,7 @@ class UnicycleBody:
     def advance(self, dt_s: float) -> None:
         """Integrate the twist over ``dt_s`` [s] exactly (an arc of constant curvature)."""
         if not math.isfinite(dt_s) or dt_s < 0:
-            raise ValueError(f"UnicycleBody.advance dt_s must be finite and >= 0, got {dt_s}")
+            raise ValueError(f"UnicycleBody.advance dt_s: must be finite and >= 0, got {dt_s}")
         with self._lock:
             if any(self._stall):
                 return
@@ -196,11 +196,11 @@ class PioneerBody:
     def __init__(self, robot: PioneerArm, stall_ratio: float = 0.25,
                  min_target_radps: float = 0.5, stall_queries: int = 5) -> None:
         if not 0.0 < stall_ratio < 1.0:
-            raise ValueError(f"stall_ratio must be in (0, 1), got {stall_ratio}")
+            raise ValueError(f"stall_ratio: must be in (0, 1), got {stall_ratio}")
         if not min_target_radps > 0.0:
-            raise ValueError(f"min_target_radps must be > 0, got {min_target_radps}")
+            raise ValueError(f"min_target_radps: must be > 0, got {min_target_radps}")
         if stall_queries < 1:
-            raise ValueError(f"stall_queries must be >= 1, got {stall_queries}")
+            raise ValueError(f"stall_queries: must be >= 1, got {stall_queries}")
         self.robot = robot
         self.stall_ratio = float(stall_ratio)
         self.min_target_radps = float(min_target_radps)
@@ -362,11 +362,11 @@ class PioneerEndpoint:
         battery_v: float = 12.5,
     ) -> None:
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-            raise ValueError(f"port must be an int in [0, 65535], got {port!r}")
+            raise ValueError(f"port: must be an int in [0, 65535], got {port!r}")
         watchdog_s = positive_number(watchdog_s, "watchdog_s")
         sip_period_s = positive_number(sip_period_s, "sip_period_s")
         if not 0.0 <= finite_number(battery_v, "battery_v") <= 25.5:  # a uint8 of 0.1 V
-            raise ValueError(f"battery_v must be in [0, 25.5] V, got {battery_v!r}")
+            raise ValueError(f"battery_v: must be in [0, 25.5] V, got {battery_v!r}")
         self._sync2_reply = aria.encode_sync2_reply(name, robot_class, subclass)
         self.name = name
         self._stall_flags = (False, False)
@@ -457,7 +457,7 @@ class PioneerEndpoint:
         """
         now_s = float(now_s)
         if not math.isfinite(now_s):
-            raise ValueError(f"now_s must be finite, got {now_s}")
+            raise ValueError(f"now_s: must be finite, got {now_s}")
         with self._lock:
             if self._closed:
                 return

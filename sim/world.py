@@ -129,10 +129,10 @@ class World:
         for field_name, rate in (("physics_hz", physics_hz), ("control_hz", control_hz),
                                  ("solver_iterations", solver_iterations)):
             if isinstance(rate, bool) or not isinstance(rate, int | np.integer) or rate <= 0:
-                raise ValueError(f"{field_name} must be a positive integer, got {rate!r}")
+                raise ValueError(f"{field_name}: must be a positive integer, got {rate!r}")
         if physics_hz % control_hz != 0:
             raise ValueError(
-                f"physics_hz ({physics_hz}) must be divisible by control_hz ({control_hz})"
+                f"physics_hz: must be divisible by control_hz ({control_hz}), got {physics_hz}"
             )
         self.gravity_mps2 = positive_number(gravity_mps2, "gravity_mps2")
         self.physics_hz = int(physics_hz)
@@ -271,7 +271,7 @@ class World:
         updates the payloads' bookkeeping and adds the obstacles that have come due.
         """
         if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
-            raise ValueError(f"count must be a non-negative integer, got {count!r}")
+            raise ValueError(f"count: must be a non-negative integer, got {count!r}")
         for _ in range(int(count)):
             for robot in self._robots.values():
                 robot.update_control(self.control_period_s)
@@ -290,8 +290,8 @@ class World:
         steps = round(duration_s * self.control_hz)
         if steps < 0 or abs(steps - duration_s * self.control_hz) > 1e-6:
             raise ValueError(
-                f"duration_s ({duration_s}) must be a non-negative multiple of the control "
-                f"period ({self.control_period_s} s)"
+                f"duration_s: must be a non-negative multiple of the control period "
+                f"({self.control_period_s} s), got {duration_s}"
             )
         self.step_control(steps)
 
@@ -364,7 +364,7 @@ class World:
     # ---------------------------------------------------------------- internals
     def _check_new_name(self, name: str) -> None:
         if not isinstance(name, str) or not name:
-            raise ValueError(f"name must be a non-empty string, got {name!r}")
+            raise ValueError(f"name: must be a non-empty string, got {name!r}")
         if name in self._robots or name in self._payloads or name in self._obstacles:
             raise ValueError(f"name {name!r} is already used in this world")
 
@@ -384,7 +384,7 @@ class World:
         entries = []
         for index, entry in enumerate(timeline):
             if not isinstance(entry, tuple | list) or len(entry) != 2:
-                raise ValueError(f"obstacle_timeline[{index}] must be a (t_s, spec) pair")
+                raise ValueError(f"obstacle_timeline[{index}]: must be a (t_s, spec) pair")
             time_s = finite_number(entry[0], f"obstacle_timeline[{index}] t_s")
             name, shape = parse_obstacle_spec(entry[1])
             entries.append((time_s, name, shape))

@@ -123,7 +123,7 @@ class DriverPlan:
             name, _, value = item.partition("=")
             kind = value if value else name
             if kind not in DRIVER_KINDS:
-                raise ValueError(f"--drivers: driver must be one of {list(DRIVER_KINDS)} or "
+                raise ValueError(f"--drivers: driver: must be one of {list(DRIVER_KINDS)} or "
                                  f"ROBOT=DRIVER, got {item!r}")
             if kind != "sim" and kinds is None:
                 kinds = {spec.robot_id: spec.kind for spec in mission().robots}

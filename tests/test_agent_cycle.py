@@ -121,12 +121,12 @@ def test_fast_encode_refuses_what_validation_refuses():
     state = _state(2.0)
     state.position_m.setflags(write=True)
     state.position_m[1] = math.nan  # changed after construction: encode validates again
-    with pytest.raises(MessageError, match="position_m must be finite"):
+    with pytest.raises(MessageError, match="position_m: must be finite"):
         schema.encode(state)
     command = schema.Command(3.0, "r1", "velocity", [0.5, -0.1])
     schema.encode(command)
     object.__setattr__(command, "stamp", -1.0)
-    with pytest.raises(MessageError, match="stamp must be >= 0"):
+    with pytest.raises(MessageError, match="stamp: must be >= 0"):
         schema.encode(command)
 
 

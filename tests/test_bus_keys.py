@@ -68,11 +68,11 @@ def test_invalid_id_is_rejected_with_its_reason(bad_id, reason):
     [
         ("pdmp/robot/r1", "4 chunks"),
         ("pdmp/robot/r1/state/extra", "4 chunks"),
-        ("pdmp//r1/state", "entity must not be empty"),
+        ("pdmp//r1/state", "entity: must not be empty"),
         ("pdmp/drone/r1/state", "entity 'drone' is unknown"),
         ("pdmp/robot/r1/phase", "stream 'phase' is unknown for entity 'robot'"),
-        ("pdmp/robot/*/state", "entity_id '*'"),
-        ("/robot/r1/state", "namespace must not be empty"),
+        ("pdmp/robot/*/state", "entity_id: must not contain '*'"),
+        ("/robot/r1/state", "namespace: must not be empty"),
     ],
 )
 def test_parse_key_rejects_malformed_keys(key, reason):

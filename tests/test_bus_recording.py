@@ -297,7 +297,7 @@ def test_a_file_that_is_not_a_recording_is_rejected(tmp_path):
     path.write_bytes(b"this is not an MCAP file at all")
     with pytest.raises(ValueError, match="not a readable MCAP recording"):
         list(read_recording(path))
-    with pytest.raises(ValueError, match="log_time_ns must be an int >= 0"):
+    with pytest.raises(ValueError, match="log_time_ns: must be an int >= 0"):
         with RecordingWriter(tmp_path / "x.mcap") as writer:
             writer.write(keys.clock(), b"", -1)
 
@@ -446,9 +446,9 @@ def test_player_filters_keys_and_paces_at_the_speed_factor(tmp_path):
     # Recorded gap between the first and last state is 20 ms; at half speed, >= 40 ms.
     assert elapsed >= 0.04
 
-    with pytest.raises(ValueError, match="speed must be a finite number > 0"):
+    with pytest.raises(ValueError, match="speed: must be a finite number > 0"):
         Player(path, player_bus, speed=0.0)
-    with pytest.raises(ValueError, match="patterns must be a sequence"):
+    with pytest.raises(ValueError, match="patterns: must be a sequence"):
         Player(path, player_bus, "pdmp/**")
     with pytest.raises(ValueError, match="does not exist"):
         Player(tmp_path / "missing.mcap", player_bus)

@@ -215,13 +215,13 @@ def test_a_wrong_type_in_any_field_is_refused_naming_it(cls, data, name, wrong):
 
 
 @pytest.mark.parametrize(("cls", "data", "name", "value", "where"), [
-    (MissionReport, MISSION, "goal_error_m", math.nan, r"goal_error_m must be finite"),
-    (MissionReport, MISSION, "mission_time_s", math.inf, r"mission_time_s must be finite"),
+    (MissionReport, MISSION, "goal_error_m", math.nan, r"goal_error_m: must be finite"),
+    (MissionReport, MISSION, "mission_time_s", math.inf, r"mission_time_s: must be finite"),
     (MissionReport, MISSION, "evaluation", {"success": 1.0}, r"evaluation\['success'\]"),
     (MissionReport, MISSION, "evaluation", {"x": "far"}, r"evaluation\['x'\]"),
     (MissionReport, MISSION, "sequence", ["a", 2], r"sequence\[1\]"),
     (PhysicsReport, PHYSICS, "contact_pairs", {"a|b": math.inf}, r"contact_pairs\['a\|b'\]"),
-    (PhysicsReport, PHYSICS, "min_clearance_pair", ["a"], r"min_clearance_pair must hold 2"),
+    (PhysicsReport, PHYSICS, "min_clearance_pair", ["a"], r"min_clearance_pair: must hold 2"),
     (PhysicsReport, PHYSICS, "payloads", {"bar": {"position_m": [1.0, 2.0]}},
      r"payloads\['bar'\]\.position_m"),
     (PhysicsReport, PHYSICS, "cloth", {"towel": {"on_hanger": "no"}},
@@ -240,7 +240,7 @@ def test_what_is_no_report_is_refused():
     for cls in (MissionReport, PhysicsReport, AgentDetail):
         with pytest.raises(MessageError, match="must be a dict"):
             cls.from_dict(["not", "a", "dict"], "x")
-        with pytest.raises(MessageError, match="keys must be str"):
+        with pytest.raises(MessageError, match="must have str keys"):
             cls.from_dict({1: 2}, "x")
     with pytest.raises(MessageError, match="not JSON"):
         AgentDetail.from_json("holding: no plan")

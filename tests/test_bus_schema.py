@@ -239,7 +239,7 @@ def test_malformed_envelopes_are_rejected_with_their_reason():
         with pytest.raises(MessageError) as error:
             schema.decode(payload)
         assert reason in str(error.value), (reason, str(error.value))
-    with pytest.raises(MessageError, match="payload must be bytes"):
+    with pytest.raises(MessageError, match="payload: must be bytes"):
         schema.decode("PDMP")
     assert issubclass(MessageError, ValueError)
 
@@ -263,7 +263,7 @@ def state_arrays(**overrides):
     [
         (
             raw_payload("RobotState", 1.0, {"robot_id": "r1"}, state_arrays(), dtype="<f4"),
-            "RobotState.position_m must have dtype '<f8', got '<f4'",
+            "RobotState.position_m: must have dtype '<f8', got '<f4'",
         ),
         (
             raw_payload("RobotState", 1.0, {"robot_id": "r1"}, state_arrays(), dtype=">f8"),
@@ -273,35 +273,36 @@ def state_arrays(**overrides):
             raw_payload(
                 "RobotState", 1.0, {"robot_id": "r1"}, state_arrays(position_m=np.zeros(4))
             ),
-            "RobotState.position_m must have shape (3,), got (4,)",
+            "RobotState.position_m: must have shape (3,), got (4,)",
         ),
         (
             raw_payload(
                 "RobotState", 1.0, {"robot_id": "r1"}, state_arrays(position_m=np.zeros((3, 1)))
             ),
-            "RobotState.position_m must have 1 dimensions",
+            "RobotState.position_m: must have 1 dimensions",
         ),
         (
             raw_payload(
                 "RobotState", 1.0, {"robot_id": "r1"}, state_arrays(velocity_m_s=[0.0, np.nan, 0.0])
             ),
-            "RobotState.velocity_m_s must be finite",
+            "RobotState.velocity_m_s: must be finite",
         ),
         (
             raw_payload(
                 "RobotState", 1.0, {"robot_id": "r1"}, state_arrays(joint_positions_rad=[np.inf])
             ),
-            "RobotState.joint_positions_rad must be finite",
+            "RobotState.joint_positions_rad: must be finite",
         ),
         (
             raw_payload("RobotState", float("nan"), {"robot_id": "r1"}, state_arrays()),
-            "RobotState.stamp must be finite",
+            "RobotState.stamp: must be finite",
         ),
         (
             raw_payload("RobotState", 1.0, {"robot_id": "r1"}, state_arrays()[::-1]),
-            "arrays must be ['position_m'",
+            "arrays: must be ['position_m'",
         ),
-        (raw_payload("RobotState", 1.0, {"robot_id": "r1"}, state_arrays()[:-1]), "arrays must be"),
+        (raw_payload("RobotState", 1.0, {"robot_id": "r1"}, state_arrays()[:-1]),
+         "arrays: must be"),
         (
             raw_payload("RobotState", 1.0, {}, state_arrays()),
             "fields mismatch: missing ['robot_id']",
@@ -312,7 +313,7 @@ def state_arrays(**overrides):
         ),
         (
             raw_payload("RobotState", 1.0, {"robot_id": "r/1"}, state_arrays()),
-            "RobotState.robot_id 'r/1' must not contain '/'",
+            "RobotState.robot_id: must not contain '/', got 'r/1'",
         ),
         (
             raw_payload(
@@ -321,7 +322,7 @@ def state_arrays(**overrides):
                 {"robot_id": "r1"},
                 state_arrays(quaternion_xyzw=[0.0, 0.0, 0.0, 2.0]),
             ),
-            "quaternion_xyzw must have unit norm",
+            "quaternion_xyzw: must have unit norm",
         ),
         (
             raw_payload(
@@ -337,15 +338,15 @@ def state_arrays(**overrides):
                 },
                 [("positions", np.zeros((2, 1))), ("velocities", np.zeros((3, 1)))],
             ),
-            "Trajectory.velocities must have the shape of positions (2, 1), got (3, 1)",
+            "Trajectory.velocities: must have the shape of positions (2, 1), got (3, 1)",
         ),
         (
             raw_payload("Command", 1.0, {"robot_id": "r1", "kind": "jump"}, [("values", [1.0])]),
-            "Command.kind must be one of ['position', 'velocity', 'hold', 'arm'], got 'jump'",
+            "Command.kind: must be one of ['position', 'velocity', 'hold', 'arm'], got 'jump'",
         ),
         (
             raw_payload("Heartbeat", 1.0, {"node": "r1", "status": "fine", "detail": ""}, []),
-            "Heartbeat.status must be one of",
+            "Heartbeat.status: must be one of",
         ),
     ],
 )
@@ -382,44 +383,44 @@ def test_malformed_metadata_is_rejected():
 @pytest.mark.parametrize(
     ("build", "reason"),
     [
-        (lambda: schema.Clock(-1.0, 0), "Clock.sim_time_s must be >= 0"),
-        (lambda: schema.Clock(1.0, True), "Clock.step must be an int"),
-        (lambda: schema.Clock(1.0, -3), "Clock.step must be >= 0"),
-        (lambda: schema.Obstacles(0.0, {"box": {}}), "Obstacles.obstacles must be a list"),
-        (lambda: schema.Obstacles(0.0, [{}]), "Obstacles.obstacles[0] must be a non-empty dict"),
+        (lambda: schema.Clock(-1.0, 0), "Clock.sim_time_s: must be >= 0"),
+        (lambda: schema.Clock(1.0, True), "Clock.step: must be an int"),
+        (lambda: schema.Clock(1.0, -3), "Clock.step: must be >= 0"),
+        (lambda: schema.Obstacles(0.0, {"box": {}}), "Obstacles.obstacles: must be a list"),
+        (lambda: schema.Obstacles(0.0, [{}]), "Obstacles.obstacles[0]: must be a non-empty dict"),
         (lambda: schema.Obstacles(0.0, [{"sphere": {"radius": float("nan")}}]), "must be finite"),
-        (lambda: schema.Obstacles(0.0, [{"sphere": {1: 2}}]), "keys must be str"),
+        (lambda: schema.Obstacles(0.0, [{"sphere": {1: 2}}]), "must have str keys"),
         (lambda: schema.Obstacles(0.0, [{"sphere": object()}]), "must be JSON-able"),
-        (lambda: robot_state(position_m=[1.0, 2.0]), "position_m must have shape (3,)"),
-        (lambda: robot_state(position_m=["a", "b", "c"]), "position_m must hold real numbers"),
-        (lambda: robot_state(velocity_m_s=[1j, 0, 0]), "velocity_m_s must hold real numbers"),
+        (lambda: robot_state(position_m=[1.0, 2.0]), "position_m: must have shape (3,)"),
+        (lambda: robot_state(position_m=["a", "b", "c"]), "position_m: must hold real numbers"),
+        (lambda: robot_state(velocity_m_s=[1j, 0, 0]), "velocity_m_s: must hold real numbers"),
         (lambda: robot_state(quaternion_xyzw=[0, 0, 0, 0.9]), "must have unit norm"),
-        (lambda: robot_state(robot_id=""), "robot_id must not be empty"),
-        (lambda: robot_state(stamp="1"), "stamp must be a real number"),
-        (lambda: trajectory(dt_s=0.0), "Trajectory.dt_s must be > 0"),
-        (lambda: trajectory(state_names=["x", "x"]), "state_names must be unique"),
-        (lambda: trajectory(state_names="xy"), "state_names must be a list of str"),
-        (lambda: trajectory(state_names=["x", "y", "z"]), "positions must have shape (n, 3)"),
+        (lambda: robot_state(robot_id=""), "robot_id: must not be empty"),
+        (lambda: robot_state(stamp="1"), "stamp: must be a real number"),
+        (lambda: trajectory(dt_s=0.0), "Trajectory.dt_s: must be > 0"),
+        (lambda: trajectory(state_names=["x", "x"]), "state_names: must be unique"),
+        (lambda: trajectory(state_names="xy"), "state_names: must be a list of str"),
+        (lambda: trajectory(state_names=["x", "y", "z"]), "positions: must have shape (n, 3)"),
         (
             lambda: trajectory(positions=np.zeros((0, 2)), velocities=np.zeros((0, 2))),
             "at least one sample",
         ),
-        (lambda: trajectory(plan_id=-1), "plan_id must be >= 0"),
-        (lambda: trajectory(phase=""), "phase must not be empty"),
+        (lambda: trajectory(plan_id=-1), "plan_id: must be >= 0"),
+        (lambda: trajectory(phase=""), "phase: must not be empty"),
         (lambda: schema.Command(0.0, "r1", "position", []), "must not be empty for kind"),
-        (lambda: schema.Heartbeat(0.0, "a*b", "ok"), "node 'a*b' must not contain '*'"),
-        (lambda: schema.Phase(0.0, "main", "hang", 3, ["a", "b"]), "index must be < len"),
+        (lambda: schema.Heartbeat(0.0, "a*b", "ok"), "node: must not contain '*', got 'a*b'"),
+        (lambda: schema.Phase(0.0, "main", "hang", 3, ["a", "b"]), "index: must be < len"),
         (
             lambda: schema.Phase(0.0, "main", "hang", 0, ["a", "b"]),
-            "phase 'hang' must equal sequence[0] = 'a'",
+            "Phase.phase: must equal sequence[0] = 'a', got 'hang'",
         ),
-        (lambda: schema.MissionStatus(0.0, "done", {}), "MissionStatus.state must be one of"),
-        (lambda: schema.MissionStatus(0.0, "idle", []), "MissionStatus.summary must be a dict"),
+        (lambda: schema.MissionStatus(0.0, "done", {}), "MissionStatus.state: must be one of"),
+        (lambda: schema.MissionStatus(0.0, "idle", []), "MissionStatus.summary: must be a dict"),
         (lambda: schema.PhysicsStatus(0.0, PhysicsReport(state="done")),
-         "PhysicsStatus.report.state must be one of"),
+         "PhysicsStatus.report.state: must be one of"),
         (lambda: schema.PhysicsStatus(0.0, {"state": "running", "contacts": 1.5}),
-         "PhysicsStatus.report.contacts must be an int"),
-        (lambda: schema.PhysicsStatus(0.0, []), "PhysicsStatus.report must be a dict"),
+         "PhysicsStatus.report.contacts: must be an int"),
+        (lambda: schema.PhysicsStatus(0.0, []), "PhysicsStatus.report: must be a dict"),
     ],
 )
 def test_construction_validates_every_field(build, reason):
@@ -431,7 +432,7 @@ def test_construction_validates_every_field(build, reason):
 def test_encode_validates_again_after_in_place_changes():
     state = robot_state()
     state.position_m[1] = np.nan
-    with pytest.raises(MessageError, match="RobotState.position_m must be finite"):
+    with pytest.raises(MessageError, match="RobotState.position_m: must be finite"):
         schema.encode(state)
     with pytest.raises(MessageError, match="not a message type"):
         schema.encode(object())

@@ -116,13 +116,15 @@ def test_environment_variables_and_their_precedence(tmp_path):
     [
         ({"mode": "router"}, {}, "mode argument: unknown Zenoh mode 'router'"),
         ({}, {"PDMP_ZENOH_MODE": "banana"}, "PDMP_ZENOH_MODE: unknown Zenoh mode 'banana'"),
-        ({"connect": "127.0.0.1:7447"}, {}, "connect argument: endpoint '127.0.0.1:7447'"),
-        ({}, {"PDMP_ZENOH_LISTEN": "tcp/127.0.0.1:1,"}, "PDMP_ZENOH_LISTEN: endpoint ''"),
+        ({"connect": "127.0.0.1:7447"}, {},
+         "connect argument: endpoint: must look like <protocol>/<address>"),
+        ({}, {"PDMP_ZENOH_LISTEN": "tcp/127.0.0.1:1,"},
+         "PDMP_ZENOH_LISTEN: endpoint: must look like"),
         ({"connect": []}, {}, "connect argument: no endpoint given"),
         ({"path": "missing.json5"}, {}, "path argument: Zenoh config file 'missing.json5'"),
         ({}, {"PDMP_ZENOH_CONFIG": "nowhere.json5"}, "PDMP_ZENOH_CONFIG: Zenoh config file"),
-        ({}, {"PDMP_ZENOH_PEER_PORT": "seven"}, "PDMP_ZENOH_PEER_PORT: port must be an integer"),
-        ({"peer_port": 70000}, {}, "peer port must be an int in 1..65535"),
+        ({}, {"PDMP_ZENOH_PEER_PORT": "seven"}, "PDMP_ZENOH_PEER_PORT: must be an integer port"),
+        ({"peer_port": 70000}, {}, "peer port: must be an int in 1..65535"),
     ],
 )
 def test_invalid_configuration_is_rejected_with_its_source(kwargs, environ, reason):

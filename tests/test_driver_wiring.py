@@ -139,9 +139,9 @@ def test_endpoint_specs_parse_and_lockstep_is_refused():
     assert spec.url == "udpin://127.0.0.1:14540" and spec.option() == "hexacopter_1=px4:14540"
     assert EndpointSpec.parse("pioneer=pioneer:8101").url == "tcp://127.0.0.1:8101"
     for text in ("hexacopter_1", "h=px4", "h=px4:port", "h=mavros:14540"):
-        with pytest.raises(ValueError, match="--endpoint|protocol must be"):
+        with pytest.raises(ValueError, match="--endpoint|protocol: must be"):
             EndpointSpec.parse(text)
-    with pytest.raises(ValueError, match="port must be"):
+    with pytest.raises(ValueError, match="port: must be"):
         EndpointSpec("h", "px4", 0)
     with pytest.raises(ValueError, match="--speed: .*real-time factor"):
         check_speed(None, [spec])

@@ -361,7 +361,7 @@ def test_listening_mode_answers_whoever_talks_to_it():
 def test_settings_name_the_bad_field():
     with pytest.raises(ValueError, match="Px4EndpointSettings.mode"):
         Px4EndpointSettings(mode="udp")
-    with pytest.raises(ValueError, match="offboard_loss_timeout_s must be positive"):
+    with pytest.raises(ValueError, match="offboard_loss_timeout_s: must be > 0"):
         Px4EndpointSettings(offboard_loss_timeout_s=0.0)
     with pytest.raises(ValueError, match="deny"):
         Px4EndpointSettings(deny=frozenset({"fly"}))

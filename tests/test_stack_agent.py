@@ -340,7 +340,7 @@ def test_set_point_layouts_round_trip():
     assert (ground.linear_m_s, ground.angular_rad_s) == (0.4, -0.3)
     hold = parse_command(hold_command(1.0, "g1", HoldSetpoint([1.0, 2.0, 0.0], 1.2)))
     assert isinstance(hold, HoldSetpoint) and hold.yaw_rad == 1.2
-    with pytest.raises(ValueError, match="must have 2 values, got 3"):
+    with pytest.raises(ValueError, match="must have 2 values for kind 'velocity', got 3"):
         parse_command(schema.Command(0.0, "g1", "velocity", [1.0, 2.0, 3.0]))
     with pytest.raises(ValueError, match="velocity_m_s"):
         AerialSetpoint([1, 2, 3], 0.0, [0, 0], [0, 0, 0], [0, 0])
@@ -387,7 +387,7 @@ def test_make_driver_builds_every_driver_kind_and_checks_its_options():
         driver.close()
         with pytest.raises(ValueError, match="needs url="):
             make_driver(kind, "r1")
-    with pytest.raises(ValueError, match="driver must be one of"):
+    with pytest.raises(ValueError, match="driver: must be one of"):
         make_driver("ros", "r1")
     with pytest.raises(ValueError, match="needs bus="):
         make_driver("sim", "r1")

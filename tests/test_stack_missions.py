@@ -259,7 +259,7 @@ def test_robots_left_behind_make_the_mission_resume_from_them():
 
 def test_nominal_plan_checks_its_arrays_and_phases():
     positions = np.zeros((3, 3))
-    with pytest.raises(ValueError, match="phases must be consecutive"):
+    with pytest.raises(ValueError, match="phases: must be consecutive"):
         NominalPlan(0.1, positions, {"g": positions}, {"g": positions},
                     (PhaseSpan("a", 0.0, 0.1), PhaseSpan("b", 0.15, 0.2)))
     with pytest.raises(ValueError, match="robot 'g' arrays"):

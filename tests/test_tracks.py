@@ -66,7 +66,7 @@ def test_the_config_loads_and_bad_fields_are_named(scenario: Tracks):
         from_dict(TracksConfig, data, "tracks.toml")
     data = json.loads(json.dumps(dataclasses.asdict(scenario.config)))
     data["demonstrations"]["settings"][1] = [0, 4, 1]
-    with pytest.raises(ConfigError, match=r"settings\[1\]\[1\]: setting must be 0..3"):
+    with pytest.raises(ConfigError, match=r"settings\[1\]\[1\]: must be a setting 0..3"):
         from_dict(TracksConfig, data, "tracks.toml")
     assert load_toml(TracksConfig, configs_dir() / "tracks.toml") == scenario.config
 

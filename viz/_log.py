@@ -127,7 +127,7 @@ class VizConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in VIZ_MODES:
-            raise ValueError(f"rerun mode must be one of {list(VIZ_MODES)}, got {self.mode!r}")
+            raise ValueError(f"rerun mode: must be one of {list(VIZ_MODES)}, got {self.mode!r}")
         if self.mode == "connect" and not self.url:
             raise ValueError("rerun mode 'connect' needs a url")
         if self.mode == "save" and not self.save_dir:

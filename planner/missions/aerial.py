@@ -151,7 +151,7 @@ class VehicleKinematics:
         properties = HexacopterProperties.from_urdf(model_path(HEXACOPTER_ARM_URDF))
         joints = np.asarray(arm_joints_rad, dtype=float)
         if joints.shape != (2,) or not np.all(np.isfinite(joints)):
-            raise ValueError(f"arm joints must be 2 finite angles, got {arm_joints_rad!r}")
+            raise ValueError(f"arm joints: must be 2 finite angles, got {arm_joints_rad!r}")
         arms = np.array([-joints, joints])
         half = 0.5 * grasp_separation_m
         offsets = []

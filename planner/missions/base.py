@@ -63,7 +63,7 @@ class RobotSpec:
 
     def __post_init__(self) -> None:
         if self.kind not in ("aerial", "ground"):
-            raise ValueError(f"RobotSpec.kind must be 'aerial' or 'ground', got {self.kind!r}")
+            raise ValueError(f"RobotSpec.kind: must be 'aerial' or 'ground', got {self.kind!r}")
 
 
 @dataclass(frozen=True)
@@ -125,18 +125,18 @@ class NominalPlan:
         positive_number(self.dt_s, "NominalPlan.dt_s")
         samples = self.progress.shape[0]
         if samples < 2:
-            raise ValueError("NominalPlan.progress must have at least 2 samples")
+            raise ValueError("NominalPlan.progress: must have at least 2 samples")
         for robot_id, positions in self.robot_positions.items():
             velocities = self.robot_velocities.get(robot_id)
             if positions.shape[0] != samples or velocities is None or (
                     velocities.shape != positions.shape):
-                raise ValueError(f"NominalPlan: robot {robot_id!r} arrays must have {samples} "
+                raise ValueError(f"NominalPlan robot {robot_id!r} arrays: must have {samples} "
                                  "samples and equal shapes")
         if not self.phases or self.phases[0].start_s != 0.0:
-            raise ValueError("NominalPlan.phases must start at mission time 0")
+            raise ValueError("NominalPlan.phases: must start at mission time 0")
         for before, after in zip(self.phases[:-1], self.phases[1:], strict=True):
             if after.start_s != before.end_s or after.start_s < before.start_s:
-                raise ValueError("NominalPlan.phases must be consecutive")
+                raise ValueError("NominalPlan.phases: must be consecutive")
 
     @property
     def n_samples(self) -> int:

@@ -208,7 +208,8 @@ class DemoSettings:
                              "lists may be shorter (they cycle)")
         for i, row in enumerate(self.obstacles):
             if min(row[2:]) <= 0:
-                raise ValueError(f"demonstrations.obstacles[{i}]: half sizes must be > 0")
+                raise ValueError(f"demonstrations.obstacles[{i}]: must have half sizes > 0, "
+                                 f"got {row!r}")
 
     @property
     def count(self) -> int:

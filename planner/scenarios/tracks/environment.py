@@ -71,7 +71,7 @@ def _unlabelled_course(course: dict, at: str) -> CourseSpec:
     for j, element in enumerate(items):
         length, kappa = _vector(element, 2, f"{at}.elements[{j}]")
         if length <= 0:
-            raise ValueError(f"{at}.elements[{j}][0]: length must be > 0 m, got {length}")
+            raise ValueError(f"{at}.elements[{j}][0]: must be a length > 0 m, got {length}")
         elements.append((length, kappa))
     arcs = [kappa for _, kappa in elements if kappa != 0.0]
     if not arcs:

@@ -42,8 +42,9 @@ class CourseShape:
             raise ValueError("curvatures: the two demonstrated curvatures must differ")
         if not self.arcs_deg or any(a == 0 for a in self.arcs_deg):
             raise ValueError("arcs_deg: need at least one non-zero turning angle")
-        if self.lead_m < 0 or self.tail_m < 0:
-            raise ValueError("lead_m: lead_m and tail_m must be >= 0")
+        for name in ("lead_m", "tail_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ class DemoSettings:
                 )
             for i, value in enumerate(row):
                 if not 0 <= value <= 3:
-                    raise ValueError(f"settings[{m}][{i}]: setting must be 0..3, got {value}")
+                    raise ValueError(f"settings[{m}][{i}]: must be a setting 0..3, got {value}")
 
 
 @dataclass(frozen=True)
