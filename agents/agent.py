@@ -38,6 +38,7 @@ from bus import schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.reports import AgentDetail
 from bus.robots import GROUND_STATE_NAMES, robot_kind_of
+from bus.validation import positive_number
 from drivers.base import (
     HoldSetpoint,
     arm_command,
@@ -102,17 +103,14 @@ class AgentSettings:
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot_id, str) or not self.robot_id:
-            raise ValueError(f"AgentSettings.robot_id must be a non-empty str, "
+            raise ValueError(f"AgentSettings.robot_id: must be a non-empty str, "
                              f"got {self.robot_id!r}")
         if self.kind not in ROBOT_KINDS:
-            raise ValueError(f"AgentSettings.kind must be one of {list(ROBOT_KINDS)}, "
+            raise ValueError(f"AgentSettings.kind: must be one of {list(ROBOT_KINDS)}, "
                              f"got {self.kind!r}")
         for name in ("control_hz", "planner_timeout_s", "trajectory_timeout_s",
                      "heartbeat_period_s", "max_future_s", "max_stamp_jump_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                    math.isfinite(value) and value > 0.0):
-                raise ValueError(f"AgentSettings.{name} must be a number > 0, got {value!r}")
+            positive_number(getattr(self, name), f"AgentSettings.{name}")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bus import schema
+from bus.validation import non_negative_number, positive_number
 from drivers.base import AerialSetpoint, GroundSetpoint
 
 __all__ = [
@@ -195,13 +196,9 @@ class GroundPIGains:
 
     def __post_init__(self) -> None:
         for name in ("kp_1_s", "ki_1_s2", "integral_limit_m_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"GroundPIGains.{name} must be a finite number >= 0, got {value}")
+            non_negative_number(getattr(self, name), f"GroundPIGains.{name}")
         for name in ("lookahead_m", "max_linear_m_s", "max_angular_rad_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"GroundPIGains.{name} must be > 0, got {value}")
+            positive_number(getattr(self, name), f"GroundPIGains.{name}")
 
 
 class GroundPIController:
@@ -316,9 +313,7 @@ class AerialSetpointController:
     """
 
     def __init__(self, lookahead_s: float = 0.0) -> None:
-        if not (math.isfinite(lookahead_s) and lookahead_s >= 0.0):
-            raise ValueError(f"lookahead_s must be a finite number >= 0, got {lookahead_s}")
-        self.lookahead_s = float(lookahead_s)
+        self.lookahead_s = non_negative_number(lookahead_s, "lookahead_s")
 
     def update(self, buffer: TrajectoryBuffer, time_s: float) -> AerialSetpoint:
         """The set-point at ``time_s`` from the buffer's trajectory (variables

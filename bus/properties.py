@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ElementTree
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from bus.frames import rotation_about_y
+from bus.validation import non_negative_number, positive_number
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 
@@ -110,13 +112,13 @@ class HexacopterProperties:
         """Parse the constants of a hexacopter URDF (see ``bus/models/hexacopter_arm.urdf``)."""
         root = _parse_robot(urdf_path)
         attributes = _properties_tag(root, urdf_path)
-        rotor_count = int(_positive(attributes, "rotor_count", urdf_path))
+        rotor_count = int(_number(attributes, "rotor_count", urdf_path))
         spin_directions = tuple(int(token) for token in _required(attributes, "spin_directions",
                                                                   urdf_path).split())
         if len(spin_directions) != rotor_count or any(d not in (-1, 1) for d in spin_directions):
             raise ValueError(
-                f"{urdf_path}: spin_directions must hold {rotor_count} values of +1 or -1, "
-                f"got {spin_directions}"
+                f"{urdf_path}: <properties spin_directions>: must hold {rotor_count} values of "
+                f"+1 or -1, got {spin_directions}"
             )
         joint_origins = _joint_origins(root)
         rotor_positions = []
@@ -130,13 +132,13 @@ class HexacopterProperties:
                 raise ValueError(f"{urdf_path}: missing joint {name!r}")
         return cls(
             rotor_count=rotor_count,
-            arm_m=_positive(attributes, "arm_m", urdf_path),
-            kf=_positive(attributes, "kf", urdf_path),
-            km=_positive(attributes, "km", urdf_path),
-            max_thrust_per_rotor_n=_positive(attributes, "max_thrust_per_rotor_n", urdf_path),
-            rotor_radius_m=_positive(attributes, "rotor_radius_m", urdf_path),
+            arm_m=_number(attributes, "arm_m", urdf_path),
+            kf=_number(attributes, "kf", urdf_path),
+            km=_number(attributes, "km", urdf_path),
+            max_thrust_per_rotor_n=_number(attributes, "max_thrust_per_rotor_n", urdf_path),
+            rotor_radius_m=_number(attributes, "rotor_radius_m", urdf_path),
             spin_directions=spin_directions,
-            max_tilt_rad=_positive(attributes, "max_tilt_rad", urdf_path),
+            max_tilt_rad=_number(attributes, "max_tilt_rad", urdf_path),
             rotor_positions_m=np.array(rotor_positions),
             total_mass_kg=_total_mass(root),
             arm_joints=_actuated_joints(root, ("arm_joint_1", "arm_joint_2"), urdf_path),
@@ -188,12 +190,12 @@ class PioneerProperties:
         root = _parse_robot(urdf_path)
         attributes = _properties_tag(root, urdf_path)
         return cls(
-            wheel_radius_m=_positive(attributes, "wheel_radius_m", urdf_path),
-            axle_length_m=_positive(attributes, "axle_length_m", urdf_path),
-            footprint_length_m=_positive(attributes, "footprint_length_m", urdf_path),
-            footprint_width_m=_positive(attributes, "footprint_width_m", urdf_path),
-            max_linear_speed_mps=_positive(attributes, "max_linear_speed_mps", urdf_path),
-            max_angular_speed_radps=_positive(attributes, "max_angular_speed_radps", urdf_path),
+            wheel_radius_m=_number(attributes, "wheel_radius_m", urdf_path),
+            axle_length_m=_number(attributes, "axle_length_m", urdf_path),
+            footprint_length_m=_number(attributes, "footprint_length_m", urdf_path),
+            footprint_width_m=_number(attributes, "footprint_width_m", urdf_path),
+            max_linear_speed_mps=_number(attributes, "max_linear_speed_mps", urdf_path),
+            max_angular_speed_radps=_number(attributes, "max_angular_speed_radps", urdf_path),
             total_mass_kg=_total_mass(root),
             wheel_joints=_actuated_joints(root, ("left_wheel_joint", "right_wheel_joint"),
                                           urdf_path),
@@ -228,9 +230,9 @@ class BarProperties:
         root = _parse_robot(urdf_path)
         attributes = _properties_tag(root, urdf_path)
         properties = cls(
-            grasp_separation_m=_positive(attributes, "grasp_separation_m", urdf_path),
-            radius_m=_positive(attributes, "radius_m", urdf_path),
-            length_m=_positive(attributes, "length_m", urdf_path),
+            grasp_separation_m=_number(attributes, "grasp_separation_m", urdf_path),
+            radius_m=_number(attributes, "radius_m", urdf_path),
+            length_m=_number(attributes, "length_m", urdf_path),
             mass_kg=_total_mass(root),
         )
         if properties.grasp_separation_m > properties.length_m:
@@ -273,13 +275,15 @@ class ClothProperties:
         root = _parse_robot(urdf_path)
         attributes = _properties_tag(root, urdf_path)
         properties = cls(
-            rest_length_m=_positive(attributes, "rest_length_m", urdf_path),
-            segment_count=int(_positive(attributes, "segment_count", urdf_path)),
-            segment_length_m=_positive(attributes, "segment_length_m", urdf_path),
-            width_m=_positive(attributes, "width_m", urdf_path),
-            thickness_m=_positive(attributes, "thickness_m", urdf_path),
-            fold_friction_nm=_non_negative(attributes, "fold_friction_nm", urdf_path),
-            air_damping_per_s=_non_negative(attributes, "air_damping_per_s", urdf_path),
+            rest_length_m=_number(attributes, "rest_length_m", urdf_path),
+            segment_count=int(_number(attributes, "segment_count", urdf_path)),
+            segment_length_m=_number(attributes, "segment_length_m", urdf_path),
+            width_m=_number(attributes, "width_m", urdf_path),
+            thickness_m=_number(attributes, "thickness_m", urdf_path),
+            fold_friction_nm=_number(attributes, "fold_friction_nm", urdf_path,
+                                     non_negative_number),
+            air_damping_per_s=_number(attributes, "air_damping_per_s", urdf_path,
+                                      non_negative_number),
             mass_kg=_total_mass(root),
         )
         chain_length = properties.segment_count * properties.segment_length_m
@@ -311,18 +315,17 @@ def _required(attributes: dict[str, str], name: str, urdf_path: Path) -> str:
     return attributes[name]
 
 
-def _positive(attributes: dict[str, str], name: str, urdf_path: Path) -> float:
-    value = float(_required(attributes, name, urdf_path))
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{urdf_path}: <properties {name}> must be positive, got {value}")
-    return value
-
-
-def _non_negative(attributes: dict[str, str], name: str, urdf_path: Path) -> float:
-    value = float(_required(attributes, name, urdf_path))
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{urdf_path}: <properties {name}> must be >= 0, got {value}")
-    return value
+def _number(attributes: dict[str, str], name: str, urdf_path: Path,
+            check: Callable[[object, str], float] = positive_number) -> float:
+    """The attribute ``name`` as a number passed through ``check`` (:mod:`bus.validation`), its
+    message naming the URDF file and the attribute."""
+    text = _required(attributes, name, urdf_path)
+    field_name = f"{urdf_path}: <properties {name}>"
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{field_name}: must be a number, got {text!r}") from None
+    return check(value, field_name)
 
 
 def _total_mass(root: ElementTree.Element) -> float:

@@ -13,7 +13,6 @@ import contextlib
 import ctypes
 import json
 import logging
-import math
 import os
 import signal
 import sys
@@ -23,6 +22,8 @@ from collections.abc import Callable
 from typing import Any, Final
 
 import numpy as np
+
+from bus.validation import positive_number
 
 __all__ = ["ENV_PARENT_PID", "open_bus", "NodeRuntime", "parse_speed", "jsonable",
            "print_report", "node_main"]
@@ -108,12 +109,9 @@ def parse_speed(text: str) -> float | None:
     if value in ("max", "0", "0.0", "lockstep"):
         return None
     try:
-        speed = float(value)
-    except ValueError:
-        raise ValueError(f"--speed: expected a number > 0 or 'max', got {text!r}") from None
-    if not (math.isfinite(speed) and speed > 0.0):
-        raise ValueError(f"--speed: expected a number > 0 or 'max', got {text!r}")
-    return speed
+        return positive_number(float(value), "--speed")
+    except ValueError:  # not a number, or not one > 0: the message names the other choice too
+        raise ValueError(f"--speed: must be a number > 0 or 'max', got {text!r}") from None
 
 
 def jsonable(value: Any) -> Any:

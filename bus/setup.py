@@ -7,10 +7,11 @@ starts the sim with ``--setup FILE``, so the sim needs nothing of the planner.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from bus.validation import finite_numbers
 
 __all__ = ["BUILDERS", "SimSetup"]
 
@@ -64,11 +65,11 @@ class SimSetup:
         if builder not in BUILDERS:
             raise ValueError(f"{source}: builder: expected one of {list(BUILDERS)}, "
                              f"got {builder!r}")
-        start = _numbers(data.get("start_pose"), f"{source}: start_pose")
+        start = finite_numbers(data.get("start_pose"), f"{source}: start_pose")
         arms = data.get("arm_joints_rad", [])
         if not isinstance(arms, list):
             raise ValueError(f"{source}: arm_joints_rad: expected a list of lists")
-        arm_joints = tuple(_numbers(arm, f"{source}: arm_joints_rad[{index}]")
+        arm_joints = tuple(finite_numbers(arm, f"{source}: arm_joints_rad[{index}]")
                            for index, arm in enumerate(arms))
         options = data.get("options", {})
         if not isinstance(options, dict):
@@ -84,11 +85,3 @@ class SimSetup:
         except OSError as error:
             raise ValueError(f"--setup {path}: {error.strerror or error}") from None
         return cls.from_json(text, str(path))
-
-
-def _numbers(value: Any, where: str) -> tuple[float, ...]:
-    if not isinstance(value, list) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            for v in value):
-        raise ValueError(f"{where}: expected a list of finite numbers, got {value!r}")
-    return tuple(float(v) for v in value)

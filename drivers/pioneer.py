@@ -75,6 +75,7 @@ import numpy as np
 
 from bus import aria, schema
 from bus.frames import wrap_angle
+from bus.validation import positive_number
 from drivers.base import (
     Driver,
     DriverError,
@@ -150,7 +151,7 @@ def parse_pioneer_url(url: str) -> PioneerUrl:
         Naming ``url`` and what is wrong with it.
     """
     if not isinstance(url, str) or not url.strip():
-        raise ValueError(f"url must be a non-empty str like 'tcp://127.0.0.1:8101', got {url!r}")
+        raise ValueError(f"url: must be a non-empty str like 'tcp://127.0.0.1:8101', got {url!r}")
     parts = urlsplit(url.strip())
     if parts.scheme == "tcp":
         if parts.query or parts.fragment or parts.path not in ("", "/") or parts.username:
@@ -160,9 +161,9 @@ def parse_pioneer_url(url: str) -> PioneerUrl:
         try:
             port = parts.port
         except ValueError:
-            raise ValueError(f"url {url!r}: port must be an integer in [1, 65535]") from None
+            raise ValueError(f"url {url!r}: port: must be an integer in [1, 65535]") from None
         if port == 0:
-            raise ValueError(f"url {url!r}: port must be in [1, 65535], got 0")
+            raise ValueError(f"url {url!r}: port: must be in [1, 65535], got 0")
         return PioneerUrl("tcp", host=parts.hostname,
                           port=DEFAULT_TCP_PORT if port is None else port)
     if parts.scheme == "serial":
@@ -179,10 +180,10 @@ def parse_pioneer_url(url: str) -> PioneerUrl:
         if "baud" in query:
             values = query["baud"]
             if len(values) != 1 or not values[0].isdigit() or int(values[0]) <= 0:
-                raise ValueError(f"url {url!r}: baud must be one positive integer, got {values}")
+                raise ValueError(f"url {url!r}: baud: must be one positive integer, got {values}")
             baud = int(values[0])
         return PioneerUrl("serial", device=device, baud=baud)
-    raise ValueError(f"url must start with tcp:// or serial://, got {url!r}")
+    raise ValueError(f"url: must start with tcp:// or serial://, got {url!r}")
 
 
 @dataclass(frozen=True)
@@ -234,24 +235,20 @@ class PioneerSettings:
         for item in fields(self):
             if item.name in ("origin_pose", "params", "handshake_attempts"):
                 continue
-            value = getattr(self, item.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) \
-                    or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"PioneerSettings.{item.name} must be a positive number of "
-                                 f"seconds, got {value!r}")
-            object.__setattr__(self, item.name, float(value))
+            object.__setattr__(self, item.name, positive_number(getattr(self, item.name),
+                                                                f"PioneerSettings.{item.name}"))
         attempts = self.handshake_attempts
         if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 1:
-            raise ValueError(f"PioneerSettings.handshake_attempts must be an int >= 1, "
+            raise ValueError(f"PioneerSettings.handshake_attempts: must be an int >= 1, "
                              f"got {attempts!r}")
         origin = tuple(self.origin_pose) if isinstance(self.origin_pose, list | tuple) else ()
         if len(origin) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
                                        and math.isfinite(v) for v in origin):
-            raise ValueError(f"PioneerSettings.origin_pose must be three finite numbers "
+            raise ValueError(f"PioneerSettings.origin_pose: must be three finite numbers "
                              f"(x [m], y [m], yaw [rad]), got {self.origin_pose!r}")
         object.__setattr__(self, "origin_pose", tuple(float(v) for v in origin))
         if not isinstance(self.params, aria.RobotParams):
-            raise ValueError(f"PioneerSettings.params must be a bus.aria.RobotParams, "
+            raise ValueError(f"PioneerSettings.params: must be a bus.aria.RobotParams, "
                              f"got {type(self.params).__name__}")
 
 
@@ -400,10 +397,10 @@ class PioneerDriver(Driver):
             except TypeError as error:
                 raise ValueError(f"settings: {error}") from None
         elif not isinstance(settings, PioneerSettings):
-            raise ValueError(f"settings must be a PioneerSettings or a mapping, got "
+            raise ValueError(f"settings: must be a PioneerSettings or a mapping, got "
                              f"{type(settings).__name__}")
         if arm_link is not None and not callable(arm_link):
-            raise ValueError(f"arm_link must be callable (stamp_s, joints_rad) -> None, got "
+            raise ValueError(f"arm_link: must be callable (stamp_s, joints_rad) -> None, got "
                              f"{type(arm_link).__name__}")
         self.settings = settings
         self.arm_link = arm_link
@@ -633,7 +630,7 @@ class PioneerDriver(Driver):
             )
         joints = np.asarray(joints_rad, dtype=float)
         if joints.ndim != 1 or not np.all(np.isfinite(joints)):
-            raise ValueError(f"joints_rad must be a finite 1-D array, got shape {joints.shape}")
+            raise ValueError(f"joints_rad: must be a finite 1-D array, got shape {joints.shape}")
         self.arm_link(float(stamp_s), joints)
 
     def _wire_values(self, linear_m_s: float, angular_rad_s: float) -> tuple[int, int]:

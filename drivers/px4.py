@@ -113,16 +113,16 @@ def check_url(url: str) -> str:
         device/baud rate.
     """
     if not isinstance(url, str):
-        raise ValueError(f"url must be a str, got {type(url).__name__}")
+        raise ValueError(f"url: must be a str, got {type(url).__name__}")
     scheme, separator, rest = url.partition("://")
     if not separator:
-        raise ValueError(f"url must look like 'udpin://127.0.0.1:14540', got {url!r}")
+        raise ValueError(f"url: must look like 'udpin://127.0.0.1:14540', got {url!r}")
     if scheme == "udp":
         raise ValueError(f"url scheme 'udp://' is deprecated in MAVSDK (and 'udp://HOST:PORT' "
                          f"finds nothing); use udpin:// to listen or udpout:// to send, "
                          f"got {url!r}")
     if scheme not in URL_SCHEMES:
-        raise ValueError(f"url scheme must be one of {[s + '://' for s in URL_SCHEMES]}, "
+        raise ValueError(f"url scheme: must be one of {[s + '://' for s in URL_SCHEMES]}, "
                          f"got {url!r}")
     if scheme.startswith("serial"):
         match = _SERIAL_URL.match(rest)
@@ -134,7 +134,7 @@ def check_url(url: str) -> str:
     if match is None:
         raise ValueError(f"url {url!r}: expected {scheme}://HOST:PORT")
     if not 1 <= int(match["port"]) <= 65535:
-        raise ValueError(f"url {url!r}: port must be in 1..65535")
+        raise ValueError(f"url {url!r}: port: must be in 1..65535, got {match['port']}")
     if not match["host"] and scheme not in ("udpin", "tcpin"):
         raise ValueError(f"url {url!r}: {scheme}:// needs the host to send to")
     return url
@@ -200,10 +200,6 @@ def world_angular_velocity(quaternion_xyzw: np.ndarray, rates_frd_rad_s: np.ndar
     return Rotation.from_quat(np.asarray(quaternion_xyzw, dtype=float)).apply(rates_flu)
 
 
-def _positive(value: object, name: str) -> None:
-    positive_number(value, f"Px4DriverSettings.{name}")
-
-
 @dataclass(frozen=True)
 class Px4DriverSettings:
     """Settings of one PX4 driver (times in wall seconds unless said otherwise).
@@ -248,10 +244,10 @@ class Px4DriverSettings:
         for name in ("connect_timeout_s", "telemetry_timeout_s", "takeoff_altitude_m",
                      "takeoff_timeout_s", "hold_then_land_s", "land_timeout_s",
                      "retry_pause_s", "telemetry_rate_hz"):
-            _positive(getattr(self, name), name)
+            positive_number(getattr(self, name), f"Px4DriverSettings.{name}")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or (
                 self.retries < 1):
-            raise ValueError(f"Px4DriverSettings.retries must be an int >= 1, "
+            raise ValueError(f"Px4DriverSettings.retries: must be an int >= 1, "
                              f"got {self.retries!r}")
 
 

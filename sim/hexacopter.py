@@ -27,7 +27,7 @@ from bus.frames import (
 )
 from bus.models import HEXACOPTER_ARM_URDF, model_path
 from bus.properties import STANDARD_GRAVITY_MPS2, HexacopterProperties
-from bus.validation import finite_number, finite_vector
+from bus.validation import finite_number, finite_vector, positive_number
 from sim.bodies import (
     URDF_LOAD_FLAGS,
     ArmedRobotMixin,
@@ -65,7 +65,7 @@ def rotor_mixer_matrix(
     positions = np.asarray(rotor_positions_m, dtype=float)
     directions = np.asarray(spin_directions, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3 or len(directions) != len(positions):
-        raise ValueError("rotor_positions_m must be (n, 3) with one spin direction per rotor")
+        raise ValueError("rotor_positions_m: must be (n, 3) with one spin direction per rotor")
     return np.vstack(
         [
             np.ones(len(positions)),
@@ -152,15 +152,13 @@ class HexacopterGains:
 
     def __post_init__(self) -> None:
         for name in ("position_kp", "velocity_kd", "position_ki", "attitude_kp", "rate_kd"):
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (3,) or not np.all(np.isfinite(value)) or np.any(value < 0.0):
-                raise ValueError(f"HexacopterGains.{name} must be 3 finite values >= 0")
+            value = finite_vector(getattr(self, name), 3, f"HexacopterGains.{name}")
+            if np.any(value < 0.0):
+                raise ValueError(f"HexacopterGains.{name}: must be >= 0, got {value}")
             object.__setattr__(self, name, value)
         for name in ("integral_limit_m_s", "integral_zone_m", "max_horizontal_accel_mps2",
                      "max_vertical_accel_mps2"):
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f"HexacopterGains.{name} must be positive, got {value}")
+            positive_number(getattr(self, name), f"HexacopterGains.{name}")
 
 
 @dataclass(frozen=True)
@@ -217,13 +215,12 @@ class CascadedPositionController:
         max_tilt_rad: float,
         gravity_mps2: float,
     ) -> None:
-        if not (vehicle_mass_kg > 0.0 and np.isfinite(vehicle_mass_kg)):
-            raise ValueError(f"vehicle_mass_kg must be positive, got {vehicle_mass_kg}")
+        positive_number(vehicle_mass_kg, "vehicle_mass_kg")
         inertia = np.asarray(inertia_kgm2, dtype=float)
         if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
-            raise ValueError("inertia_kgm2 must be a finite (3, 3) matrix")
+            raise ValueError("inertia_kgm2: must be a finite (3, 3) matrix")
         if not 0.0 < max_tilt_rad < 0.5 * np.pi:
-            raise ValueError(f"max_tilt_rad must be in (0, pi/2), got {max_tilt_rad}")
+            raise ValueError(f"max_tilt_rad: must be in (0, pi/2), got {max_tilt_rad}")
         self.gains = gains
         self.vehicle_mass_kg = float(vehicle_mass_kg)
         self.inertia_kgm2 = inertia
@@ -444,7 +441,7 @@ class Hexacopter(ArmedRobotMixin):
         yaw_rad = finite_number(yaw_rad, "yaw_rad")
         passive = tuple(int(index) for index in passive_arm_joints)
         if any(index not in range(len(self.ARM_JOINT_NAMES)) for index in passive):
-            raise ValueError(f"passive_arm_joints must hold arm joint numbers 0 or 1, got "
+            raise ValueError(f"passive_arm_joints: must hold arm joint numbers 0 or 1, got "
                              f"{passive_arm_joints!r}")
         self.client_id = client_id
         self.name = name
@@ -559,7 +556,7 @@ class Hexacopter(ArmedRobotMixin):
         thrusts = finite_vector(thrusts_n, self.properties.rotor_count, "thrusts_n")
         if np.any(thrusts < 0.0) or np.any(thrusts > self.properties.max_thrust_per_rotor_n):
             raise ValueError(
-                f"thrusts_n must lie in [0, {self.properties.max_thrust_per_rotor_n}] N, "
+                f"thrusts_n: must lie in [0, {self.properties.max_thrust_per_rotor_n}] N, "
                 f"got {thrusts}"
             )
         self._open_loop_thrusts = thrusts

@@ -78,6 +78,7 @@ from bus.commands import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_com
 from bus.node import Bus
 from bus.reports import ClothReport, PayloadReport, PhysicsReport
 from bus.setup import SimSetup
+from bus.validation import non_negative_number, positive_number
 from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
 from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec, PileSpec
@@ -161,17 +162,13 @@ class SimSettings:
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"sim.{name}: must be a positive integer, got {value!r}")
         if self.control_hz % self.mocap_hz != 0:
-            raise ValueError(f"sim.mocap_hz ({self.mocap_hz}) must divide sim.control_hz "
-                             f"({self.control_hz})")
+            raise ValueError(f"sim.mocap_hz: must divide sim.control_hz ({self.control_hz}), "
+                             f"got {self.mocap_hz}")
         for name in ("max_sim_time_s", "lockstep_timeout_wall_s", "startup_timeout_wall_s",
                      "obstacle_period_s", "clearance_period_s", "status_period_s",
                      "viz_period_s", "command_timeout_s", "release_timeout_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                    math.isfinite(value) and value > 0):
-                raise ValueError(f"sim.{name}: must be a number > 0, got {value!r}")
-        if not (math.isfinite(self.linger_s) and self.linger_s >= 0):
-            raise ValueError(f"sim.linger_s: must be >= 0, got {self.linger_s!r}")
+            positive_number(getattr(self, name), f"sim.{name}")
+        non_negative_number(self.linger_s, "sim.linger_s")
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any]) -> SimSettings:
@@ -290,7 +287,7 @@ class SimNode:
         endpoints: Sequence[EndpointSpec] = (),
     ) -> None:
         if speed is not None and not (math.isfinite(speed) and speed > 0.0):
-            raise ValueError(f"speed must be > 0 or None (lockstep), got {speed!r}")
+            raise ValueError(f"speed: must be > 0 or None (lockstep), got {speed!r}")
         check_speed(speed, tuple(endpoints))
         self.bus = bus
         self.world = world

@@ -73,7 +73,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw, wrap_angle
-from bus.validation import finite_number, finite_vector, positive_number
+from bus.validation import finite_number, finite_vector, non_negative_number, positive_number
 
 if TYPE_CHECKING:
     from sim.hexacopter import Hexacopter
@@ -327,8 +327,7 @@ class PointMassBody:
 
     def step(self, dt_s: float) -> None:
         """Advance by ``dt_s`` [s] (semi-implicit Euler)."""
-        if finite_number(dt_s, "dt_s") < 0.0:
-            raise ValueError(f"dt_s must be >= 0, got {dt_s!r}")
+        non_negative_number(dt_s, "dt_s")
         acceleration = (self.kd * (self.target_velocity_m_s - self.velocity_m_s)
                         + self.target_acceleration_m_s2)
         if self.target_position_m is not None:
@@ -451,14 +450,14 @@ class Px4EndpointSettings:
 
     def __post_init__(self) -> None:
         if self.mode not in ENDPOINT_MODES:
-            raise ValueError(f"Px4EndpointSettings.mode must be one of {list(ENDPOINT_MODES)}, "
+            raise ValueError(f"Px4EndpointSettings.mode: must be one of {list(ENDPOINT_MODES)}, "
                              f"got {self.mode!r}")
         if self.vehicle_type not in ("hexarotor", "quadrotor"):
-            raise ValueError("Px4EndpointSettings.vehicle_type must be 'hexarotor' or "
+            raise ValueError("Px4EndpointSettings.vehicle_type: must be 'hexarotor' or "
                              f"'quadrotor', got {self.vehicle_type!r}")
         if isinstance(self.system_id, bool) or not isinstance(self.system_id, int) or not (
                 1 <= self.system_id <= 254):
-            raise ValueError(f"Px4EndpointSettings.system_id must be an int in 1..254, "
+            raise ValueError(f"Px4EndpointSettings.system_id: must be an int in 1..254, "
                              f"got {self.system_id!r}")
         for name in ("takeoff_altitude_m", "takeoff_speed_m_s", "land_speed_m_s",
                      "offboard_loss_timeout_s", "land_after_s", "setpoint_fresh_s",
@@ -527,12 +526,12 @@ class Px4Endpoint:
     def __init__(self, robot_id: str, port: int, body: VehicleBody,
                  settings: Px4EndpointSettings | None = None) -> None:
         if not isinstance(robot_id, str) or not robot_id:
-            raise ValueError(f"robot_id must be a non-empty str, got {robot_id!r}")
+            raise ValueError(f"robot_id: must be a non-empty str, got {robot_id!r}")
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-            raise ValueError(f"port must be an int in 0..65535, got {port!r}")
+            raise ValueError(f"port: must be an int in 0..65535, got {port!r}")
         self.settings = settings if settings is not None else Px4EndpointSettings()
         if self.settings.mode == "udpout" and port == 0:
-            raise ValueError("port must name the client's listening port in mode 'udpout'")
+            raise ValueError("port: must name the client's listening port in mode 'udpout'")
         self.robot_id = robot_id
         self.body = body
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -683,7 +682,7 @@ class Px4Endpoint:
             raise RuntimeError(f"px4 endpoint of {self.robot_id!r} is closed")
         now_s = float(now_s)
         if not math.isfinite(now_s):
-            raise ValueError(f"now_s must be finite, got {now_s!r}")
+            raise ValueError(f"now_s: must be finite, got {now_s!r}")
         dt = max(now_s - self._now_s, 0.0)
         self._now_s = now_s
         if self._boot_s is None:
@@ -982,12 +981,12 @@ class Px4Endpoint:
             if problem is None and mask & bits != bits:
                 vector = np.array(ned, dtype=float)
                 if (mask & bits) or not np.all(np.isfinite(vector)):
-                    problem = f"{name} must have all three axes, finite"
+                    problem = f"{name}: must have all three axes, finite"
                 else:
                     setpoint[name] = swap_enu_ned(vector)
         if problem is None and not mask & _IGNORE_YAW:
             if not math.isfinite(message.yaw):
-                problem = "yaw must be finite"
+                problem = "yaw: must be finite"
             else:
                 setpoint["yaw"] = wrap_angle(0.5 * math.pi - message.yaw)
         if problem is None and setpoint["position"] is None and not (

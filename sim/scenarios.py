@@ -30,7 +30,7 @@ from bus.models import (
 )
 from bus.properties import BarProperties, ClothProperties, HexacopterProperties, arm_tip_offset_m
 from bus.robots import AERIAL_TRANSPORT_ROBOTS, HANG_DRY_ROBOTS, TRACKS_ROBOT
-from bus.validation import finite_number, finite_vector
+from bus.validation import finite_number, finite_vector, non_negative_number
 from sim.hexacopter import Hexacopter
 from sim.payloads import Bar, Cloth
 from sim.pioneer import PioneerArm
@@ -97,7 +97,7 @@ def aerial_vehicle_positions(
     pose = finite_vector(bar_pose, 4, "bar_pose")
     arms = np.array(arm_joint_positions_rad, dtype=float)
     if arms.shape != (2, 2) or not np.all(np.isfinite(arms)):
-        raise ValueError(f"arm_joint_positions_rad must be 2 x 2 finite angles, got {arms!r}")
+        raise ValueError(f"arm_joint_positions_rad: must be 2 x 2 finite angles, got {arms!r}")
     rotation = rotation_about_z(pose[3])
     half = 0.5 * grasp_separation_m
     positions = []
@@ -216,7 +216,7 @@ def build_hang_dry(
     separation = finite_number(robot_separation_m, "robot_separation_m")
     # Two footprints (0.38 m wide) must not overlap.
     if separation < 0.4:
-        raise ValueError(f"robot_separation_m must be at least 0.4 m, got {separation}")
+        raise ValueError(f"robot_separation_m: must be at least 0.4 m, got {separation}")
     half = 0.5 * np.pi
     left = world.spawn_pioneer(HANG_DRY_NAMES[0], [start_x, 0.5 * separation], 0.0,
                                (-half, 0.0, 0.0, 0.0))
@@ -265,9 +265,7 @@ def build_hang_dry_mission(
     hanger : a hanger obstacle spec (:mod:`sim.obstacles`).
     grasp_tolerance_m : how close a gripper closes on its end [m].
     """
-    offset = finite_number(arm_mount_offset_m, "arm_mount_offset_m")
-    if offset < 0.0:
-        raise ValueError(f"arm_mount_offset_m must be >= 0, got {offset}")
+    offset = non_negative_number(arm_mount_offset_m, "arm_mount_offset_m")
     if len(starts) != 2 or len(arm_joints_rad) != 2:
         raise ValueError("starts and arm_joints_rad: need one entry per robot (two)")
     world.add_obstacle({"name": PILE_NAME, "pile": dict(pile)})

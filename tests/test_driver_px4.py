@@ -153,7 +153,7 @@ def test_accepted_urls(url):
 
 
 @pytest.mark.parametrize(("url", "message"), [
-    ("udp://127.0.0.1:14540", "deprecated"), ("http://127.0.0.1:80", "scheme must be one of"),
+    ("udp://127.0.0.1:14540", "deprecated"), ("http://127.0.0.1:80", "scheme: must be one of"),
     ("127.0.0.1:14540", "look like"), ("udpin://127.0.0.1:0", "port"),
     ("udpin://127.0.0.1", "HOST:PORT"), ("udpout://:14540", "host"),
     ("serial:///dev/ttyUSB0", "DEVICE:BAUD"), (14540, "must be a str"),

@@ -65,6 +65,7 @@ import numpy as np
 from bus import keys, schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.reports import MissionReport
+from pdmp._checks import non_negative_number, positive_number
 from pdmp._ties import stable_argmin
 from planner.missions.base import MissionAdapter, NominalPlan, ObstacleObservation
 
@@ -125,11 +126,9 @@ class ExecutiveSettings:
         keys.validate_part(self.planner_id, "planner_id")
         keys.validate_part(self.mission_id, "mission_id")
         for name in ("start_tolerance_m", "resume_ramp_s", "fallback_timeout_s"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"ExecutiveSettings.{name} must be >= 0")
+            non_negative_number(getattr(self, name), f"ExecutiveSettings.{name}")
         for name in ("settle_timeout_s", "status_period_s", "path_period_s", "divergence_m"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"ExecutiveSettings.{name} must be > 0")
+            positive_number(getattr(self, name), f"ExecutiveSettings.{name}")
 
 
 @dataclass(frozen=True)

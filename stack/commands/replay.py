@@ -30,6 +30,7 @@ from typing import Any, Final
 import numpy as np
 
 from bus.reports import MissionReport
+from bus.validation import non_negative_number
 from planner.node import WAITING_FOR_CLOCK
 
 NAME = "replay"
@@ -146,9 +147,7 @@ class Tolerance:
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"--{name}: must be finite and >= 0, got {value}")
+            non_negative_number(getattr(self, name), f"--{name}")
 
     def excess(self, a: Any, b: Any) -> tuple[float, float]:
         """Largest ``|a - b|`` and its ratio to the allowance (> 1: out of tolerance)."""
