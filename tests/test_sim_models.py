@@ -132,7 +132,13 @@ def test_missing_properties_tag_is_reported(tmp_path):
         BarProperties.from_urdf(urdf)
     urdf.write_text('<robot name="bare"><properties grasp_separation_m="-1" radius_m="0.05" '
                     'length_m="1.6"/><link name="base_link"/></robot>')
-    with pytest.raises(ValueError, match="grasp_separation_m"):
+    with pytest.raises(ValueError, match=r"bare\.urdf: <properties grasp_separation_m>: "
+                                         r"must be > 0, got -1\.0$"):
+        BarProperties.from_urdf(urdf)
+    urdf.write_text('<robot name="bare"><properties grasp_separation_m="wide" radius_m="0.05" '
+                    'length_m="1.6"/><link name="base_link"/></robot>')
+    with pytest.raises(ValueError, match=r"<properties grasp_separation_m>: must be a number, "
+                                         r"got 'wide'$"):
         BarProperties.from_urdf(urdf)
 
 

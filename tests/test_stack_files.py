@@ -13,6 +13,7 @@ import pytest
 import zenoh
 
 from bus import keys
+from bus.setup import SimSetup
 from planner.missions import load_mission
 from sim.node import SimSettings, build_world
 from stack.launch import load_stack, parse_speed, stack_dir
@@ -103,8 +104,21 @@ def test_sim_settings_and_speed_are_checked():
     assert parse_speed("max") is None and parse_speed("0") is None
     assert parse_speed("4") == 4.0
     for bad in ("-1", "fast", "nan"):
-        with pytest.raises(ValueError, match="--speed"):
+        with pytest.raises(ValueError, match=rf"^--speed: must be a number > 0 or 'max', "
+                                             rf"got '{bad}'$"):
             parse_speed(bad)
+
+
+def test_the_sim_setup_refuses_bad_numbers_naming_the_field():
+    good = SimSetup("tracks", (0.0, 1.0, 0.5), ((0.1, 0.2),))
+    assert SimSetup.from_json(good.to_json()) == good
+    with pytest.raises(ValueError, match=r"^s: start_pose: must be a list of finite numbers, "
+                                         r"got 3$"):
+        SimSetup.from_json('{"builder": "tracks", "start_pose": 3}', "s")
+    with pytest.raises(ValueError, match=r"^s: arm_joints_rad\[0\]\[1\]: must be a finite "
+                                         r"number, got True$"):
+        SimSetup.from_json('{"builder": "tracks", "start_pose": [0, 0, 0], '
+                           '"arm_joints_rad": [[0, true]]}', "s")
 
 
 def test_keys_in_stack_files_are_relative_to_the_namespace():
