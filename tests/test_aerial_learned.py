@@ -138,13 +138,15 @@ def cases():
 def test_the_case_config_has_its_own_committed_set_and_one_model_per_case(cases):
     """aerial-transport-active-trend: the trend config with its own active set ([active] seed
     1, planned with the trend GPR in the loop) and one PDMP + GPR per avoidance case (direction
-    x yaw / no yaw) instead of per direction. Nothing else differs."""
+    x yaw / no yaw) instead of per direction, plans of 401 samples. Nothing else differs."""
     scenario, primitive = cases
     trend = load_scenario("aerial-transport", TREND)
     assert scenario.config.active.seed == 1 and scenario.config.classes.by == "case"
+    assert scenario.config.primitive.n_steps == 401
     assert dataclasses.replace(
         scenario.config, active=dataclasses.replace(scenario.config.active, seed=0),
         classes=dataclasses.replace(scenario.config.classes, by="direction"),
+        primitive=dataclasses.replace(scenario.config.primitive, n_steps=1001),
     ) == trend.config
     assert scenario.active_key() != trend.active_key()
     result = scenario.load_active_set(None)  # the package's data/: never re-planned

@@ -61,13 +61,34 @@ def test_accepts_exactly_what_the_fine_bound_proves(stride):
         verifier = EnvelopeVerifier([box], GEOMETRY, 0.02, stride)
         certified = verifier.certified_clearance(positions)
         margin = verifier.margin(positions)
-        assert (margin >= 0.0) == (certified >= 0.02) or abs(certified - 0.02) < 1e-9
+        # what the bound proves at full resolution is accepted (subdivision accepts more)
+        assert margin >= 0.0 or certified < 0.02 + 1e-9
         if margin >= 0.0:
-            assert margin <= certified - 0.02 + 1e-9  # a lower bound of the excess
             dense = np.array([np.interp(np.linspace(0, 800, 8001), np.arange(801), column)
                               for column in positions[:, :4].T]).T
             exact = envelope_clearance(dense[:, :3], dense[:, 3], [box], GEOMETRY)
             assert np.min(exact) >= 0.02 - 1e-9
+            assert margin <= np.min(exact) - 0.02 + 1e-9  # a lower bound of the excess
+
+
+def test_a_step_the_bound_leaves_open_is_proven_on_its_chord():
+    # a pass beside a box, 0.5 m steps: every sample clears it by 5 cm, the bound of a step,
+    # (c_k + c_k+1 - D_k) / 2, does not reach 0.02; the chord's pieces (D_k / 16) do. (A
+    # collision on a chord between two clear samples is still refuted: the tests above.)
+    positions = straight(13)
+    box = Box((0.0, 0.7, 1.0), (2.0, 0.3, 1.0))  # its near face at y = 0.4
+    clearance = envelope_clearance(positions[:, :3], positions[:, 3], [box], GEOMETRY)
+    verifier = EnvelopeVerifier([box], GEOMETRY, 0.02, stride=4)
+    assert np.min(clearance) == pytest.approx(0.05)
+    assert verifier.certified_clearance(positions) < 0.02  # the plain bound: not proven
+    margin = verifier.margin(positions)
+    assert 0.0 <= margin
+    dense = straight(6001)
+    exact = envelope_clearance(dense[:, :3], dense[:, 3], [box], GEOMETRY)
+    assert margin <= np.min(exact) - 0.02 + 1e-9
+    # 3 cm nearer, the samples themselves are too close: refuted by an exact sample
+    nearer = Box((0.0, 0.67, 1.0), (2.0, 0.3, 1.0))
+    assert EnvelopeVerifier([nearer], GEOMETRY, 0.02, stride=4).margin(positions) < 0.0
 
 
 def test_segment_bound_is_the_lipschitz_bound():
@@ -88,3 +109,32 @@ def test_the_horizontal_segment_box_distance_is_exact():
         expected, _ = segment_box_signed_distance(start, end, box)
         assert np.allclose(horizontal_segment_box_distance(start, end, box), expected,
                            rtol=0.0, atol=1e-12)
+
+
+def test_chord_samples_keep_the_motion_and_bound_every_step():
+    from planner.scenarios.aerial.collision import chord_samples, swept_clearance
+
+    positions = straight(7, yaw=0.3)  # 1 m steps
+    positions[3, 3] = 0.9  # a turn at one sample
+    dense = chord_samples(positions, GEOMETRY, 0.05)
+    steps = (np.linalg.norm(np.diff(dense[:, :3], axis=0), axis=1)
+             + GEOMETRY.reach_m * np.abs(np.diff(dense[:, 3])))
+    assert np.max(steps) <= 0.05 * (1 + 1e-9)
+    # every original sample is kept, in order, and every new one lies on its step's chord
+    kept = [int(np.flatnonzero(np.all(np.isclose(dense, row), axis=1))[0]) for row in positions]
+    assert kept == sorted(kept) and kept[0] == 0 and kept[-1] == len(dense) - 1
+    for k in range(len(positions) - 1):
+        between = dense[kept[k]:kept[k + 1] + 1]
+        fractions = np.linspace(0.0, 1.0, len(between))
+        assert np.allclose(between, positions[k] + fractions[:, None] * (positions[k + 1]
+                                                                            - positions[k]))
+    assert np.array_equal(chord_samples(dense, GEOMETRY, 0.05), dense)  # short steps: unchanged
+    with pytest.raises(ValueError, match="max_step_m: must be > 0"):
+        chord_samples(positions, GEOMETRY, 0.0)
+    # the swept clearance on the chords: still a lower bound, never looser than without
+    box = Box((0.0, 0.7, 1.0), (2.0, 0.3, 1.0))
+    coarse = swept_clearance(positions, [box], GEOMETRY)
+    fine = swept_clearance(positions, [box], GEOMETRY, 0.02)
+    truth = chord_samples(positions, GEOMETRY, 0.001)
+    exact = envelope_clearance(truth[:, :3], truth[:, 3], [box], GEOMETRY)
+    assert coarse <= fine <= np.min(exact) + 1e-12

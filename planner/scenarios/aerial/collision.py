@@ -24,7 +24,7 @@ from planner.scenarios.aerial.geometry import (
 )
 from planner.scenarios.aerial.settings import AerialGeometry
 
-__all__ = ["envelope_steps", "swept_clearance", "swept_clearance_margin"]
+__all__ = ["envelope_steps", "chord_samples", "swept_clearance", "swept_clearance_margin"]
 
 
 def envelope_steps(positions: np.ndarray, geometry: AerialGeometry) -> np.ndarray:
@@ -48,17 +48,61 @@ def envelope_steps(positions: np.ndarray, geometry: AerialGeometry) -> np.ndarra
     return 0.5 * np.maximum(padded[:-1], padded[1:])
 
 
+def chord_samples(positions: np.ndarray, geometry: AerialGeometry,
+                  max_step_m: float) -> np.ndarray:
+    """The same piecewise-linear motion, sampled so that no step's ``D_k`` exceeds ``max_step_m``.
+
+    Parameters
+    ----------
+    positions : np.ndarray, shape (K + 1, C)
+        The motion (C >= 4: ``x, y, z, psi``, world frame), metres and radians.
+    geometry : AerialGeometry
+        The envelope (its reach weighs the yaw in ``D_k``, :func:`envelope_steps`).
+    max_step_m : float
+        Largest ``D_k`` left, metres (> 0; to a relative 1e-9).
+
+    Returns
+    -------
+    np.ndarray, shape (M + 1, C)
+        ``positions`` itself when every step is short enough; else each longer step cut into
+        ``ceil(D_k / max_step_m)`` equal pieces of its chord (every column interpolated
+        linearly, as the agents follow a plan), the original samples kept.
+    """
+    positions = as_matrix(positions, "positions")
+    if not max_step_m > 0.0:
+        raise ValueError(f"max_step_m: must be > 0, got {max_step_m!r}")
+    if positions.shape[0] < 2:
+        return positions
+    steps = (np.linalg.norm(np.diff(positions[:, :3], axis=0), axis=1)
+             + geometry.reach_m * np.abs(np.diff(positions[:, 3])))
+    # a step within round-off of the limit stays whole (the bound holds either way)
+    pieces = np.maximum(np.ceil(steps / max_step_m - 1e-9), 1.0).astype(int)
+    if np.all(pieces == 1):
+        return positions
+    step_of = np.repeat(np.arange(len(steps)), pieces)
+    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    fractions = (np.arange(len(step_of)) - first) / np.repeat(pieces, pieces)
+    start = positions[step_of]
+    dense = start + fractions[:, None] * (positions[step_of + 1] - start)
+    return np.vstack([dense, positions[-1:]])
+
+
 def swept_clearance(
-    positions: np.ndarray, obstacles: Sequence[Obstacle], geometry: AerialGeometry
+    positions: np.ndarray, obstacles: Sequence[Obstacle], geometry: AerialGeometry,
+    max_step_m: float | None = None,
 ) -> float:
     """Lower bound of the envelope clearance of the whole interpolated motion, metres.
 
     ``min_k (c_k - h_k)`` with ``c_k`` the exact clearance at sample k and ``h_k`` from
-    :func:`envelope_steps`; +inf without obstacles. ``positions`` (K + 1, >= 4).
+    :func:`envelope_steps`; +inf without obstacles. ``positions`` (K + 1, >= 4). With
+    ``max_step_m``, on :func:`chord_samples` of the motion: the same motion, the bound's slack
+    at most ``max_step_m / 2`` whatever the plan's sample count.
     """
     positions = as_matrix(positions, "positions")
     if not obstacles:
         return math.inf
+    if max_step_m is not None:
+        positions = chord_samples(positions, geometry, max_step_m)
     gaps = envelope_clearance(positions[:, :3], positions[:, 3], obstacles, geometry)
     return float(np.min(gaps - envelope_steps(positions, geometry)))
 

@@ -532,7 +532,10 @@ class AerialTransport(DemonstrationSources, Scenario):
     # --------------------------------------------------------------- evaluation
     def evaluate(self, env: Mapping[str, Any], positions: np.ndarray) -> Evaluation:
         positions = as_matrix(positions, "positions", n_cols=len(STATE_NAMES))
-        gap = swept_clearance(positions, self.obstacles(env), self.geometry)
+        # the flown chords at the demonstrations' resolution: the verdict does not depend on
+        # the plan's sample count
+        gap = swept_clearance(positions, self.obstacles(env), self.geometry,
+                              self.config.demonstrations.motion_resolution_m)
         _, goal = self.start_goal(env)
         weights = np.array([1.0, 1.0, 1.0, self.geometry.half_length_m])
         goal_error = float(np.linalg.norm((positions[-1, :4] - goal[:4]) * weights))

@@ -26,6 +26,12 @@ and ``D_k - s`` of sample ``k + 1`` for some ``s in [0, D_k]``, hence
 The same holds for a run of samples ``[i, j]`` with ``D = sum_{k=i}^{j-1} D_k``: no collision can
 hide between two checked samples.
 
+Subdivision. Where a step's two samples clear the requirement but the bound of the step does
+not (a slack of ``D_k / 2`` at most), its chord is cut into 4, then 16 pieces: the poses
+interpolated linearly between the two samples, the motion the agents follow, each piece with
+the bound above and ``D_k / m`` (an exact pose below the requirement refutes the motion). The
+plan's sample count then costs acceptance nothing a finer grid would keep.
+
 Coarse to fine. :class:`EnvelopeVerifier` first bounds runs of ``stride`` samples from their end
 samples only, with a cheap lower bound of ``c`` (five points along the bar,
 :meth:`EnvelopeVerifier._lower_bound`), the exact clearance only where that bound does not reach
@@ -61,6 +67,7 @@ from planner.scenarios.aerial.settings import AerialGeometry
 __all__ = ["EnvelopeVerifier", "segment_bound", "horizontal_segment_box_distance"]
 
 _CROSSINGS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+_SUBDIVISIONS = (4, 16)  # pieces per step a step's chord is cut into, in turn
 
 
 def horizontal_segment_box_distance(start: np.ndarray, end: np.ndarray, box: Box) -> np.ndarray:
@@ -351,8 +358,42 @@ class EnvelopeVerifier:
             return float(np.min(fine) - required)
         clearance = np.full(count, np.inf)
         clearance[samples] = fine
-        bound = segment_bound(clearance, steps)[in_run] - required
-        return min(value, float(np.min(bound)))
+        bound = segment_bound(clearance, steps) - required
+        run_steps_bound = bound[in_run]
+        if np.all(run_steps_bound >= 0.0):
+            return min(value, float(np.min(run_steps_bound)))
+        value = min(value, float(np.min(run_steps_bound, initial=math.inf,
+                                        where=run_steps_bound >= 0.0)))
+        return min(value, self._subdivided(positions, np.flatnonzero(in_run & (bound < 0.0)),
+                                           steps))
+
+    def _subdivided(self, positions: np.ndarray, open_steps: np.ndarray,
+                    steps: np.ndarray) -> float:
+        """:meth:`margin` of the steps ``open_steps`` (S,) whose two samples clear ``required_m``
+        but whose bound does not: each step's chord (the poses interpolated linearly between its
+        two samples, the motion the agents follow) cut into ``m`` pieces, each bounded from the
+        exact clearances at its ends with ``D_k / m`` (module docstring, "Subdivision")."""
+        required = self.required_m
+        value = math.inf
+        for pieces in _SUBDIVISIONS:
+            start = positions[open_steps, :4]
+            change = positions[open_steps + 1, :4] - start
+            fractions = np.arange(pieces + 1) / pieces
+            poses = start[:, None, :] + fractions[None, :, None] * change[:, None, :]
+            exact = self.exact(poses.reshape(-1, 4)).reshape(len(open_steps), pieces + 1)
+            lowest = float(exact.min())
+            if lowest < required:  # a pose of the flown chord itself is too close
+                return lowest - required
+            worst = (0.5 * (exact[:, :-1] + exact[:, 1:]
+                            - (steps[open_steps] / pieces)[:, None])).min(axis=1) - required
+            proven = worst >= 0.0
+            if proven.any():
+                value = min(value, float(worst[proven].min()))
+            if proven.all():
+                return value
+            open_steps = open_steps[~proven]
+            unproven = float(worst[~proven].min())
+        return unproven
 
     def certified_clearance(self, positions: np.ndarray) -> float:
         """The bound of the module docstring at full resolution: a lower bound (m) of the
