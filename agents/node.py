@@ -113,7 +113,8 @@ class AgentNode:
         self.commands_sent = 0
         self.driver_errors = 0
         self._viz_status = ""
-        bus.subscribe(keys.robot_state(robot_id, namespace), self._on_state, schema.RobotState)
+        self._states = bus.subscribe(keys.robot_state(robot_id, namespace), self._on_state,
+                                     schema.RobotState)
         bus.subscribe(keys.robot_trajectory(robot_id, namespace), self._on_trajectory,
                       schema.Trajectory)
         self._planner = bus.subscribe_polled(keys.wildcard("planner", "heartbeat", namespace),
@@ -238,4 +239,7 @@ class AgentNode:
             "dropped": self.bus.dropped,
             "max_tracking_error_m": (None if math.isinf(self.agent.max_tracking_error_m)
                                      else self.agent.max_tracking_error_m),
+            # the thread CPU of one state's answer: decode, decide, encode and hand to Zenoh
+            "state_cycle_cpu_ms": (1e3 * self._states.callback_cpu_s / self._states.callbacks
+                                   if self._states.callbacks else None),
         }

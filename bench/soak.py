@@ -24,7 +24,10 @@ those the agents did answer, by their own reports), ``achieved_rate_fraction``
 (states this process managed to send), ``rss_growth_fraction`` (max over agents of the resident
 memory growth from the end of the warm-up to the end), ``cpu_percent`` (``total`` of the agents,
 ``per_agent`` mean and max, ``router``, ``driver`` (this process)), ``agent_cycle_cpu_ms``,
-``transport_floor_cycle_cpu_ms``, ``target`` and ``target_met`` (achieved >= 0.99, dropped ==
+``agent_path_cycle_cpu_ms`` (``mean`` and ``max`` over the agents of their own
+``state_cycle_cpu_ms``: the CPU of the thread answering a state, decode, decide, encode and the
+hand-over to Zenoh, by ``time.thread_time``), ``transport_floor_cycle_cpu_ms``, ``target`` and
+``target_met`` (achieved >= 0.99, dropped ==
 0, RSS growth < 0.05, cycle < 0.3 ms).
 
     python bench/soak.py [--agents 16] [--rate 100] [--duration 600] [--warmup S]
@@ -298,10 +301,13 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         counts = {robot: sum(marks[1:step + 1]) for robot, marks in answered.items()}
         floor_count = floor_answers[0]
         received = commands_received[0]
-    commands_sent = 0
-    for robot in robots:  # each agent's own count, from its report
+    commands_sent, path_ms = 0, []
+    for robot in robots:  # each agent's own count and its answer's thread CPU, from its report
         lines = (folder / f"agent-{robot}.out").read_text().strip().splitlines()
-        commands_sent += json.loads(lines[-1]).get("commands_sent", 0) if lines else 0
+        own = json.loads(lines[-1]) if lines else {}
+        commands_sent += own.get("commands_sent", 0)
+        if own.get("state_cycle_cpu_ms") is not None:
+            path_ms.append(float(own["state_cycle_cpu_ms"]))
     unanswered = sum(step - count for count in counts.values())
     agent_cpu = [cpu[pid] for pid in agent_pids]
     cycle_ms = 1e3 * sum(agent_cpu) / max(sent, 1)
@@ -326,6 +332,9 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
             "driver": 100.0 * driver_cpu / wall,
             "floor": 100.0 * cpu[floor.pid] / wall},
         "agent_cycle_cpu_ms": cycle_ms,
+        # of it, the thread that answers a state: decode, decide, encode, hand to Zenoh
+        "agent_path_cycle_cpu_ms": ({"mean": statistics.mean(path_ms), "max": max(path_ms)}
+                                    if path_ms else None),
         "transport_floor_cycle_cpu_ms": 1e3 * cpu[floor.pid] / max(floor_sent, 1),
         "floor_unanswered": floor_sent - floor_count,
         "agents_exited": exited,
@@ -357,8 +366,9 @@ def main(argv: list[str] | None = None) -> None:
           f"{report['states_sent']}, {100 * report['achieved_rate_fraction']:.1f} % of the rate "
           f"achieved, RSS growth {100 * report['rss_growth_fraction']:.2f} %, agents' CPU "
           f"{report['cpu_percent']['total']:.0f} % of one core, "
-          f"{report['agent_cycle_cpu_ms']:.3f} ms a cycle (transport floor "
-          f"{report['transport_floor_cycle_cpu_ms']:.3f} ms); target met: "
+          f"{report['agent_cycle_cpu_ms']:.3f} ms a cycle (of it the answering thread "
+          f"{(report['agent_path_cycle_cpu_ms'] or {}).get('mean', float('nan')):.3f} ms; "
+          f"transport floor {report['transport_floor_cycle_cpu_ms']:.3f} ms); target met: "
           f"{report['target_met']}", file=sys.stderr)
     print(json.dumps(report))
 

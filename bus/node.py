@@ -36,13 +36,27 @@ TapCallback = Callable[[str, bytes, int], None]
 
 
 class Subscription:
-    """Handle of one subscription; :meth:`close` undeclares it (also done by ``Bus.close``)."""
+    """Handle of one subscription; :meth:`close` undeclares it (also done by ``Bus.close``).
+
+    Attributes
+    ----------
+    key_expr : str
+        The key expression subscribed to.
+    callbacks : int
+        Samples handled so far (a :meth:`Bus.subscribe` subscription: decoded or dropped).
+    callback_cpu_s : float
+        CPU time of the thread that handled them, summed over :attr:`callbacks`: decoding,
+        the callback and what it publishes (``time.thread_time``), seconds. Zenoh's own
+        receiving and sending threads are not in it.
+    """
 
     def __init__(self, subscriber: Any, key_expr: str) -> None:
         self._subscriber = subscriber
         self._lock = threading.Lock()
         self._closed = False
         self.key_expr = key_expr
+        self.callbacks = 0
+        self.callback_cpu_s = 0.0
 
     def close(self) -> None:
         """Stop receiving (idempotent)."""
@@ -351,12 +365,22 @@ class Bus:
         if not callable(callback):
             raise ValueError("callback: must be callable")
 
-        put, decode = zenoh.SampleKind.PUT, schema.decode
+        put, decode, cpu_time = zenoh.SampleKind.PUT, schema.decode, time.thread_time
+        handled: list[Subscription] = []  # the handle, once declared (for its CPU account)
 
         def on_sample(sample: zenoh.Sample) -> None:
             # runs for every sample: the key is made a string only when something is reported
             if sample.kind != put:
                 return
+            started = cpu_time()
+            try:
+                handle(sample)
+            finally:
+                if handled:  # a figure, not a count that decides: no lock on the sums
+                    handled[0].callbacks += 1
+                    handled[0].callback_cpu_s += cpu_time() - started
+
+        def handle(sample: zenoh.Sample) -> None:
             try:
                 message = decode(sample.payload.to_bytes())
             except MessageError as error:
@@ -375,7 +399,9 @@ class Bus:
                     self._callback_errors += 1
                 logger.exception("subscriber callback for %s raised", str(sample.key_expr))
 
-        return self._declare(key_expr, on_sample)
+        subscription = self._declare(key_expr, on_sample)
+        handled.append(subscription)
+        return subscription
 
     def subscribe_polled(self, key_expr: str, msg_type: type[Message] | None = None,
                          capacity: int = 256) -> PolledSubscription:

@@ -371,8 +371,11 @@ def test_soak_smoke_through_a_real_router():
     report = json.loads(result.stdout.strip().splitlines()[-1])
     for key in ("agents", "rate_hz", "duration_s", "dropped", "achieved_rate_fraction",
                 "rss_growth_fraction", "cpu_percent", "agent_cycle_cpu_ms", "target_met",
-                "transport_floor_cycle_cpu_ms", "commands_lost", "offered_rate_fraction"):
+                "transport_floor_cycle_cpu_ms", "commands_lost", "offered_rate_fraction",
+                "agent_path_cycle_cpu_ms"):
         assert key in report, key
+    path = report["agent_path_cycle_cpu_ms"]  # from the agent's own report
+    assert path is not None and 0.0 < path["mean"] <= path["max"]
     assert report["agents"] == 1
     assert isinstance(report["dropped"], int) and report["dropped"] >= 0
     assert isinstance(report["commands_lost"], int) and report["commands_lost"] >= 0

@@ -177,6 +177,41 @@ def test_two_in_process_peers_exchange_a_message():
     assert receiver.dropped == 0
 
 
+def test_a_subscription_accounts_the_cpu_of_its_callbacks():
+    """Every sample handled (decoded or dropped) is counted, with its thread's CPU time: a
+    callback that burns CPU shows up in callback_cpu_s, one that sleeps does not."""
+    import time
+
+    port = free_loopback_port()
+    done = threading.Event()
+
+    def busy(message: schema.RobotState) -> None:
+        end = time.thread_time() + 0.01  # 10 ms of CPU
+        while time.thread_time() < end:
+            pass
+        if message.stamp >= 3.0:
+            done.set()
+
+    with (
+        Bus(session_config(peer_port=port, environ={})) as sender,
+        Bus(session_config(peer_port=port, environ={})) as receiver,
+    ):
+        burning = receiver.subscribe(keys.robot_state("r1"), busy, schema.RobotState)
+        sleeping = receiver.subscribe(keys.robot_state("r1"), lambda _: time.sleep(0.01),
+                                      schema.RobotState)
+        assert (burning.callbacks, burning.callback_cpu_s) == (0, 0.0)
+        assert sender.wait_for_subscribers(keys.robot_state("r1"), WAIT_S)
+        for stamp in (1.0, 2.0, 3.0):
+            sender.publish(keys.robot_state("r1"), state(stamp=stamp), block=True)
+        assert done.wait(WAIT_S)
+        deadline = time.monotonic() + WAIT_S
+        while sleeping.callbacks < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert burning.callbacks == 3 and sleeping.callbacks == 3
+    assert burning.callback_cpu_s >= 0.03
+    assert sleeping.callback_cpu_s < 0.015  # sleeping is not CPU
+
+
 def test_clients_talk_through_a_router_configured_by_file():
     port = free_loopback_port()
     router_config = zenoh.Config.from_file(str(CONFIGS / "router.json5"))
