@@ -122,6 +122,26 @@ def test_example_specs_parse_and_round_trip():
         assert parse_unsafe_sets(json.loads(text), names) == sets
 
 
+@pytest.mark.parametrize("lower, upper", [
+    ((-1.0, 0.0), (1.0, 2.5)),                          # finite
+    ((-math.inf, -1.0), (1.0, math.inf)),               # unbounded below, unbounded above
+    ((-math.inf, -math.inf), (0.5, 2.0)),               # upper bounds only
+    ((0.0, -2.0), (math.inf, math.inf)),                # lower bounds only
+])
+def test_bounds_round_trip_through_strict_json_exactly(lower, upper):
+    bounds = Bounds(states=("x", "y"), lower=lower, upper=upper, name="limits")
+    text = json.dumps(unsafe_sets_to_json([bounds]), allow_nan=False)  # null, never Infinity
+    assert parse_unsafe_sets(json.loads(text), ("x", "y")) == [bounds]
+
+
+def test_bounds_null_is_no_bound_on_its_side():
+    parsed = parse_unsafe_sets([{"type": "bounds", "states": ["x", "y"],
+                                 "lower": [None, -1.0], "upper": [1.0, None]}], ("x", "y"))
+    assert parsed[0].lower == (-math.inf, -1.0) and parsed[0].upper == (1.0, math.inf)
+    assert parsed[0].to_json()["lower"] == [None, -1.0]
+    assert parsed[0].to_json()["upper"] == [1.0, None]
+
+
 def test_config_safety_table_is_validated_with_the_file_name(tmp_path):
     text = (REPO / "configs/hurdle-2d-unsafe.toml").read_text()
     bad = tmp_path / "bad.toml"

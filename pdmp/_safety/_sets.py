@@ -18,7 +18,7 @@ parsed JSON/TOML; errors name the field, ``unsafe_sets[1].radius: must be > 0, g
   lower bound (the yaw is not affine in the style);
 * :class:`HalfSpace` — ``normal . z >= offset`` (a ceiling, a wall);
 * :class:`Bounds` — the outside of ``[lower, upper]`` per variable (joint or speed limits),
-  a union of half-spaces; a bound may be infinite (none on that side).
+  a union of half-spaces; a bound may be infinite (none on that side; JSON ``null``).
 
 Every set is closed: its boundary counts as unsafe.
 
@@ -67,24 +67,28 @@ VELOCITY_SUFFIX = "_dot"
 
 # ----------------------------------------------------------------------------- validation helpers
 def _numbers(values: Any, where: str, length: int | None = None,
-             allow_infinite: bool = False) -> tuple[float, ...]:
-    """A tuple of finite floats (:func:`finite_number`; :func:`_bound` when ``allow_infinite``),
-    a bad entry named ``where[i]``; a list, a tuple or an array, checked entry by entry (a bool
-    or a string is never a number), then its length."""
+             unbounded: float | None = None) -> tuple[float, ...]:
+    """A tuple of finite floats (:func:`finite_number`), a bad entry named ``where[i]``; a list,
+    a tuple or an array, checked entry by entry (a bool or a string is never a number), then its
+    length. With ``unbounded`` (``-inf`` or ``inf``), the entries are bounds (:func:`_bound`):
+    infinite ones are taken and None reads as ``unbounded``."""
     if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
         raise ValueError(f"{where}: must be a list of numbers, got {values!r}")
-    entry = _bound if allow_infinite else finite_number
-    out = tuple(entry(value, f"{where}[{i}]") for i, value in enumerate(values))
+    if unbounded is None:
+        out = tuple(finite_number(value, f"{where}[{i}]") for i, value in enumerate(values))
+    else:
+        out = tuple(_bound(value, f"{where}[{i}]", unbounded) for i, value in enumerate(values))
     if length is not None and len(out) != length:
         raise ValueError(f"{where}: must have {length} values (one per state), got {len(out)}")
     return out
 
 
-def _bound(value: Any, where: str) -> float:
+def _bound(value: Any, where: str, unbounded: float) -> float:
     """A bound of :class:`Bounds`: a finite float, ``-inf`` or ``inf``, or None (JSON ``null``)
-    read as ``inf``, no upper bound; NaN, a bool or a string is refused."""
+    read as ``unbounded`` (``-inf`` for a lower bound, ``inf`` for an upper one: no bound on that
+    side); NaN, a bool or a string is refused."""
     if value is None:
-        return math.inf
+        return unbounded
     if isinstance(value, (float, np.floating)) and math.isinf(value):
         return float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
@@ -279,8 +283,8 @@ class UnsafeSet(abc.ABC):
 
 
 def _vector_field(instance: Any, name: str, length: int | None,
-                  allow_infinite: bool = False) -> tuple[float, ...]:
-    values = _numbers(getattr(instance, name), name, length, allow_infinite)
+                  unbounded: float | None = None) -> tuple[float, ...]:
+    values = _numbers(getattr(instance, name), name, length, unbounded)
     object.__setattr__(instance, name, values)
     return values
 
@@ -970,10 +974,14 @@ class Bounds(UnsafeSet):
     Attributes
     ----------
     lower : tuple of float
-        Lower bounds (m,), finite or ``-inf``.
+        Lower bounds (m,), finite or ``-inf``; None (JSON ``null``) reads as ``-inf``.
     upper : tuple of float
-        Upper bounds (m,), finite or ``inf`` (None, JSON ``null``, reads as ``inf``), each
+        Upper bounds (m,), finite or ``inf``; None (JSON ``null``) reads as ``inf``. Each
         above its lower bound.
+
+    In JSON (:meth:`to_json`, :func:`parse_unsafe_sets`) ``null`` means "no bound on that
+    side", ``-inf`` in ``lower`` and ``inf`` in ``upper``, in both directions, so that a round
+    trip gives the same set back.
 
     Raises
     ------
@@ -988,8 +996,8 @@ class Bounds(UnsafeSet):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        lower = _vector_field(self, "lower", self.dims, allow_infinite=True)
-        upper = _vector_field(self, "upper", self.dims, allow_infinite=True)
+        lower = _vector_field(self, "lower", self.dims, unbounded=-math.inf)
+        upper = _vector_field(self, "upper", self.dims, unbounded=math.inf)
         for i, (low, high) in enumerate(zip(lower, upper, strict=True)):
             if low == math.inf:
                 raise ValueError(f"lower[{i}]: must not be +inf")
@@ -1069,7 +1077,8 @@ class Bounds(UnsafeSet):
         return _PreparedHalfSpaces(jac, normals, offsets)
 
     def to_json(self) -> dict[str, Any]:
-        """The bounds as a JSON object (``lower``, ``upper``; an infinite bound as ``null``).
+        """The bounds as a JSON object (``lower``, ``upper``; an infinite bound, ``-inf`` in
+        ``lower`` or ``inf`` in ``upper``, as ``null``, which parsing reads back as that bound).
 
         Returns
         -------
