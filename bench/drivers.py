@@ -152,8 +152,8 @@ class TeleportBody:
     def __init__(self) -> None:
         self.position = np.array([0.0, 0.0, 2.0])
 
-    def state(self):  # noqa: ANN201 - sim.px4_endpoint.VehicleKinematics
-        from sim.px4_endpoint import VehicleKinematics
+    def state(self):  # noqa: ANN201 - sim.px4_bodies.VehicleKinematics
+        from sim.px4_bodies import VehicleKinematics
 
         return VehicleKinematics(self.position.copy(), np.zeros(3), np.array([0, 0, 0, 1.0]),
                                  np.zeros(3))
@@ -303,7 +303,8 @@ def _endpoints_child(ports: list[int]) -> None:
     taken (SET_POSITION_TARGET_LOCAL_NED), refused, offboard losses and flight mode."""
     import queue
 
-    from sim.px4_endpoint import PointMassBody, Px4Endpoint
+    from sim.px4_bodies import PointMassBody
+    from sim.px4_endpoint import Px4Endpoint
 
     bodies = [PointMassBody(position_m=_home(k)) for k in range(len(ports))]
     endpoints = [Px4Endpoint(f"uav{k}", port, body)

@@ -135,7 +135,8 @@ class RobotEndpoint:
             if not isinstance(robot, Hexacopter):
                 raise ValueError(f"endpoint {spec.option()}: PX4 flies aerial robots; "
                                  f"{spec.robot_id!r} is a {type(robot).__name__}")
-            from sim.px4_endpoint import HexacopterBody, Px4Endpoint, Px4EndpointSettings
+            from sim.px4_bodies import HexacopterBody
+            from sim.px4_endpoint import Px4Endpoint, Px4EndpointSettings
 
             self.endpoint: Any = Px4Endpoint(
                 spec.robot_id, spec.port, HexacopterBody(robot),

@@ -5,15 +5,9 @@ The endpoint speaks the part of PX4's MAVLink interface that a MAVSDK offboard c
 owns no clock and no thread: the simulator calls :meth:`Px4Endpoint.step` once per control step
 with the simulation time, and every rate, timeout and ``time_boot_ms`` is measured on that time,
 so the vehicle behaves the same at any speed factor. Nothing here calls PyBullet; the body is
-reached through the small :class:`VehicleBody` protocol (:class:`HexacopterBody` adapts
-:class:`sim.hexacopter.Hexacopter`, :class:`PointMassBody` needs nothing but numpy).
-
-Frames
-------
-The simulator's world frame W is ENU (x east, y north, z up) and bodies are FLU. MAVLink's local
-frame is NED with the *same origin* as W (``n = y, e = x, d = -z``, as :mod:`drivers.base`
-documents) and bodies are FRD. With ``T`` the ENU<->NED axis swap and ``F = diag(1, -1, -1)``
-the FLU<->FRD flip, ``R_ned_frd = T R_enu_flu F`` and ``yaw_ned = pi/2 - yaw_enu``.
+reached through the small :class:`~sim.px4_bodies.VehicleBody` protocol (the bodies are in
+:mod:`sim.px4_bodies`, the ENU/FLU <-> NED/FRD conversions in :mod:`sim.px4_frames`). This
+module holds the MAVLink side: modes, commands, set-points, parameters and telemetry.
 
 What the vehicle does
 ---------------------
@@ -46,7 +40,8 @@ where a real one would fall).
 
 Use in the simulator
 --------------------
-One endpoint per PX4 robot, each on its own port, created after the world::
+One endpoint per PX4 robot, each on its own port, created after the world (with
+:class:`sim.px4_bodies.HexacopterBody`)::
 
     endpoint = Px4Endpoint(robot_id, port, HexacopterBody(world.robots[robot_id]),
                            Px4EndpointSettings(ground_z_m=0.525))
@@ -66,17 +61,16 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Final, NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import Any, Final
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from bus.frames import matrix_from_quaternion_xyzw, quaternion_xyzw_from_yaw, wrap_angle
-from bus.validation import finite_number, finite_vector, non_negative_number, positive_number
-
-if TYPE_CHECKING:
-    from sim.hexacopter import Hexacopter
+from bus.frames import wrap_angle
+from bus.validation import finite_number, positive_number
+from sim.px4_bodies import PointMassBody, VehicleBody, VehicleKinematics
+from sim.px4_frames import _quaternion_wxyz_from_matrix, ned_frd_rotation_from_enu_flu, swap_enu_ned
 
 __all__ = [
     "PX4_MAIN_POSCTL",
@@ -86,16 +80,10 @@ __all__ = [
     "PX4_AUTO_LOITER",
     "PX4_AUTO_LAND",
     "ENDPOINT_MODES",
-    "VehicleKinematics",
-    "VehicleBody",
-    "PointMassBody",
-    "HexacopterBody",
     "Px4EndpointSettings",
     "Px4Endpoint",
     "EndpointThread",
     "px4_custom_mode",
-    "swap_enu_ned",
-    "ned_frd_rotation_from_enu_flu",
 ]
 
 logger = logging.getLogger(__name__)
@@ -120,10 +108,6 @@ REFERENCE_LATITUDE_DEG: Final = 47.397742
 REFERENCE_LONGITUDE_DEG: Final = 8.545594
 REFERENCE_ALTITUDE_M: Final = 488.0
 EARTH_RADIUS_M: Final = 6_378_137.0
-
-# ENU <-> NED axis swap (its own inverse) and FLU <-> FRD body flip.
-_SWAP_ENU_NED: Final = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-_FLIP_FLU_FRD: Final = np.diag([1.0, -1.0, -1.0])
 
 # SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK).
 _IGNORE_POSITION: Final = 0b111
@@ -156,231 +140,6 @@ _CAPABILITIES: Final = (
 def px4_custom_mode(main_mode: int, sub_mode: int = 0) -> int:
     """PX4's HEARTBEAT ``custom_mode`` of a main and sub mode: ``main << 16 | sub << 24``."""
     return (int(main_mode) & 0xFF) << 16 | (int(sub_mode) & 0xFF) << 24
-
-
-def swap_enu_ned(vector: np.ndarray) -> np.ndarray:
-    """A world vector in the other frame: ENU -> NED or NED -> ENU (``[a, b, c] -> [b, a, -c]``;
-    the swap is its own inverse).
-
-    Parameters
-    ----------
-    vector : array-like, shape (3,)
-        Position [m], velocity [m/s] or any other vector in one of the two frames.
-
-    Returns
-    -------
-    np.ndarray, shape (3,)
-        The same vector in the other frame.
-    """
-    return _SWAP_ENU_NED @ np.asarray(vector, dtype=float)
-
-
-def ned_frd_rotation_from_enu_flu(quaternion_xyzw: np.ndarray) -> np.ndarray:
-    """Attitude of a FRD body in NED from that of the same body (FLU) in ENU.
-
-    Parameters
-    ----------
-    quaternion_xyzw : array-like, shape (4,)
-        Rotation body FLU -> world ENU, ``[x, y, z, w]``.
-
-    Returns
-    -------
-    np.ndarray, shape (3, 3)
-        ``R_ned_frd = T R_enu_flu F`` (maps FRD body vectors to NED).
-    """
-    return _SWAP_ENU_NED @ matrix_from_quaternion_xyzw(quaternion_xyzw) @ _FLIP_FLU_FRD
-
-
-def _quaternion_wxyz_from_matrix(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` (w >= 0) of a rotation matrix (Shepperd's method)."""
-    r = rotation
-    trace = r[0, 0] + r[1, 1] + r[2, 2]
-    candidates = np.array([trace, r[0, 0], r[1, 1], r[2, 2]])
-    k = int(np.argmax(candidates))
-    if k == 0:
-        s = 2.0 * math.sqrt(max(1.0 + trace, 1e-12))
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s,
-                      (r[1, 0] - r[0, 1]) / s])
-    elif k == 1:
-        s = 2.0 * math.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 1e-12))
-        q = np.array([(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s,
-                      (r[0, 2] + r[2, 0]) / s])
-    elif k == 2:
-        s = 2.0 * math.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 1e-12))
-        q = np.array([(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s,
-                      (r[1, 2] + r[2, 1]) / s])
-    else:
-        s = 2.0 * math.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 1e-12))
-        q = np.array([(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s,
-                      (r[1, 2] + r[2, 1]) / s, 0.25 * s])
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0.0 else -q
-
-
-# ---------------------------------------------------------------------------- bodies
-class VehicleKinematics(NamedTuple):
-    """State of the simulated vehicle, world frame W (ENU), body FLU.
-
-    Attributes
-    ----------
-    position_m : np.ndarray, shape (3,)
-        Base position [m].
-    velocity_m_s : np.ndarray, shape (3,)
-        Base velocity [m/s].
-    quaternion_xyzw : np.ndarray, shape (4,)
-        Rotation body -> W, ``[x, y, z, w]``.
-    angular_velocity_rad_s : np.ndarray, shape (3,)
-        Angular velocity in W [rad/s].
-    """
-
-    position_m: np.ndarray
-    velocity_m_s: np.ndarray
-    quaternion_xyzw: np.ndarray
-    angular_velocity_rad_s: np.ndarray
-
-
-class VehicleBody(Protocol):
-    """What the endpoint needs from the simulated vehicle (world frame W, ENU)."""
-
-    def state(self) -> VehicleKinematics:
-        """The vehicle's state now."""
-        ...
-
-    def set_target(self, position_m: np.ndarray | None, velocity_m_s: np.ndarray,
-                   acceleration_m_s2: np.ndarray, yaw_rad: float | None) -> None:
-        """Fly to ``position_m`` (shape (3,) [m], or None: track ``velocity_m_s`` alone) with
-        feed-forward velocity [m/s] and acceleration [m/s^2] (shape (3,)) at heading
-        ``yaw_rad`` [rad] (None keeps the current target heading)."""
-        ...
-
-    def hold(self) -> None:
-        """Hover (or stay on the ground) where the vehicle is now, at its current heading."""
-        ...
-
-
-@dataclass
-class PointMassBody:
-    """A point mass with a heading: a PD position loop, bounded acceleration and speed.
-
-    ``a = kp (p_t - p) + kd (v_t - v) + a_ff`` (no position term without a position target),
-    its norm clipped to ``max_acceleration_m_s2``; the heading turns toward the target at most
-    ``max_yaw_rate_rad_s``. The body cannot go below ``ground_z_m``. The attitude is level (only
-    the heading is modelled). Advance it with :meth:`step`.
-
-    Attributes
-    ----------
-    position_m : np.ndarray, shape (3,)
-        Position, world frame W (ENU) [m].
-    yaw_rad : float
-        Heading [rad].
-    ground_z_m : float
-        Height of the ground [m].
-    kp : float
-        Position gain [1/s^2].
-    kd : float
-        Velocity gain [1/s].
-    max_acceleration_m_s2 : float
-    max_speed_m_s : float
-    max_yaw_rate_rad_s : float
-    """
-
-    position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    yaw_rad: float = 0.0
-    ground_z_m: float = 0.0
-    kp: float = 16.0
-    kd: float = 8.0
-    max_acceleration_m_s2: float = 8.0
-    max_speed_m_s: float = 5.0
-    max_yaw_rate_rad_s: float = 2.0
-
-    def __post_init__(self) -> None:
-        self.position_m = finite_vector(self.position_m, 3, "PointMassBody.position_m")
-        for name in ("kp", "kd", "max_acceleration_m_s2", "max_speed_m_s",
-                     "max_yaw_rate_rad_s"):
-            setattr(self, name, positive_number(getattr(self, name), f"PointMassBody.{name}"))
-        self.position_m[2] = max(self.position_m[2], self.ground_z_m)
-        self.velocity_m_s = np.zeros(3)
-        self.yaw_rate_rad_s = 0.0
-        self.target_position_m: np.ndarray | None = self.position_m.copy()
-        self.target_velocity_m_s = np.zeros(3)
-        self.target_acceleration_m_s2 = np.zeros(3)
-        self.target_yaw_rad = float(self.yaw_rad)
-
-    def state(self) -> VehicleKinematics:
-        """The body's state (level attitude at its heading)."""
-        return VehicleKinematics(self.position_m.copy(), self.velocity_m_s.copy(),
-                                 quaternion_xyzw_from_yaw(self.yaw_rad),
-                                 np.array([0.0, 0.0, self.yaw_rate_rad_s]))
-
-    def set_target(self, position_m: np.ndarray | None, velocity_m_s: np.ndarray,
-                   acceleration_m_s2: np.ndarray, yaw_rad: float | None) -> None:
-        """Set the reference (see :class:`VehicleBody`)."""
-        self.target_position_m = None if position_m is None else np.array(position_m, float)
-        self.target_velocity_m_s = np.array(velocity_m_s, dtype=float)
-        self.target_acceleration_m_s2 = np.array(acceleration_m_s2, dtype=float)
-        if yaw_rad is not None:
-            self.target_yaw_rad = float(yaw_rad)
-
-    def hold(self) -> None:
-        """Hold the current position and heading."""
-        self.set_target(self.position_m, np.zeros(3), np.zeros(3), self.yaw_rad)
-
-    def step(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` [s] (semi-implicit Euler)."""
-        non_negative_number(dt_s, "dt_s")
-        acceleration = (self.kd * (self.target_velocity_m_s - self.velocity_m_s)
-                        + self.target_acceleration_m_s2)
-        if self.target_position_m is not None:
-            acceleration += self.kp * (self.target_position_m - self.position_m)
-        norm = float(np.linalg.norm(acceleration))
-        if norm > self.max_acceleration_m_s2:
-            acceleration *= self.max_acceleration_m_s2 / norm
-        self.velocity_m_s = self.velocity_m_s + acceleration * dt_s
-        speed = float(np.linalg.norm(self.velocity_m_s))
-        if speed > self.max_speed_m_s:
-            self.velocity_m_s *= self.max_speed_m_s / speed
-        self.position_m = self.position_m + self.velocity_m_s * dt_s
-        if self.position_m[2] <= self.ground_z_m:
-            self.position_m[2] = self.ground_z_m
-            self.velocity_m_s[2] = max(self.velocity_m_s[2], 0.0)
-        yaw_error = wrap_angle(self.target_yaw_rad - self.yaw_rad)
-        max_turn = self.max_yaw_rate_rad_s * dt_s
-        turn = min(max(yaw_error, -max_turn), max_turn)
-        self.yaw_rate_rad_s = turn / dt_s if dt_s > 0.0 else 0.0
-        self.yaw_rad = wrap_angle(self.yaw_rad + turn)
-
-
-class HexacopterBody:
-    """:class:`VehicleBody` of a :class:`sim.hexacopter.Hexacopter` (its position controller).
-
-    Resting on the ground with its arm at ``(0, 0)`` the vehicle's base is about 0.525 m up
-    (the arm hangs below it): use that as ``Px4EndpointSettings.ground_z_m``. Landing detects
-    the touchdown by the vehicle no longer descending anyway.
-
-    Parameters
-    ----------
-    hexacopter : sim.hexacopter.Hexacopter
-        The simulated vehicle; the simulator keeps stepping it.
-    """
-
-    def __init__(self, hexacopter: Hexacopter) -> None:
-        self.hexacopter = hexacopter
-
-    def state(self) -> VehicleKinematics:
-        """The vehicle's base-frame state, world frame (the stamp is not needed here)."""
-        state = self.hexacopter.state(0.0)
-        return VehicleKinematics(state.position_m, state.linear_velocity_mps,
-                                 state.quaternion_xyzw, state.angular_velocity_radps)
-
-    def set_target(self, position_m: np.ndarray | None, velocity_m_s: np.ndarray,
-                   acceleration_m_s2: np.ndarray, yaw_rad: float | None) -> None:
-        """Hand the reference to the cascaded position controller."""
-        self.hexacopter.set_position_target(position_m, velocity_m_s, yaw_rad,
-                                            acceleration_m_s2)
-
-    def hold(self) -> None:
-        """Hover where the vehicle is."""
-        self.hexacopter.hold_position()
 
 
 # ---------------------------------------------------------------------------- settings

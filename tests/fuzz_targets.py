@@ -194,7 +194,8 @@ def _aria_target() -> FuzzTarget:
 def _mavlink_target() -> FuzzTarget:
     from pymavlink.dialects.v20 import common as mavlink
 
-    from sim.px4_endpoint import PointMassBody, Px4Endpoint, Px4EndpointSettings
+    from sim.px4_bodies import PointMassBody
+    from sim.px4_endpoint import Px4Endpoint, Px4EndpointSettings
 
     encoder = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
     seeds = (

@@ -34,15 +34,9 @@ from drivers.px4 import (
     swap_yaw_frames,
     world_angular_velocity,
 )
-from sim.px4_endpoint import (
-    EndpointThread,
-    PointMassBody,
-    Px4Endpoint,
-    Px4EndpointSettings,
-    ned_frd_rotation_from_enu_flu,
-    px4_custom_mode,
-    swap_enu_ned,
-)
+from sim.px4_bodies import PointMassBody
+from sim.px4_endpoint import EndpointThread, Px4Endpoint, Px4EndpointSettings, px4_custom_mode
+from sim.px4_frames import ned_frd_rotation_from_enu_flu, swap_enu_ned
 
 ROBOT = "uav1"
 

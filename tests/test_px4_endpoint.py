@@ -16,20 +16,18 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from bus.frames import quaternion_xyzw_from_yaw
+from sim.px4_bodies import HexacopterBody, PointMassBody
 from sim.px4_endpoint import (
     PX4_AUTO_LAND,
     PX4_AUTO_LOITER,
     PX4_AUTO_TAKEOFF,
     PX4_MAIN_AUTO,
     PX4_MAIN_OFFBOARD,
-    HexacopterBody,
-    PointMassBody,
     Px4Endpoint,
     Px4EndpointSettings,
-    ned_frd_rotation_from_enu_flu,
     px4_custom_mode,
-    swap_enu_ned,
 )
+from sim.px4_frames import ned_frd_rotation_from_enu_flu, swap_enu_ned
 
 GCS_SYSTEM, GCS_COMPONENT = 245, 190
 DT = 0.01
