@@ -30,7 +30,6 @@ answer a lockstep step: they only move the arm.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -38,7 +37,7 @@ from typing import Final
 import numpy as np
 
 from bus import schema
-from bus.validation import finite_vector
+from bus.validation import finite_number, finite_vector
 
 __all__ = [
     "AERIAL_POSITION_LENGTH",
@@ -98,9 +97,7 @@ class AerialSetpoint:
                                           "AerialSetpoint.acceleration_m_s2"))
         object.__setattr__(self, "arm_joints_rad",
                            finite_vector(self.arm_joints_rad, 2, "AerialSetpoint.arm_joints_rad"))
-        if not math.isfinite(float(self.yaw_rad)):
-            raise ValueError(f"AerialSetpoint.yaw_rad: must be finite, got {self.yaw_rad!r}")
-        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+        object.__setattr__(self, "yaw_rad", finite_number(self.yaw_rad, "AerialSetpoint.yaw_rad"))
 
 
 @dataclass(frozen=True)
@@ -120,10 +117,8 @@ class GroundSetpoint:
 
     def __post_init__(self) -> None:
         for name in ("linear_m_s", "angular_rad_s"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise ValueError(f"GroundSetpoint.{name}: must be finite, got {value!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name,
+                               finite_number(getattr(self, name), f"GroundSetpoint.{name}"))
 
 
 @dataclass(frozen=True)
@@ -144,9 +139,7 @@ class HoldSetpoint:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m",
                            finite_vector(self.position_m, 3, "HoldSetpoint.position_m"))
-        if not math.isfinite(float(self.yaw_rad)):
-            raise ValueError(f"HoldSetpoint.yaw_rad: must be finite, got {self.yaw_rad!r}")
-        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+        object.__setattr__(self, "yaw_rad", finite_number(self.yaw_rad, "HoldSetpoint.yaw_rad"))
 
 
 @dataclass(frozen=True)
@@ -221,20 +214,21 @@ def parse_command(command: schema.Command) -> Setpoint:
     Raises
     ------
     ValueError
-        If the number of values does not match the kind's layout.
+        If the values are not a vector of the kind's length (``"Command.values: must have 2
+        values for kind 'velocity', got 3"``; ``got shape (...)`` when not a vector).
     """
     values = np.asarray(command.values, dtype=float)
+    got = values.shape[0] if values.ndim == 1 else f"shape {values.shape}"
     if command.kind == "arm":
         if values.shape not in ((2,), (4,)):
             raise ValueError(f"Command.values: must have 2 (aerial) or 4 (ground) joint values "
-                             f"for kind 'arm', got {values.shape[0]}")
+                             f"for kind 'arm', got {got}")
         return ArmSetpoint(values)
     expected = {"position": AERIAL_POSITION_LENGTH, "velocity": GROUND_VELOCITY_LENGTH,
                 "hold": HOLD_LENGTH}[command.kind]
     if values.shape != (expected,):
         raise ValueError(
-            f"Command.values: must have {expected} values for kind {command.kind!r}, "
-            f"got {values.shape[0]}"
+            f"Command.values: must have {expected} values for kind {command.kind!r}, got {got}"
         )
     if command.kind == "position":
         return AerialSetpoint(values[:3], values[3], values[4:7], values[7:10], values[10:12])

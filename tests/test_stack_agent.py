@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import types
 
 import numpy as np
 import pytest
@@ -344,6 +345,34 @@ def test_set_point_layouts_round_trip():
         parse_command(schema.Command(0.0, "g1", "velocity", [1.0, 2.0, 3.0]))
     with pytest.raises(ValueError, match="velocity_m_s"):
         AerialSetpoint([1, 2, 3], 0.0, [0, 0], [0, 0, 0], [0, 0])
+
+
+@pytest.mark.parametrize("kind", ["position", "velocity", "hold", "arm"])
+def test_parse_command_refuses_a_0_d_values_naming_the_field(kind):
+    # a Command refuses 0-d values itself; parse_command takes anything with kind and values
+    command = types.SimpleNamespace(kind=kind, values=np.float64(0.4))
+    with pytest.raises(ValueError, match=r"^Command\.values: must have .*, got shape \(\)$"):
+        parse_command(command)
+
+
+@pytest.mark.parametrize("yaw", ["0.5", True, None, [0.5]])
+def test_set_point_yaw_must_be_a_number(yaw):
+    with pytest.raises(ValueError, match=r"^AerialSetpoint\.yaw_rad: must be a finite number, "
+                                         r"got "):
+        AerialSetpoint([1, 2, 3], yaw, [0, 0, 0], [0, 0, 0], [0, 0])
+    with pytest.raises(ValueError, match=r"^HoldSetpoint\.yaw_rad: must be a finite number, "
+                                         r"got "):
+        HoldSetpoint([1.0, 2.0, 0.0], yaw)
+    assert HoldSetpoint([1.0, 2.0, 0.0], np.float32(0.5)).yaw_rad == 0.5
+    assert type(HoldSetpoint([1.0, 2.0, 0.0], 1).yaw_rad) is float
+
+
+@pytest.mark.parametrize("value", ["0.5", True, math.nan])
+def test_ground_set_point_must_be_numbers(value):
+    with pytest.raises(ValueError, match=r"^GroundSetpoint\.linear_m_s: must be a finite number"):
+        GroundSetpoint(value, 0.0)
+    with pytest.raises(ValueError, match=r"^GroundSetpoint\.angular_rad_s: must be a finite "):
+        GroundSetpoint(0.0, value)
 
 
 class RecordingDriver(Driver):
