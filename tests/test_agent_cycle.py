@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from agents.controllers import DesiredState, GroundPIController, GroundPIGains, TrajectoryBuffer
-from bus import schema
+from bus import codec, schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.schema import MessageError
 from drivers.base import Driver, GroundSetpoint
@@ -58,10 +58,10 @@ def test_fast_paths_give_the_bytes_and_messages_of_the_full_path():
         schema.encode(first)  # makes the plans
         schema.decode(schema.encode(first))
         payload = schema.encode(second)  # the fast path from here on
-        assert payload == schema._encode_validated(second)
+        assert payload == codec._encode_validated(second)
         decoded = schema.decode(payload)
         assert decoded == second
-        slow, _ = schema._decode_validated(memoryview(payload), len(payload))
+        slow, _ = codec._decode_validated(memoryview(payload), len(payload))
         assert decoded == slow
         assert list(vars(decoded)) == list(vars(slow))  # the same fields, in the same order
         for name in type(second).ARRAYS:
@@ -98,7 +98,7 @@ def test_fast_decode_refuses_what_the_full_path_refuses_with_its_error():
     for case, payload in cases.items():
         expected = None
         try:
-            schema._decode_validated(memoryview(payload).cast("B"), len(payload))
+            codec._decode_validated(memoryview(payload).cast("B"), len(payload))
         except MessageError as error:
             expected = str(error)
         assert expected is not None, case
@@ -140,10 +140,10 @@ def test_plans_keep_zero_and_negative_zero_apart():
 
 
 def test_plans_are_bounded():
-    for index in range(schema._PLAN_LIMIT + 10):
+    for index in range(codec._PLAN_LIMIT + 10):
         schema.decode(schema.encode(schema.Heartbeat(1.0, "r1", "ok", f"detail {index}")))
-    assert len(schema._DECODE_PLANS) <= schema._PLAN_LIMIT
-    assert len(schema._ENCODE_PLANS) <= schema._PLAN_LIMIT
+    assert len(codec._DECODE_PLANS) <= codec._PLAN_LIMIT
+    assert len(codec._ENCODE_PLANS) <= codec._PLAN_LIMIT
 
 
 # ---------------------------------------------------------------- controllers, bit for bit

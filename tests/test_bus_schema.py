@@ -500,7 +500,7 @@ def test_fuzzed_payloads_are_refused_with_a_message_error(noise, cut, splice):
 def test_cached_metadata_never_mixes_up_values():
     """Metadata is serialized and parsed once per distinct content (a 100 Hz agent's codec
     cost); values that hash alike must still serialize apart."""
-    from bus.schema import _hashable, _metadata_bytes
+    from bus.codec import _hashable, _metadata_bytes
 
     shapes = (("values", (1,)),)
     as_true = _metadata_bytes((("flag", _hashable(True)),), shapes)
