@@ -24,14 +24,13 @@ All mappings share ``fit(env_params (M, k), outputs (M, d))`` and
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import minimize
 
-from pdmp._checks import as_matrix, check_finite, check_positive
+from pdmp._checks import as_matrix, check_finite, check_positive, non_negative_number
 
 __all__ = ["Prediction", "GPRMapping", "LinearMapping", "LWRMapping", "make_mapping"]
 
@@ -160,11 +159,10 @@ class GPRMapping:
         check_positive(jitter, "jitter")
         if mean not in ("constant", "linear"):
             raise ValueError(f"mean: expected 'constant' or 'linear', got {mean!r}")
-        if not (isinstance(noise, int | float) and math.isfinite(noise) and noise >= 0.0):
-            raise ValueError(f"noise: must be a finite number >= 0, got {noise!r}")
+        noise = non_negative_number(noise, "noise")
         check_positive(trend_ridge, "trend_ridge")
         self.mean = mean
-        self.noise = float(noise)
+        self.noise = noise
         self.trend_ridge = float(trend_ridge)
         low, high = lengthscale_bounds
         check_positive(low, "lengthscale_bounds[0]")

@@ -120,10 +120,13 @@ def test_gpr_arrays_round_trip_with_trend_and_noise_and_old_files_load(data):
 def test_gpr_options_are_checked():
     with pytest.raises(ValueError, match="mean: expected 'constant' or 'linear'"):
         GPRMapping(mean="quadratic")
-    with pytest.raises(ValueError, match="noise: must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"^noise: must be >= 0, got -0.1$"):
         GPRMapping(noise=-0.1)
-    with pytest.raises(ValueError, match="noise"):
-        GPRMapping(noise=float("nan"))
+    for bad in (float("nan"), True, "0.01"):
+        with pytest.raises(ValueError, match=r"^noise: must be a finite number, got "):
+            GPRMapping(noise=bad)
+    assert GPRMapping(noise=np.float64(0.01)).noise == 0.01  # a numpy number is a number
+    assert type(GPRMapping(noise=np.float32(0.5)).noise) is float
     with pytest.raises(ValueError, match="trend_ridge"):
         GPRMapping(trend_ridge=0.0)
     assert make_mapping("gpr", mean="linear", noise=0.01).noise == 0.01

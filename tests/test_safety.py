@@ -430,6 +430,21 @@ def test_thesis_qp_at_one_step_by_hand(hurdle):
     assert nearest.distance < 1e-8 and nearest.nearest_step == step
 
 
+@pytest.mark.parametrize("regularization, message", [
+    (-1e-3, "regularization: must be >= 0, got -0.001"),
+    (math.inf, "regularization: must be a finite number, got inf"),
+    (True, "regularization: must be a finite number, got True"),
+    ("1e-9", "regularization: must be a finite number, got '1e-9'"),
+])
+def test_thesis_qp_regularization_is_a_number_at_least_zero(hurdle, regularization, message):
+    scenario, _, primitive, q0, goal = hurdle
+    closed = primitive.closed_form()
+    with pytest.raises(ValueError) as error:
+        nearest_style_to_state(closed, scenario.state_names, ["x", "y"], np.array([1.0, 0.5]),
+                               q0, goal, steps=[400], regularization=regularization)
+    assert str(error.value) == message
+
+
 def test_thesis_qp_over_all_steps_is_optimal(hurdle):
     scenario, _, primitive, q0, goal = hurdle
     closed = primitive.closed_form()

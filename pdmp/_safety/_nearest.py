@@ -8,13 +8,12 @@ unsafe state.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from pdmp._checks import as_vector
+from pdmp._checks import as_vector, non_negative_number
 from pdmp._rollout import ClosedForm
 from pdmp._safety._sets import resolve_states
 
@@ -141,8 +140,7 @@ def nearest_style_to_state(
         )
     if not np.all(np.isfinite(target)):
         raise ValueError("unsafe_state: NaN or inf")
-    if regularization < 0 or not math.isfinite(regularization):
-        raise ValueError(f"regularization: must be a finite number >= 0, got {regularization!r}")
+    regularization = non_negative_number(regularization, "regularization")
     reference = (np.zeros(n_styles) if reference_style is None
                  else as_vector(reference_style, "reference_style", n_styles))
     psi_q, psi_v = closed_form.psi(q0, goal)
