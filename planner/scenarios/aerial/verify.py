@@ -50,6 +50,7 @@ the same values in the same order as before, to round-off of sums of three squar
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -167,6 +168,19 @@ def segment_bound(clearance: np.ndarray, steps: np.ndarray) -> np.ndarray:
     return 0.5 * (clearance[:-1] + clearance[1:] - steps)
 
 
+@functools.lru_cache(maxsize=64)
+def _coarse_samples(count: int, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The coarse sample indices (every ``stride``-th and the last) of a motion of ``count``
+    samples, the starts of their runs and the run of each step (K,). Cached across verifiers:
+    a verifier is made per environment, a motion's length repeats (read-only arrays)."""
+    coarse = np.unique(np.append(np.arange(0, count, stride), count - 1))
+    run_of_step = np.repeat(np.arange(len(coarse) - 1), np.diff(coarse))
+    arrays = (coarse, coarse[:-1], run_of_step)
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
+
+
 class EnvelopeVerifier:
     """Proves (or refutes) ``min c >= required_m`` over a whole motion among obstacles.
 
@@ -195,7 +209,6 @@ class EnvelopeVerifier:
         self._boxes = [None if not isinstance(o, Box) else
                        (*(float(v) for v in o.center), *(float(v) for v in o.half_size))
                        for o in self.obstacles]
-        self._coarse: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def steps(self, positions: np.ndarray) -> np.ndarray:
         """(K,) ``D_k = |p_{k+1} - p_k| + (L/2) |psi_{k+1} - psi_k|`` of (K + 1, >= 4) poses."""
@@ -297,13 +310,8 @@ class EnvelopeVerifier:
 
     def _coarse_samples(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The coarse sample indices of a motion of ``count`` samples, the starts of their
-        runs and the run of each step (cached per ``count``)."""
-        if count not in self._coarse:
-            coarse = np.unique(np.append(np.arange(0, count, self.stride), count - 1))
-            # (K,) the run each step belongs to
-            run_of_step = np.repeat(np.arange(len(coarse) - 1), np.diff(coarse))
-            self._coarse[count] = (coarse, coarse[:-1], run_of_step)
-        return self._coarse[count]
+        runs and the run of each step (:func:`_coarse_samples`)."""
+        return _coarse_samples(count, self.stride)
 
     def margin(self, positions: np.ndarray) -> float:
         """A value with the sign of ``(proven min clearance) - required_m``.
