@@ -54,7 +54,6 @@ import argparse
 import errno
 import json
 import logging
-import math
 import os
 import queue
 import signal
@@ -72,6 +71,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 from bus import keys, mcap_schemas, schema
 from bus.node import Bus
 from bus.session import session_config
+from bus.validation import positive_number_or_none
 
 logger = logging.getLogger(__name__)
 
@@ -572,13 +572,7 @@ class Player:
         patterns: Sequence[str] | None = None,
         speed: float | None = 1.0,
     ) -> None:
-        if speed is not None and (
-            isinstance(speed, bool)
-            or not isinstance(speed, int | float)
-            or not math.isfinite(speed)
-            or speed <= 0.0
-        ):
-            raise ValueError(f"speed: must be a finite number > 0 or None, got {speed!r}")
+        speed = positive_number_or_none(speed, "speed")
         if isinstance(patterns, str):
             raise ValueError(f"patterns: must be a sequence of key expressions, "
                              f"got one str {patterns!r}")

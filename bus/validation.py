@@ -1,9 +1,10 @@
 """Input checks of the stack's side, one module: the wire's (messages and the typed reports
 they carry: :class:`MessageError`, :func:`real`, :func:`canonical_json`) and the processes'
 (sim, drivers, command layouts: :func:`finite_number`, :func:`positive_number`,
-:func:`non_negative_number`, :func:`finite_numbers`, :func:`finite_vector`, which raise a plain
-``ValueError``). One message style, the method's: the field name, a colon, what was expected,
-then what was got (``"speed: must be > 0, got -1"``). The method (``pdmp``) has its own module,
+:func:`positive_number_or_none`, :func:`non_negative_number`, :func:`finite_numbers`,
+:func:`finite_vector`, which raise a plain ``ValueError``). One message style, the method's:
+the field name, a colon, what was expected, then what was got
+(``"speed: must be > 0, got -1"``). The method (``pdmp``) has its own module,
 ``pdmp._checks``, in that style: it imports nothing of the stack."""
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["MessageError", "real", "canonical_json", "str_keyed", "finite_number",
-           "positive_number", "non_negative_number", "finite_numbers", "finite_vector"]
+           "positive_number", "positive_number_or_none", "non_negative_number", "finite_numbers",
+           "finite_vector"]
 
 
 class MessageError(ValueError):
@@ -94,6 +96,19 @@ def positive_number(value: object, field_name: str) -> float:
     if number <= 0.0:
         raise ValueError(f"{field_name}: must be > 0, got {value!r}")
     return number
+
+
+def positive_number_or_none(value: object, field_name: str, none: str = "None") -> float | None:
+    """``value`` as a finite float > 0, or None for None (a speed: None for as fast as possible);
+    else ValueError ``"<field_name>: must be a finite number > 0 or <none>, got <value>"``, where
+    ``none`` says what None means (``"None (lockstep)"``)."""
+    if value is None:
+        return None
+    try:
+        return positive_number(value, field_name)
+    except ValueError:  # not a number, or not one > 0: the message names None too
+        raise ValueError(f"{field_name}: must be a finite number > 0 or {none}, "
+                         f"got {value!r}") from None
 
 
 def non_negative_number(value: object, field_name: str) -> float:

@@ -78,7 +78,7 @@ from bus.commands import AerialSetpoint, GroundSetpoint, HoldSetpoint, parse_com
 from bus.node import Bus
 from bus.reports import ClothReport, PayloadReport, PhysicsReport
 from bus.setup import SimSetup
-from bus.validation import non_negative_number, positive_number
+from bus.validation import non_negative_number, positive_number, positive_number_or_none
 from sim.endpoints import EndpointSpec, RobotEndpoint, check_speed
 from sim.hexacopter import Hexacopter
 from sim.obstacles import BoxSpec, CylinderSpec, HangerSpec, PileSpec
@@ -269,8 +269,8 @@ class SimNode:
     Raises
     ------
     ValueError
-        Unknown agents or endpoint robots, an endpoint that does not fit its robot, or
-        endpoints in lockstep.
+        A ``speed`` that is neither a finite number > 0 nor None, unknown agents or endpoint
+        robots, an endpoint that does not fit its robot, or endpoints in lockstep.
     """
 
     def __init__(
@@ -286,8 +286,7 @@ class SimNode:
         viz: Viz | None = None,
         endpoints: Sequence[EndpointSpec] = (),
     ) -> None:
-        if speed is not None and not (math.isfinite(speed) and speed > 0.0):
-            raise ValueError(f"speed: must be > 0 or None (lockstep), got {speed!r}")
+        speed = positive_number_or_none(speed, "speed", "None (lockstep)")
         check_speed(speed, tuple(endpoints))
         self.bus = bus
         self.world = world

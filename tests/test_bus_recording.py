@@ -454,6 +454,17 @@ def test_player_filters_keys_and_paces_at_the_speed_factor(tmp_path):
         Player(tmp_path / "missing.mcap", player_bus)
 
 
+@pytest.mark.parametrize("speed", [0.0, -1, math.inf, math.nan, True, "2"])
+def test_player_speed_is_a_number_above_zero_or_none(tmp_path, speed):
+    # speed is checked before the file: no recording or bus needed
+    with pytest.raises(ValueError) as error:
+        Player(tmp_path / "missing.mcap", None, speed=speed)
+    assert str(error.value) == f"speed: must be a finite number > 0 or None, got {speed!r}"
+    for fine in (None, 2, 0.5, np.float32(2.0), np.int64(3)):
+        with pytest.raises(ValueError, match="does not exist"):  # the speed passed
+            Player(tmp_path / "missing.mcap", None, speed=fine)
+
+
 def test_player_stops_when_asked(tmp_path):
     path = tmp_path / "run.mcap"
     write(path, sample_traffic())

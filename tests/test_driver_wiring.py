@@ -149,6 +149,15 @@ def test_endpoint_specs_parse_and_lockstep_is_refused():
     check_speed(1.0, [spec])
 
 
+@pytest.mark.parametrize("speed", [0.0, -1.0, math.inf, True, "1"])
+def test_the_sim_node_speed_is_a_number_above_zero_or_none(speed):
+    # the speed is the first thing SimNode checks: no world or bus needed
+    with pytest.raises(ValueError) as error:
+        SimNode(None, None, None, [], speed=speed)
+    assert str(error.value) == (f"speed: must be a finite number > 0 or None (lockstep), "
+                                f"got {speed!r}")
+
+
 @pytest.fixture
 def aerial_world():
     settings = SimSettings(command_timeout_s=0.05)
