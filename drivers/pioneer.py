@@ -75,7 +75,7 @@ import numpy as np
 
 from bus import aria, schema
 from bus.frames import wrap_angle
-from bus.validation import positive_number
+from bus.validation import finite_numbers, positive_number
 from drivers.base import (
     Driver,
     DriverError,
@@ -241,12 +241,12 @@ class PioneerSettings:
         if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 1:
             raise ValueError(f"PioneerSettings.handshake_attempts: must be an int >= 1, "
                              f"got {attempts!r}")
-        origin = tuple(self.origin_pose) if isinstance(self.origin_pose, list | tuple) else ()
-        if len(origin) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                                       and math.isfinite(v) for v in origin):
+        origin = self.origin_pose
+        if not isinstance(origin, list | tuple) or len(origin) != 3:
             raise ValueError(f"PioneerSettings.origin_pose: must be three finite numbers "
-                             f"(x [m], y [m], yaw [rad]), got {self.origin_pose!r}")
-        object.__setattr__(self, "origin_pose", tuple(float(v) for v in origin))
+                             f"(x [m], y [m], yaw [rad]), got {origin!r}")
+        object.__setattr__(self, "origin_pose",
+                           finite_numbers(origin, "PioneerSettings.origin_pose"))
         if not isinstance(self.params, aria.RobotParams):
             raise ValueError(f"PioneerSettings.params: must be a bus.aria.RobotParams, "
                              f"got {type(self.params).__name__}")

@@ -48,7 +48,7 @@ import numpy as np
 
 from bus import aria
 from bus.frames import wrap_angle, yaw_from_quaternion_xyzw
-from bus.validation import finite_number, finite_vector, positive_number
+from bus.validation import finite_number, finite_vector, non_negative_number, positive_number
 from sim.bodies import base_frame_state
 from sim.pioneer import PioneerArm, wheel_speeds_from_twist
 
@@ -145,8 +145,7 @@ class UnicycleBody:
 
     def advance(self, dt_s: float) -> None:
         """Integrate the twist over ``dt_s`` [s] exactly (an arc of constant curvature)."""
-        if not math.isfinite(dt_s) or dt_s < 0:
-            raise ValueError(f"UnicycleBody.advance dt_s: must be finite and >= 0, got {dt_s}")
+        dt_s = non_negative_number(dt_s, "UnicycleBody.advance dt_s")
         with self._lock:
             if any(self._stall):
                 return

@@ -804,6 +804,40 @@ def test_endpoint_limits_vel2_stops_seto_and_close_from_a_raw_host(sim):
         host.close()
 
 
+@pytest.mark.parametrize("origin, message", [
+    ((0.0, 1.0), "PioneerSettings.origin_pose: must be three finite numbers (x [m], y [m], "
+                 "yaw [rad]), got (0.0, 1.0)"),
+    ("0 0 0", "PioneerSettings.origin_pose: must be three finite numbers (x [m], y [m], "
+              "yaw [rad]), got '0 0 0'"),
+    ((0.0, 1.0, True), "PioneerSettings.origin_pose[2]: must be a finite number, got True"),
+    ((0.0, "1", 0.0), "PioneerSettings.origin_pose[1]: must be a finite number, got '1'"),
+    ((math.nan, 1.0, 0.0), "PioneerSettings.origin_pose[0]: must be a finite number, got nan"),
+])
+def test_the_pioneer_origin_pose_is_three_finite_numbers(origin, message):
+    with pytest.raises(ValueError) as error:
+        PioneerSettings(origin_pose=origin)
+    assert str(error.value) == message
+    pose = PioneerSettings(origin_pose=[np.float32(1.5), np.int64(2), 0]).origin_pose
+    assert pose == (1.5, 2.0, 0.0) and all(type(v) is float for v in pose)
+
+
+@pytest.mark.parametrize("dt_s, message", [
+    (-0.1, "UnicycleBody.advance dt_s: must be >= 0, got -0.1"),
+    (math.inf, "UnicycleBody.advance dt_s: must be a finite number, got inf"),
+    (True, "UnicycleBody.advance dt_s: must be a finite number, got True"),
+    ("0.1", "UnicycleBody.advance dt_s: must be a finite number, got '0.1'"),
+])
+def test_the_unicycle_body_advances_by_a_finite_time_at_least_zero(dt_s, message):
+    body = UnicycleBody()
+    body.set_velocity(1.0, 0.0)
+    with pytest.raises(ValueError) as error:
+        body.advance(dt_s)
+    assert str(error.value) == message
+    body.advance(np.float32(0.5))
+    body.advance(0)
+    assert body.pose()[0] == pytest.approx(0.5)
+
+
 def test_endpoint_and_bodies_check_their_inputs():
     from sim.pioneer_endpoint import MotionLimits
 
