@@ -164,8 +164,12 @@ def main() -> None:
                         help="seed of the learned-plan sample (never a demonstration seed)")
     parser.add_argument("--time-repeats", type=int, default=5)
     args = parser.parse_args()
-    if args.budget <= 0 or args.envs < 1 or args.repeats < 1 or args.learned_envs < 1:
-        parser.error("--budget, --envs, --repeats and --learned-envs must be positive")
+    if args.budget <= 0:
+        parser.error(f"--budget: must be > 0, got {args.budget!r}")
+    for flag, count in (("--envs", args.envs), ("--repeats", args.repeats),
+                        ("--learned-envs", args.learned_envs)):
+        if count < 1:
+            parser.error(f"{flag}: must be >= 1, got {count!r}")
 
     from ompl import util as ou
 

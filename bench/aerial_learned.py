@@ -151,8 +151,10 @@ def main() -> None:
     parser.add_argument("--worker", default="", help=argparse.SUPPRESS)
     parser.add_argument("--out", default="", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.envs < 1 or args.repeats < 1 or args.rounds < 1:
-        parser.error("--envs, --repeats and --rounds must be positive")
+    for flag, count in (("--envs", args.envs), ("--repeats", args.repeats),
+                        ("--rounds", args.rounds)):
+        if count < 1:
+            parser.error(f"{flag}: must be >= 1, got {count!r}")
     if args.worker:
         worker(Path(args.worker), args.config, args.envs, args.seed, args.repeats,
                Path(args.out))
