@@ -272,8 +272,8 @@ def _class_line(name: str) -> str:
 
 
 def wire(stacks: Sequence[StackSpec]) -> str:
-    sources = ("the stack files (configs/stack/*.toml), bus/keys.py (KEY_TYPES), bus/schema.py "
-               "and the stacks' [sim]/[agent] settings")
+    sources = ("the stack files (configs/stack/*.toml), bus/keys.py (KEY_TYPES), bus/messages.py "
+               "(through bus.schema) and the stacks' [sim]/[agent] settings")
     parts = [HEADER.format(sources=sources), "# Wire contract\n",
              "Every key is `<namespace>/<entity>/<entity_id>/<stream>` (bus/keys.py); below "
              "relative to the namespace. Which `bus.schema` message travels on a stream "
