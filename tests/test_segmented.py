@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import types
+import typing
 
 import numpy as np
 import pytest
@@ -202,6 +204,31 @@ def test_a_demonstrated_mission_is_reproduced_with_continuous_switches(model: Se
     for row in switch_jumps(plan, *demo_steps(dt)):
         assert row["position_ratio"] <= 1.05
         assert row["velocity_ratio"] <= 1.5
+
+
+def _conforms(value: object, hint: object) -> bool:
+    """Whether ``value`` is of the type ``hint`` (a class, a union, or list / dict of them)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is None:
+        return isinstance(value, hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_conforms(value, arg) for arg in args)
+    if origin is list:
+        return isinstance(value, list) and all(_conforms(item, args[0]) for item in value)
+    if origin is dict:
+        return isinstance(value, dict) and all(_conforms(k, args[0]) and _conforms(v, args[1])
+                                               for k, v in value.items())
+    raise AssertionError(f"no check for {hint}")
+
+
+def test_switch_jumps_returns_what_its_annotation_says(model: SegPDMP):
+    from pdmp._segmented._model import MissionPlan
+
+    dt = DURATION_S / (N_SAMPLES - 1)
+    rows = switch_jumps(demo_mission(model, ENVIRONMENTS[3], dt))
+    assert rows and len(rows[0]["position_step"]) == 2
+    hint = typing.get_type_hints(switch_jumps, localns={"MissionPlan": MissionPlan})["return"]
+    assert _conforms(rows, hint), (hint, rows[0])
 
 
 def restarted_from_rest(model: SegPDMP, plan: object, env: tuple[float, float], dt: float

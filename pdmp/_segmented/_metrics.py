@@ -94,7 +94,7 @@ def switch_jumps(
     plan: MissionPlan,
     reference_position_step: np.ndarray | None = None,
     reference_velocity_step: np.ndarray | None = None,
-) -> list[dict[str, float]]:
+) -> list[dict[str, float | list[float]]]:
     """Continuity at every phase switch of a mission, per state variable.
 
     For the switch sample ``b`` and each variable ``n``: the position step
@@ -114,10 +114,11 @@ def switch_jumps(
 
     Returns
     -------
-    list of dict
-        Per switch the sample ``index``, ``position_ratio`` and ``velocity_ratio`` (the worst
-        variable; near or below 1: the switch is as smooth as the reference motion) and the raw
-        steps ``position_step`` and ``velocity_step`` (N values each, as lists).
+    list of dict of str to float or list of float
+        Per switch, floats: the sample ``index`` (a whole number), ``position_ratio`` and
+        ``velocity_ratio`` (the worst variable; near or below 1: the switch is as smooth as the
+        reference motion); lists of N floats: the raw steps ``position_step`` and
+        ``velocity_step``.
 
     Raises
     ------
