@@ -52,6 +52,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._args import refuse_bad
 from pdmp._config import configs_dir
 from planner.scenarios import load_scenario
 from planner.scenarios.aerial.geometry import centre_lengths
@@ -164,12 +165,10 @@ def main() -> None:
                         help="seed of the learned-plan sample (never a demonstration seed)")
     parser.add_argument("--time-repeats", type=int, default=5)
     args = parser.parse_args()
-    if args.budget <= 0:
-        parser.error(f"--budget: must be > 0, got {args.budget!r}")
-    for flag, count in (("--envs", args.envs), ("--repeats", args.repeats),
-                        ("--learned-envs", args.learned_envs)):
-        if count < 1:
-            parser.error(f"{flag}: must be >= 1, got {count!r}")
+    refuse_bad(parser, [("--budget", args.budget, "> 0"), ("--envs", args.envs, ">= 1"),
+                        ("--repeats", args.repeats, ">= 1"),
+                        ("--learned-envs", args.learned_envs, ">= 1"),
+                        ("--time-repeats", args.time_repeats, ">= 1")])
 
     from ompl import util as ou
 

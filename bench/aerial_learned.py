@@ -141,6 +141,9 @@ def figures(run: dict[str, Any]) -> dict[str, float]:
 
 
 def main() -> None:
+    sys.path.insert(0, str(ROOT))  # bench._args (the workers import their own revision's code)
+    from bench._args import refuse_bad
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=CONFIG, help="relative to the repository root")
     parser.add_argument("--envs", type=int, default=300)
@@ -151,10 +154,8 @@ def main() -> None:
     parser.add_argument("--worker", default="", help=argparse.SUPPRESS)
     parser.add_argument("--out", default="", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    for flag, count in (("--envs", args.envs), ("--repeats", args.repeats),
-                        ("--rounds", args.rounds)):
-        if count < 1:
-            parser.error(f"{flag}: must be >= 1, got {count!r}")
+    refuse_bad(parser, [("--envs", args.envs, ">= 1"), ("--repeats", args.repeats, ">= 1"),
+                        ("--rounds", args.rounds, ">= 1")])
     if args.worker:
         worker(Path(args.worker), args.config, args.envs, args.seed, args.repeats,
                Path(args.out))

@@ -64,6 +64,7 @@ import numpy as np
 sys.path[:] = [str(Path(__file__).resolve().parent.parent)] + [
     entry for entry in sys.path if Path(entry or ".").resolve() != Path(__file__).resolve().parent]
 
+from bench._args import refuse_bad  # noqa: E402
 from bench._proc import cpu_seconds  # noqa: E402
 from drivers.base import (  # noqa: E402
     AerialSetpoint,
@@ -726,8 +727,10 @@ def main() -> None:
         else:
             _drivers_child(ports, args.duration, args.rate)
         return
-    if args.trials < 2 or args.duration <= 0 or args.agents < 1 or args.rate <= 0:
-        parser.error("need --trials >= 2, --duration > 0, --agents >= 1, --rate > 0")
+    if args.trials < 2:
+        parser.error(f"--trials: must be >= 2, got {args.trials!r}")
+    refuse_bad(parser, [("--duration", args.duration, "> 0"), ("--agents", args.agents, ">= 1"),
+                        ("--rate", args.rate, "> 0")])
     trips = round_trips(args.trials)
     drivers_only = drivers_only_cpu(args.agents, args.duration, args.rate)
     with tempfile.TemporaryDirectory(prefix="pdmp-bench-drivers-") as folder:

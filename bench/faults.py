@@ -1211,6 +1211,10 @@ def reanalyse(path: Path, out: Path | None) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if str(ROOT) not in sys.path:  # bench._args: the root, not bench/, on the import path
+        sys.path.insert(0, str(ROOT))
+    from bench._args import refuse_bad
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--seed", type=int, default=1)
@@ -1238,8 +1242,7 @@ def main(argv: list[str] | None = None) -> int:
         return hostile_main(args)
     if args.stack is not None and args.stack not in (*STACKS, MULTIHOST):
         parser.error(f"--stack: {args.stack!r} is none of {[*STACKS, MULTIHOST]}")
-    if args.runs < 1:
-        parser.error("--runs: at least 1")
+    refuse_bad(parser, [("--runs", args.runs, ">= 1")])
     if args.reanalyse:
         result = reanalyse(Path(args.reanalyse), Path(args.out) if args.out else None)
     else:

@@ -172,8 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         threads = [int(value) for value in args.threads.split(",")]
     except ValueError:
         parser.error(f"--threads: integers separated by commas, got {args.threads!r}")
-    if not kernels or not threads or min(threads) < 1:
-        parser.error("--kernels and --threads: at least one each, threads >= 1")
+    if not kernels:
+        parser.error(f"--kernels: must name at least one kernel, got {args.kernels!r}")
+    if not threads or min(threads) < 1:
+        parser.error(f"--threads: must be integers >= 1, got {args.threads!r}")
     skipped: dict[str, str] = {}
     settings: list[tuple[str, int]] = []
     names: dict[tuple[str | None, int | None], str] = {(None, None): corename(None, None) or "?"}

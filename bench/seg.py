@@ -30,6 +30,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._args import refuse_bad
 from bench.timing import median_ms
 from pdmp._dmp import resample_uniform
 from planner.scenarios import load_scenario
@@ -41,8 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200)
     args = parser.parse_args()
-    if args.repeats < 1:
-        parser.error("--repeats: must be at least 1")
+    refuse_bad(parser, [("--repeats", args.repeats, ">= 1")])
 
     scenario = load_scenario("tracks")
     demos = scenario.demonstrations(None, progress=False)

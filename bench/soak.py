@@ -53,6 +53,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._args import refuse_bad
 from bench._proc import cpu_seconds
 from bus import keys, schema
 from bus.node import Bus
@@ -356,8 +357,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=float, default=None,
                         help="seconds before the memory baseline (default: min(60, duration/5))")
     args = parser.parse_args(argv)
-    if args.agents < 1 or args.rate <= 0 or args.duration <= 0:
-        parser.error("need --agents >= 1, --rate > 0, --duration > 0")
+    refuse_bad(parser, [("--agents", args.agents, ">= 1"), ("--rate", args.rate, "> 0"),
+                        ("--duration", args.duration, "> 0")])
     warmup = min(60.0, args.duration / 5) if args.warmup is None else args.warmup
     with tempfile.TemporaryDirectory(prefix="pdmp-soak-") as folder:
         report = soak(args.agents, args.rate, args.duration, warmup, Path(folder))

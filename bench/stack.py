@@ -38,6 +38,7 @@ sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
+from bench._args import refuse_bad
 from bench._proc import cpu_seconds
 from bus import keys, schema
 from bus.node import Bus
@@ -242,8 +243,9 @@ def main() -> None:
     parser.add_argument("--agents", type=int, default=16)
     parser.add_argument("--trials", type=int, default=100, help="re-plan trials")
     args = parser.parse_args()
-    if args.duration <= 0 or args.agents < 1 or args.trials < 2:
-        parser.error("need --duration > 0, --agents >= 1, --trials >= 2")
+    refuse_bad(parser, [("--duration", args.duration, "> 0"), ("--agents", args.agents, ">= 1")])
+    if args.trials < 2:
+        parser.error(f"--trials: must be >= 2, got {args.trials!r}")
     with tempfile.TemporaryDirectory(prefix="pdmp-bench-") as folder:
         replan = replan_latency(args.trials, Path(folder))
         fleet = fleet_load(args.agents, args.duration, Path(folder))

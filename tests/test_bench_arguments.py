@@ -39,3 +39,19 @@ def test_bench_aerial_names_the_bad_argument(arguments, message):
 ])
 def test_bench_aerial_learned_names_the_bad_argument(arguments, message):
     assert _refusal("aerial_learned.py", *arguments) == f"aerial_learned.py: error: {message}"
+
+
+@pytest.mark.parametrize("script, arguments, message", [
+    ("aerial.py", ("--budget", "nan"), "--budget: must be > 0, got nan"),
+    ("aerial.py", ("--time-repeats", "0"), "--time-repeats: must be >= 1, got 0"),
+    ("drivers.py", ("--agents", "0"), "--agents: must be >= 1, got 0"),
+    ("drivers.py", ("--trials", "1"), "--trials: must be >= 2, got 1"),
+    ("soak.py", ("--rate", "0"), "--rate: must be > 0, got 0.0"),
+    ("stack.py", ("--duration", "-1"), "--duration: must be > 0, got -1.0"),
+    ("faults.py", ("--runs", "0"), "--runs: must be >= 1, got 0"),
+    ("seg.py", ("--repeats", "0"), "--repeats: must be >= 1, got 0"),
+    ("kernels.py", ("--threads", "0"), "--threads: must be integers >= 1, got '0'"),
+])
+def test_every_benchmark_names_the_bad_argument(script, arguments, message):
+    """The shared check (bench/_args.py): one argument per message, NaN refused as well."""
+    assert _refusal(script, *arguments) == f"{script}: error: {message}"
