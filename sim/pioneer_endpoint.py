@@ -127,9 +127,8 @@ class UnicycleBody:
 
     def set_velocity(self, v_m_s: float, omega_rad_s: float) -> None:
         """Command ``(v [m/s], omega [rad/s])``."""
-        v, omega = float(v_m_s), float(omega_rad_s)
-        if not (math.isfinite(v) and math.isfinite(omega)):
-            raise ValueError(f"UnicycleBody.set_velocity needs finite values, got {v}, {omega}")
+        v = finite_number(v_m_s, "UnicycleBody.set_velocity v_m_s")
+        omega = finite_number(omega_rad_s, "UnicycleBody.set_velocity omega_rad_s")
         with self._lock:
             self._command = (v, omega)
 

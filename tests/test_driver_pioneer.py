@@ -859,3 +859,19 @@ def test_endpoint_and_bodies_check_their_inputs():
         with pytest.raises(ValueError, match="now_s"):
             endpoint.step(math.inf)
     endpoint.step(1.0)  # closed: a no-op
+
+
+@pytest.mark.parametrize("v, omega, message", [
+    (math.nan, 0.0, "UnicycleBody.set_velocity v_m_s: must be a finite number, got nan"),
+    (0.1, math.inf, "UnicycleBody.set_velocity omega_rad_s: must be a finite number, got inf"),
+    ("0.1", 0.0, "UnicycleBody.set_velocity v_m_s: must be a finite number, got '0.1'"),
+    (0.1, True, "UnicycleBody.set_velocity omega_rad_s: must be a finite number, got True"),
+])
+def test_the_unicycle_body_takes_finite_numbers_only(v, omega, message):
+    body = UnicycleBody()
+    with pytest.raises(ValueError) as error:
+        body.set_velocity(v, omega)
+    assert str(error.value) == message
+    body.set_velocity(np.float32(0.5), 0)
+    body.advance(1.0)
+    assert body.pose()[0] == pytest.approx(0.5)
