@@ -5,7 +5,8 @@
    one step in which the obstacle set changes (a second box appears, or goes again) and measures
    the wall time from publishing that ``Obstacles`` message to the arrival of the new
    ``Trajectory`` here. Beside it, in the same run, the bare Zenoh round trip between this
-   process and an echo process (a ``Heartbeat`` out and back). Reported: p50/p99 of both and
+   process and an echo process (a ``Heartbeat`` out and back; both loopback peers of their own
+   port: the run's secured router carries the stack's keys only). Reported: p50/p99 of both and
    ``replan_p99_over_zenoh_rtt`` (re-plan p99 over round-trip p99).
 2. Fleet load (``bench/soak.py`` runs it for long, through a secured router). 16 real agent
    processes (``pdmp agent --driver sim``) track a trajectory each
@@ -69,9 +70,17 @@ def percentiles(samples_s: list[float]) -> dict[str, float]:
             "max_ms": float(values.max()), "count": int(values.size)}
 
 
-def zenoh_round_trips(bus: Bus, environ: dict[str, str], count: int) -> list[float]:
+def zenoh_round_trips(count: int) -> list[float]:
+    """Seconds of ``count`` Heartbeat round trips to an echo process, both loopback peers on a
+    port of their own: the bare transport. (The launcher's run is secured: its router lets no
+    one but the declared writers publish, and bench keys are none of the stack's.)"""
+    port = free_loopback_port()
+    environ = {key: value for key, value in os.environ.items() if not key.startswith("PDMP_ZENOH")}
+    environ["PDMP_ZENOH_PEER_PORT"] = str(port)
     echo = subprocess.Popen([sys.executable, "-c", ECHO], env=environ, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parent.parent)
+    bus = Bus(session_config(peer_port=port, environ={}))
     try:
         assert echo.stdout.readline().strip() == "ready"
         arrived = threading.Event()
@@ -91,6 +100,7 @@ def zenoh_round_trips(bus: Bus, environ: dict[str, str], count: int) -> list[flo
                 samples.append(time.perf_counter() - started)
         return samples
     finally:
+        bus.close()
         echo.stdin.close()
         echo.wait(10)
 
@@ -145,9 +155,9 @@ def replan_latency(trials: int, folder: Path) -> dict:
                 if not condition.wait_for(lambda t=t: t in arrivals, 10.0):
                     raise RuntimeError(f"no re-plan at {t}")
                 latencies.append(arrivals[t] - published)
-        round_trips = zenoh_round_trips(bus, launcher.child_environment(), max(trials, 200))
     finally:
         launcher.stop()
+    round_trips = zenoh_round_trips(max(trials, 200))
     replan, rtt = percentiles(latencies), percentiles(round_trips)
     return {"replan": replan, "zenoh_rtt": rtt,
             "replan_p99_over_zenoh_rtt": replan["p99_ms"] / rtt["p99_ms"]}
