@@ -138,3 +138,25 @@ def test_chord_samples_keep_the_motion_and_bound_every_step():
     truth = chord_samples(positions, GEOMETRY, 0.001)
     exact = envelope_clearance(truth[:, :3], truth[:, 3], [box], GEOMETRY)
     assert coarse <= fine <= np.min(exact) + 1e-12
+
+
+def test_a_motion_through_a_box_is_refuted_without_exact_capsules(monkeypatch):
+    """A pose whose cheap upper bound is below the requirement refutes the motion at once: no
+    exact capsule distance is computed, and the value is negative and no lower than the exact
+    least clearance minus the requirement."""
+    import planner.scenarios.aerial.verify as verify
+
+    positions = straight(401)
+    box = Box((0.0, 0.0, 1.0), (0.2, 0.3, 1.0))  # across the path
+    exact = envelope_clearance(positions[:, :3], positions[:, 3], [box], GEOMETRY)
+    calls = []
+    real = verify._segment_box_distance
+    monkeypatch.setattr(verify, "_segment_box_distance",
+                        lambda *args: calls.append(1) or real(*args))
+    value = EnvelopeVerifier([box], GEOMETRY, 0.02).margin(positions)
+    assert np.min(exact) - 0.02 <= value < 0.0
+    assert calls == []
+    # a pass beside it that only the exact capsule can judge still computes it
+    beside = Box((0.0, 0.7, 1.0), (2.0, 0.3, 1.0))
+    assert EnvelopeVerifier([beside], GEOMETRY, 0.02).margin(positions) >= 0.0
+    assert calls

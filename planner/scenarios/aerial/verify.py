@@ -276,16 +276,35 @@ class EnvelopeVerifier:
             lower = part if lower is None else np.minimum(lower, part)
         return lower, kept, (x, y)
 
-    def _clearance(self, poses: np.ndarray, need: np.ndarray) -> np.ndarray:
+    def _refuted(self, bounds: tuple[np.ndarray, list[np.ndarray], tuple[np.ndarray, np.ndarray]]
+                 ) -> float | None:
+        """``min upper - required_m`` when the cheap upper bound of :meth:`_bounds` is below
+        ``required_m`` at some pose of ``bounds`` (:meth:`_lower_bound`'s answer): then so is the
+        exact clearance there, and the motion is refuted without an exact capsule distance.
+        Else None."""
+        _, distances, _ = bounds
+        geometry = self.geometry
+        upper = math.inf
+        for distance in distances:
+            spheres = min(float(distance[0].min()), float(distance[-1].min()))
+            upper = min(upper, spheres - geometry.sphere_radius_m,
+                        float(distance[2].min()) - geometry.capsule_radius_m)
+        return upper - self.required_m if upper < self.required_m else None
+
+    def _clearance(self, poses: np.ndarray, need: np.ndarray,
+                   bounds: tuple[np.ndarray, list[np.ndarray], tuple[np.ndarray, np.ndarray]]
+                   | None = None) -> np.ndarray:
         """Lower bounds of the clearance of poses (P, >= 4): the cheap lower bound where it
-        reaches ``need`` (P,), the exact clearance elsewhere.
+        reaches ``need`` (P,), the exact clearance elsewhere (``bounds``: :meth:`_lower_bound`
+        of these poses, if made already).
 
         The exact value is needed exactly where the lower bound fails: a sample whose exact
         clearance is below ``required`` rejects the motion, one between is refined. (The
         upper bound of :meth:`_bounds` never opens another sample: per obstacle
         ``min_j sd(p_j) - L/8 - r_c <= sd(p_2) - r_c``, so lower <= upper.)
         """
-        result, distances, (x, y) = self._lower_bound(poses)
+        lower, distances, (x, y) = self._lower_bound(poses) if bounds is None else bounds
+        result = lower.copy() if bounds is not None else lower
         open_ = np.flatnonzero(result < need)
         if not open_.size:
             return result
@@ -323,8 +342,10 @@ class EnvelopeVerifier:
         Returns
         -------
         ``>= 0``: the bound of the module docstring proves the whole piecewise-linear motion
-        keeps ``required_m`` (the value is a lower bound of its excess); ``< 0``: not proven (an
-        exact sample below ``required_m`` or a run the bound does not prove at full resolution).
+        keeps ``required_m`` (the value is a lower bound of its excess); ``< 0``: not proven (a
+        sample whose exact clearance, or an upper bound of it, is below ``required_m``: the
+        value is that clearance minus ``required_m``; or a run the bound does not prove at full
+        resolution).
         """
         if not self.obstacles:
             return math.inf
@@ -335,6 +356,11 @@ class EnvelopeVerifier:
         if len(coarse) == 1:
             return float(self._clearance(positions[coarse], np.full(1, required))[0]
                          - required)
+        coarse_poses = positions[coarse]
+        coarse_bounds = self._lower_bound(coarse_poses)
+        refuted = self._refuted(coarse_bounds)  # a pose surely too close: no more work
+        if refuted is not None:
+            return refuted
         steps = self.steps(positions)
         run_steps = np.add.reduceat(steps, starts)
         # a coarse sample needs at least `required + D / 2` of the runs on either side
@@ -343,7 +369,7 @@ class EnvelopeVerifier:
         halo[-1] = 0.0
         np.maximum(halo[1:], run_steps, out=halo[1:])
         need = required + 0.5 * halo
-        coarse_clearance = self._clearance(positions[coarse], need)
+        coarse_clearance = self._clearance(coarse_poses, need, coarse_bounds)
         lowest = float(coarse_clearance.min())
         if lowest < required:  # exact there: the cheap bound never is
             return lowest - required
@@ -361,7 +387,12 @@ class EnvelopeVerifier:
         padded = np.zeros(count + 1)  # steps with a zero before the first and after the last
         padded[1:-1] = steps
         halo = np.maximum(padded[samples + 1], padded[samples])
-        fine = self._clearance(positions[samples], required + 0.5 * halo)
+        fine_poses = positions[samples]
+        fine_bounds = self._lower_bound(fine_poses)
+        refuted = self._refuted(fine_bounds)
+        if refuted is not None:
+            return refuted
+        fine = self._clearance(fine_poses, required + 0.5 * halo, fine_bounds)
         if np.min(fine) < required:  # exact there
             return float(np.min(fine) - required)
         clearance = np.full(count, np.inf)
