@@ -49,6 +49,10 @@ Failsafes and events
   latched pose, then lands after ``hold_then_land_s`` (:class:`drivers.px4.Px4DriverSettings`);
   after that landing the agent sends nothing more (flying on needs a restart of the agent). A
   Pioneer stops (``"hold"``).
+- The driver keeps the robot stopped whatever the agent asks (its ``fault``, e.g. a
+  Pioneer's stall or motors off, and ``fault_hold_s`` after either): heartbeat ``holding`` with
+  the reason, announced when it starts and when it ends; set-points go on (the driver zeroes
+  them) and the dead reckoning takes the robot at rest.
 - Driver events (``link_lost``, ``link_restored``, ``refused``, ``offboard_lost``,
   ``disarmed``, ``hold``, ``land``, ``stall``, ``motors_disabled``) are logged, counted in every
   heartbeat's ``detail["driver"]["events"]``, and each is announced at once by a heartbeat whose
@@ -293,6 +297,7 @@ class DrivenAgentNode:
         self._twist = (0.0, 0.0)  # the ground robot's last commanded (v, omega)
         self._failsafe_landing = False
         self._link_reason = ""
+        self._fault_reason = ""  # why the driver keeps the robot stopped (a stall), if it does
         self._status = "starting"
         self._reason = f"starting the {self.driver.name} driver"
         self._event_counts: dict[str, int] = {}
@@ -495,6 +500,15 @@ class DrivenAgentNode:
             status, reason = self.agent.status, self.agent.reason
             error = self.agent.tracking_error_m
         silent = self.clock_silent()
+        fault = getattr(self.driver, "fault", None)  # the driver stops the robot (a stall...)
+        fault_reason = (f"the {self.driver.name} driver keeps the robot stopped: {fault}"
+                        if fault is not None and status == "ok" else "")
+        if fault_reason:
+            status, reason = "holding", fault_reason  # set-points go on; the driver zeroes them
+        announce = step.heartbeat is not None
+        if fault_reason != self._fault_reason:  # announced when it starts and when it ends
+            self._fault_reason = fault_reason
+            announce = True
         if status == "ok" and not silent:
             self._tracked = True
             if step.arm is not None and hasattr(self.driver, "send_arm"):
@@ -506,9 +520,11 @@ class DrivenAgentNode:
         else:
             self._send(step.command)  # before the mission: the agent's own hold
             self._twist = (0.0, 0.0)
-        if step.heartbeat is not None:
+        if announce:
             if silent:
                 self._heartbeat(now, "stale", "the stack clock is silent (sim or mocap gone)")
+            elif fault_reason:
+                self._heartbeat(now, "holding", fault_reason)
             else:
                 self._heartbeat(now)
         if self.viz.enabled:

@@ -538,6 +538,19 @@ class PioneerDriver(Driver):
             status = self._status
         return math.inf if status is None else time.monotonic() - status.wall_time_s
 
+    @property
+    def fault(self) -> str | None:
+        """Why the driver keeps the robot stopped whatever the agent asks, or None: a wheel
+        stall, the motors off, or the ``fault_hold_s`` after either (the set-point sent is then
+        zero, see the module docstring)."""
+        with self._lock:
+            if self._stalled:
+                return "a wheel stalled"
+            if self._motors_off:
+                return "the motors are off"
+            left = self._fault_until - time.monotonic()
+        return f"held {left:.1f} s more after a fault" if left > 0.0 else None
+
     def status(self) -> PioneerStatus | None:
         """The newest SIP's content in W, or ``None`` before the first."""
         with self._lock:

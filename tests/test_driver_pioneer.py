@@ -240,10 +240,13 @@ def test_stall_stops_the_robot_and_is_reported(sim):
             time.sleep(0.05)
         assert endpoint.targets == (0.0, 0.0)
         assert driver.status().left_stall and not driver.status().right_stall
+        assert driver.fault == "a wheel stalled"  # what the agent reports while it lasts
         body.set_stalled(False, False)
         time.sleep(0.25)
         assert endpoint.targets == (0.0, 0.0)  # held for fault_hold_s after the stall
+        assert driver.fault is not None and "after a fault" in driver.fault
         assert wait_for(lambda: endpoint.targets[0] == pytest.approx(0.3), 2.0)
+        assert driver.fault is None
 
 
 def test_motors_disabled_on_the_robot_stops_and_is_reported(sim):
@@ -253,6 +256,7 @@ def test_motors_disabled_on_the_robot_stops_and_is_reported(sim):
         assert wait_for(lambda: body.command[0] > 0.05, 2.0)
         endpoint.set_motors_enabled(False)  # someone pressed the motor button
         assert wait_for(lambda: "motors_disabled" in kinds(driver.pop_events()), 1.0)
+        assert driver.fault == "the motors are off"
         assert body.command == (0.0, 0.0)
         endpoint.set_motors_enabled(True)
         assert wait_for(lambda: driver.status().motors_enabled, 1.0)

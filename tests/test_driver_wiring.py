@@ -490,3 +490,63 @@ def test_the_driven_agent_starts_tracks_holds_then_lands_and_reports_driver_even
     assert result["finished"] == "landed and disarmed" and result["start_attempts"] == 2
     assert result["driver_events"] == {"refused": 1}
 
+
+
+class FaultyPx4(FakePx4):
+    """A driver that can say it keeps its robot stopped (as a Pioneer does on a stall)."""
+
+    fault: str | None = None
+
+
+def test_the_driven_agent_holds_while_its_driver_keeps_the_robot_stopped():
+    bus = FakeBus()
+    drivers: list[FaultyPx4] = []
+
+    def make() -> FaultyPx4:
+        drivers.append(FaultyPx4("h1", BusArmLink(bus, "h1"), fail=False))
+        return drivers[-1]
+
+    agent = Agent(AgentSettings("h1", planner_timeout_s=0.2, control_hz=100.0,
+                                heartbeat_period_s=10.0))  # only the announcements in between
+    node = DrivenAgentNode(bus, agent, make, mission_id="main")
+    stop = threading.Event()
+    thread = threading.Thread(target=lambda: node.run(stop), daemon=True)
+    thread.start()
+    line = np.zeros((400, 6))
+    line[:, 0], line[:, 2] = 0.01 * np.arange(400), 1.0
+    trajectory = schema.Trajectory(0.0, "h1", 1, "go", 0.0, 0.01, list(AERIAL_STATE_NAMES), line,
+                                   np.zeros_like(line))
+    clock, planner = keys.clock(), keys.wildcard("planner", "heartbeat")
+
+    def run(first: int, last: int) -> None:
+        for step in range(first, last):
+            bus.deliver(planner, schema.Heartbeat(0.01 * step, "main", "ok"))
+            bus.deliver(clock, schema.Clock(0.01 * step, step))
+            time.sleep(0.01)
+
+    def statuses() -> list[tuple[str, str]]:
+        return [(m.status, json.loads(m.detail)["reason"])
+                for m in bus.on(keys.robot_heartbeat("h1"))]
+
+    try:
+        deadline = time.monotonic() + 10.0
+        while not drivers or not drivers[0].sent:
+            assert time.monotonic() < deadline, "the agent never started its driver"
+            bus.deliver(clock, schema.Clock(0.0, 0))
+            time.sleep(0.01)
+        bus.deliver(keys.robot_trajectory("h1"), trajectory)
+        run(1, 40)
+        assert statuses()[-1][0] == "ok"
+        drivers[0].fault = "a wheel stalled"
+        run(40, 60)
+        status, reason = statuses()[-1]
+        assert status == "holding" and "keeps the robot stopped: a wheel stalled" in reason
+        sent = len(drivers[0].sent)
+        run(60, 70)
+        assert len(drivers[0].sent) > sent  # set-points go on: the driver zeroes them itself
+        drivers[0].fault = None
+        run(70, 90)
+        assert statuses()[-1][0] == "ok"  # announced when it ends too
+    finally:
+        stop.set()
+        thread.join(10.0)
