@@ -12,6 +12,17 @@ with the envelope verifier's certified bound over the whole flown horizon
 (:meth:`planner.scenarios.aerial.verify.EnvelopeVerifier.certified_clearance`: no collision hides
 between two samples). Counts before management (the 24 original demonstrations) and after.
 
+With ``--config configs/aerial-transport-cylinder-bodies.toml`` the management decides on the
+bodies itself (the cylinder + 10 cm), on side-classes (``[classes] split_by_unsafe_side``): the
+classes before are those of the original demonstrations, the classes after those the management
+kept (``report``: ``seeded`` demonstrations that started a side-class, ``seed_failures``,
+``retired`` side-classes with their loop's unsafe environments per iteration). Measured there
+(1,000 environments, seed 1000, all from the committed cache): before 813 ``right/cylinder:left``
+and 3 ``over/cylinder:left`` motions bring a body into the cylinder, after 0 for every class
+(least certified clearance 0.049 m); ``final_unsafe`` 0 after 7 iterations (8 removed, 19 added,
+35 demonstrations); ``right/cylinder:right``, seeded by the 4 near-box right originals, retired
+at the cap of 10 iterations (36 of 200 unsafe) (docs/scenarios.md, aerial-transport).
+
 Run: ``.venv/bin/python bench/aerial_cylinder.py [--envs 1000] [--seed 1000] [--unsafe FILE]
 [--config FILE] [--plan]``; the last line of output is one JSON object: ``before`` and
 ``after`` (per class, the number of environments whose pure motion brings a body into the
@@ -115,9 +126,9 @@ def main() -> None:
         "before": before, "before_min_clearance_m": before_least,
         "after": after, "after_min_clearance_m": after_least,
         "criterion_unsafe": criterion_unsafe(world, managed.primitive, unsafe_sets, envs),
-        "report": {key: report[key] for key in ("removed", "added", "iterations",
-                                                "initial_unsafe", "final_unsafe",
-                                                "final_demos", "planned")},
+        "report": {key: report[key] for key in ("removed", "added", "seeded", "seed_failures",
+                                                "iterations", "initial_unsafe", "final_unsafe",
+                                                "final_demos", "planned", "retired")},
         "cache_files": managed.cache_files,
         "manage_s": manage_s,
     }))

@@ -653,6 +653,7 @@ def manage_demonstrations(
     settings: ManagementSettings | None = None,
     constrained: bool = False,
     progress: bool = False,
+    seeds: Sequence[ManagedDemo] = (),
 ) -> ManagementResult:
     """Run the management loop (thesis 4.2) until no style over the environment range is unsafe.
 
@@ -670,6 +671,11 @@ def manage_demonstrations(
         The starting demonstrations were made with these unsafe sets.
     progress : bool
         Log each iteration at INFO level.
+    seeds : sequence of ManagedDemo
+        Demonstrations already made with the unsafe sets elsewhere (e.g. a scenario's
+        replacements of another class's unsafe demonstrations, which could not be made in that
+        class), joined to the starting set as they are (their origin, ``constrained`` and label
+        kept); ``demos`` may then hold fewer than 2.
 
     Returns
     -------
@@ -715,6 +721,8 @@ def manage_demonstrations(
                            "original", constrained, 0, label)
                for env, t, q, label in zip(demos.envs, demos.times, demos.positions, labels,
                                            strict=True)]
+    records += [replace(seed, times=np.asarray(seed.times, dtype=float),
+                        positions=np.asarray(seed.positions, dtype=float)) for seed in seeds]
     clock = _Clock()
     removed: list[dict[str, Any]] = []
     added: list[dict[str, Any]] = []

@@ -33,6 +33,23 @@ sigma_max`` for a ball's outside; one violated face of a box) orders the steps; 
 exactly in rounds of growing size in that order, and after each round every step whose bound is
 not below the best exact distance so far is dropped; it cannot hold the minimum. For half-spaces
 and bounds the bound is the exact distance itself. All of it is vectorized over styles and steps.
+
+Body sets and the yaw: exact at the samples, conservative in the margin
+-----------------------------------------------------------------------
+A :class:`pdmp._safety._sets.BodyCylinder` (e.g. the aerial envelope: both vehicle spheres and
+the bar's capsule at the planned yaw) is decided on the body's parts, whose positions
+``p = q + R_z(psi) o`` are not affine in the style (``cos psi``, ``sin psi``). The criterion does
+not linearize them. Its pose rows ``(x, y, z, psi)_t = A_t s + b_t`` are affine, computed exactly;
+at each sampled step each part is placed at that pose with its actual yaw and its exact signed
+distance to the cylinder is taken. So the *decision* (safe / unsafe) is exact at every sampled
+step of the closed form, with the yaw as it is, for every style (no tolerance, no linearized
+yaw). Only the *margin* (the style-space distance to the unsafe region) is not exact: a
+Lipschitz lower bound (:class:`pdmp._safety._solvers._PreparedBody`), conservative: it never
+exceeds the true margin. What the criterion does not see is the motion between two samples and
+the environments off the checked sample; the set's inflation beyond the real obstacle (the
+aerial cylinder case decides on the cylinder + 10 cm) is the margin for both, and
+``bench/aerial_cylinder.py`` checks the outcome on held-out environments with the envelope
+verifier's certified bound over the whole flown horizon (no collision hides between samples).
 """
 
 from __future__ import annotations
@@ -61,6 +78,9 @@ __all__ = [
     "preimage_distance",
     "trajectory_signed_distances",
 ]
+
+#: criteria a :class:`PrimitiveSafety` keeps (one per duration; the oldest are dropped beyond)
+_MAX_CACHED_CRITERIA = 64
 
 
 def preimage_distance(unsafe_set: UnsafeSet, jac: np.ndarray,
@@ -207,6 +227,9 @@ class _SetData:
 
 class SafetyCriterion:
     """Exact safety and margin of style vectors for one closed form and a list of unsafe sets.
+
+    Body sets (the yaw makes their parts non-affine in the style): exact safety at every sampled
+    step, a conservative (lower-bound) margin; the module docstring says how.
 
     Parameters
     ----------
@@ -555,7 +578,15 @@ class PrimitiveSafety:
     """The criterion for a generalizing primitive.
 
     Styles come from its mapping, one closed form per duration
-    (:meth:`GeneralizedPrimitive.closed_form`), one :class:`SafetyCriterion` each.
+    (:meth:`GeneralizedPrimitive.closed_form`), one :class:`SafetyCriterion` each. When no set
+    is over a velocity, :meth:`evaluate_styles` checks styles of every duration with one
+    criterion: the primitive's plans are fresh starts at rest sampled from 0 to ``tau`` on
+    ``n_steps`` samples, so ``dt / tau = 1 / (n_steps - 1)`` whatever ``tau``, and the positions'
+    ``Phi`` and ``Psi`` (eq. 4.6-4.8: the step's ``A`` and the input's ``c1 dt^2 = a1 (dt/tau)^2``,
+    the phase ``chi(t / tau)``) depend on ``dt / tau`` alone (the same to round-off, about
+    1e-13 relative; the velocities scale with ``1 / tau``, so velocity sets keep one criterion
+    per duration). A regressed duration gives every environment its own, and building one
+    closed form and criterion per environment was most of a management check.
 
     Parameters
     ----------
@@ -573,9 +604,17 @@ class PrimitiveSafety:
         self.unsafe_sets = list(unsafe_sets)
         self.state_names = tuple(state_names)
         self._criteria: dict[float, SafetyCriterion] = {}
+        try:
+            self._positions_only = all(
+                not np.any(resolve_states(unsafe_set.states, self.state_names, "states")[1])
+                for unsafe_set in self.unsafe_sets)
+        except (AttributeError, ValueError):  # the criterion itself says what is wrong
+            self._positions_only = False
 
     def criterion(self, duration_s: float | None = None) -> SafetyCriterion:
-        """The (cached) criterion of the closed form for one duration.
+        """The (cached) criterion of the closed form for one duration (at most
+        ``_MAX_CACHED_CRITERIA`` kept: each holds its closed form's matrices, tens of MB, and a
+        regressed duration gives every environment its own).
 
         Parameters
         ----------
@@ -596,6 +635,8 @@ class PrimitiveSafety:
         closed = self.primitive.closed_form(duration_s)
         key = closed.duration_s
         if key not in self._criteria:
+            if len(self._criteria) >= _MAX_CACHED_CRITERIA:  # bounded, like the closed forms
+                self._criteria.clear()
             self._criteria[key] = SafetyCriterion(closed, self.unsafe_sets, self.state_names)
         return self._criteria[key]
 
@@ -655,6 +696,10 @@ class PrimitiveSafety:
         q0 = np.broadcast_to(np.asarray(q0, dtype=float), (count, self.primitive.pdmp.n_dims))
         goal = np.broadcast_to(np.asarray(goal, dtype=float), (count, self.primitive.pdmp.n_dims))
         keys = np.round(durations, 4)
+        if self._positions_only and count:
+            # positions of a fresh start at rest sampled over [0, tau] depend on tau only through
+            # dt / tau = 1 / (n_steps - 1): one criterion for every duration (class docstring)
+            return self.criterion(float(keys[0])).evaluate(styles, q0, goal, margins=margins)
         parts: list[tuple[np.ndarray, SafetyResult]] = []
         for key in np.unique(keys):
             rows = np.flatnonzero(keys == key)

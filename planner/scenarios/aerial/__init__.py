@@ -19,6 +19,7 @@ sources      where the scenario's demonstrations come from (the committed set, t
              directory, planned; the 24 designed or the ``[active]`` set).
 mirror       the mirror symmetry behind the time-reversed fallback.
 management   per-class demonstration management: the class-walled OMPL generator and its cache.
+sides        side-classes: the side a path passes each pillar-like unsafe set, and the labels.
 scenario     the :class:`AerialTransport` scenario of the generic workflow: one
              GPR-generalized PDMP per homotopy class, the time-reversed fallback, per-class
              demonstration management, CSV columns and validation figures.

@@ -23,6 +23,7 @@ from planner.scenarios.aerial.settings import (
     EnvironmentFamily,
     PlanningBounds,
 )
+from planner.scenarios.aerial.sides import side_pillars
 from planner.scenarios.base import PrimitiveSettings as BasePrimitiveSettings
 
 STATE_NAMES = ("x_o", "y_o", "z_o", "psi_o", "eta11", "eta12", "eta21")
@@ -122,6 +123,12 @@ class ClassSettings:
     replan_join_delay_s : seconds after the re-plan from which they are matched.
     replan_join_weight : ridge weight on the style change (relative).
     replan_join_smoothing_s4 : weight on the acceleration the rejoin adds (s^4).
+    split_by_unsafe_side : also split every class by the side its object-centre path passes each
+        vertical-cylinder unsafe set (:mod:`.sides`: ``right`` becomes ``right/cylinder:left``
+        and ``right/cylinder:right``, each its own PDMP and GPR). The sets are the
+        ``[safety] unsafe_sets`` (for the management, the sets it runs against); with the option
+        on, ``[safety]`` must hold at least one. Off by default: the classes are the directions
+        or cases alone.
     """
 
     by: Literal["direction", "case"] = "direction"
@@ -142,8 +149,11 @@ class ClassSettings:
     replan_join_delay_s: float = 1.0
     replan_join_weight: float = 1e-3
     replan_join_smoothing_s4: float = 0.01
+    split_by_unsafe_side: bool = False
 
     def __post_init__(self) -> None:
+        check(isinstance(self.split_by_unsafe_side, bool),
+              f"split_by_unsafe_side: expected true or false, got {self.split_by_unsafe_side!r}")
         check(self.by in ("direction", "case"), "by: expected 'direction' or 'case'")
         for field in ("replan_join_side_states", "replan_join_vertical_states"):
             _check_state_names(getattr(self, field), field)
@@ -253,6 +263,12 @@ class AerialConfig:
         self.settings()  # the cross-section checks of AerialSettings
         if self.safety is not None:
             self.safety.sets(STATE_NAMES)  # every unsafe set names states of q
+        if self.classes.split_by_unsafe_side:
+            sets = self.safety.sets(STATE_NAMES) if self.safety is not None else []
+            check(bool(side_pillars(sets)),
+                  "classes.split_by_unsafe_side: needs a vertical cylinder among [safety] "
+                  "unsafe_sets (a 'cylinder' over x_o, y_o, z_o or a 'body_cylinder' over "
+                  "x_o, y_o, z_o, psi_o) to split the classes by")
 
     def settings(self) -> AerialSettings:
         """The sections :mod:`.demos`, :mod:`.family` and :mod:`.planning` read."""

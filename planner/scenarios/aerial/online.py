@@ -151,7 +151,7 @@ class OnlineLearner:
             gp_variance=float("nan"), duration_s=float(times[-1]),
             plan_time_ms=(time.perf_counter() - started) * 1e3,
             class_label=scenario.class_of(avoidance_label(
-                states, env, base.demonstrations.yaw_threshold_rad)),
+                states, env, base.demonstrations.yaw_threshold_rad), states),
             accepted=value >= 0.0, margin=value, n_checked=1, method="online")
         if result.accepted and (self.settings.learn if learn is None else learn):
             self._learn(dict(env), times, states)

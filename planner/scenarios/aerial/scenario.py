@@ -58,14 +58,14 @@ import numpy as np
 from pdmp._checks import as_matrix
 from pdmp._classified import ClassifiedPlanResult, ClassifiedPrimitive, RejoinSettings
 from pdmp._config import config_hash, to_plain
-from pdmp._management import ManagementResult, ManagementSettings, manage_demonstrations
+from pdmp._management import ManagementSettings
 from pdmp._mapping import make_mapping
 from pdmp._parametric import PDMP
 from pdmp._primitive import GeneralizedPrimitive, PlanResult, learn_primitive
 from pdmp._safety import UnsafeSet
 from planner.scenarios.aerial.collision import swept_clearance
 from planner.scenarios.aerial.config import STATE_NAMES, AerialConfig
-from planner.scenarios.aerial.demos import committed_cache_dir, demo_environments
+from planner.scenarios.aerial.demos import demo_environments
 from planner.scenarios.aerial.environment import (
     FEATURE_NAMES,
     features,
@@ -82,11 +82,12 @@ from planner.scenarios.aerial.geometry import (
     centre_lengths,
     envelope_clearance,
 )
-from planner.scenarios.aerial.management import ClassDemonstrator, ClassManagement
+from planner.scenarios.aerial.management import ClassManagement, manage_classes
 from planner.scenarios.aerial.mirror import mirror_environment, mirror_states, reverse_trajectory
 from planner.scenarios.aerial.online import OnlineLearner, OnlineSettings
 from planner.scenarios.aerial.planning import has_path
 from planner.scenarios.aerial.settings import EnvironmentFamily
+from planner.scenarios.aerial.sides import direction_of
 from planner.scenarios.aerial.sources import DemonstrationSources
 from planner.scenarios.aerial.verify import EnvelopeVerifier
 from planner.scenarios.base import DemoSet, Evaluation, Scenario
@@ -233,7 +234,7 @@ class AerialTransport(DemonstrationSources, Scenario):
             raise ValueError("demos: every aerial demonstration needs its avoidance label")
         classes: dict[str, list[int]] = {}
         for index, label in enumerate(demos.labels):
-            classes.setdefault(self.class_of(label), []).append(index)
+            classes.setdefault(self.class_of(label, demos.positions[index]), []).append(index)
         settings = self.primitive_settings()
         primitives: dict[str, GeneralizedPrimitive] = {}
         if self.config.active is not None:
@@ -326,7 +327,7 @@ class AerialTransport(DemonstrationSources, Scenario):
         classes = self.config.classes
         out = {}
         for label in labels:
-            direction = label.partition("-")[0]
+            direction = direction_of(label)
             names = (classes.replan_join_side_states if direction in ("left", "right")
                      else classes.replan_join_vertical_states)
             if names:
@@ -481,7 +482,11 @@ class AerialTransport(DemonstrationSources, Scenario):
         Each class runs :func:`pdmp._management.manage_demonstrations` on its own
         demonstrations with :class:`ClassDemonstrator` as the generator (OMPL with the unsafe
         sets as obstacles, forced into the class); the managed class primitives are combined
-        into one :class:`ClassifiedPrimitive` like :meth:`learn_planner`'s.
+        into one :class:`ClassifiedPrimitive` like :meth:`learn_planner`'s
+        (:func:`.management.manage_classes`). With ``[classes] split_by_unsafe_side`` the
+        classes are the side-classes of the pillars among ``unsafe_sets`` (:mod:`.sides`), and
+        a side-class no original falls in may be seeded by the replacements of another's unsafe
+        demonstrations.
 
         Parameters
         ----------
@@ -500,34 +505,8 @@ class AerialTransport(DemonstrationSources, Scenario):
         if settings is None:
             settings = (self.config.safety.management if self.config.safety is not None
                         else ManagementSettings())
-        by_class: dict[str, list[int]] = {}
-        for index, label in enumerate(demos.labels):
-            by_class.setdefault(self.class_of(label), []).append(index)
-        results: dict[str, ManagementResult] = {}
-        planned: dict[str, int] = {}
-        used: set[str] = set()
-        for label, members in by_class.items():
-            # write_dir is searched too: the loop's strategies come back to a world it planned
-            # (or failed on) earlier in the same run, and must not plan it again
-            searched = [committed_cache_dir(), *cache_dirs]
-            if write_dir is not None and write_dir not in searched:
-                searched.append(write_dir)
-            demonstrator = ClassDemonstrator(self, label, searched, write_dir, plan_missing)
-            subset = DemoSet([demos.envs[i] for i in members], [demos.times[i] for i in members],
-                             [demos.positions[i] for i in members],
-                             [demos.labels[i] for i in members])
-            results[label] = manage_demonstrations(demonstrator, subset, unsafe_sets, settings,
-                                                   constrained=constrained, progress=progress)
-            planned[label] = demonstrator.planned
-            used |= demonstrator.used_files
-        classes = self.config.classes
-        primitive = ClassifiedPrimitive(
-            {label: result.primitive for label, result in results.items()}, classes.decision,
-            [STATE_NAMES.index(n) for n in classes.scaled_states], classes.scales,
-            self.config.primitive.settle_fraction,
-            [STATE_NAMES.index(n) for n in classes.timing_states], classes.timing_scales,
-            classes.neighbours)
-        return ClassManagement(primitive, results, planned, sorted(used))
+        return manage_classes(self, demos, unsafe_sets, settings, constrained, progress,
+                              cache_dirs, write_dir, plan_missing)
 
     # --------------------------------------------------------------- evaluation
     def evaluate(self, env: Mapping[str, Any], positions: np.ndarray) -> Evaluation:

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from pdmp._config import to_plain
 from planner.scenarios.aerial.active import (
@@ -23,7 +26,7 @@ from planner.scenarios.aerial.active import (
     run_active,
     save_active,
 )
-from planner.scenarios.aerial.config import AerialConfig
+from planner.scenarios.aerial.config import STATE_NAMES, AerialConfig
 from planner.scenarios.aerial.demos import DemoSet as AerialDemoSet
 from planner.scenarios.aerial.demos import (
     cache_paths,
@@ -34,6 +37,7 @@ from planner.scenarios.aerial.demos import (
     split_label,
 )
 from planner.scenarios.aerial.settings import AerialSettings
+from planner.scenarios.aerial.sides import Pillar, side_label, side_pillars
 from planner.scenarios.base import DemoSet
 
 __all__ = ["DemonstrationSources"]
@@ -203,7 +207,8 @@ class DemonstrationSources:
         curve_json.write_text(json.dumps({"key": key, "curve": result.curve}, indent=1))
         curve_png = plot_curve(result.curve, curve_json.with_suffix(".png"))
         folder = committed_cache_dir() if source == "committed" else cache_dir
-        labels = [self.class_of(label) for label in result.demos.labels]
+        labels = [self.class_of(label, states)
+                  for label, states in zip(result.demos.labels, result.demos.states, strict=True)]
         return {
             "demos": len(result.demos),
             "source": source,
@@ -222,7 +227,31 @@ class DemonstrationSources:
         demos = self.demonstration_set(cache_dir, progress)
         return DemoSet(list(demos.env), list(demos.times), list(demos.states), list(demos.labels))
 
-    def class_of(self, label: str) -> str:
-        """The homotopy class of a demonstration label (``[classes] by``)."""
+    def class_of(self, label: str, positions: np.ndarray | None = None,
+                 pillars: Sequence[Pillar] | None = None) -> str:
+        """The homotopy class of a demonstration: its label's direction or case (``[classes]
+        by``); with ``[classes] split_by_unsafe_side`` also the side its path ``positions``
+        passes each pillar (:func:`.sides.side_label`), the pillars of ``pillars`` (default
+        those of the config's ``[safety] unsafe_sets``, :meth:`side_pillars`).
+
+        Raises
+        ------
+        ValueError
+            If the label is not an avoidance label, or the split is on and ``positions`` is
+            missing.
+        """
         direction, _ = split_label(label)
-        return direction if self.config.classes.by == "direction" else label
+        name = direction if self.config.classes.by == "direction" else label
+        if not self.config.classes.split_by_unsafe_side:
+            return name
+        if positions is None:
+            raise ValueError(f"{self.config_path}: classes.split_by_unsafe_side: the class of "
+                             f"{label!r} needs the demonstration's path")
+        return side_label(name, positions, self.side_pillars() if pillars is None else pillars)
+
+    def side_pillars(self) -> list[Pillar]:
+        """The pillars the classes are split by (:func:`.sides.side_pillars` of the ``[safety]``
+        sets); none without ``[classes] split_by_unsafe_side``."""
+        if not self.config.classes.split_by_unsafe_side or self.config.safety is None:
+            return []
+        return side_pillars(self.config.safety.sets(STATE_NAMES))
