@@ -71,6 +71,10 @@ class TrajectoryBuffer:
     def __init__(self, robot_id: str) -> None:
         self.robot_id = robot_id
         self.trajectory: schema.Trajectory | None = None
+        # the held trajectory's samples as lists of floats, its first time, step and last
+        # index: the control cycle reads them without a numpy call (each costs microseconds
+        # on a cycle whose caches went cold while it waited for the next state)
+        self._rows: tuple[list[list[float]], list[list[float]], float, float, int] | None = None
 
     def offer(self, trajectory: schema.Trajectory) -> bool:
         """Keep ``trajectory`` if it is for this robot and newer; returns whether it was kept.
@@ -89,6 +93,8 @@ class TrajectoryBuffer:
                                                                           held.plan_id):
             return False
         self.trajectory = trajectory
+        self._rows = (trajectory.positions.tolist(), trajectory.velocities.tolist(),
+                      trajectory.t0_s, trajectory.dt_s, trajectory.positions.shape[0] - 1)
         return True
 
     @property
@@ -147,11 +153,20 @@ class TrajectoryBuffer:
         """Positions and velocities at ``time_s`` as plain floats: those of :meth:`sample`, bit
         for bit, without its arrays (the agent's control cycle needs no more); raises as it
         does."""
-        bracket = self._bracket(time_s)
-        if bracket is None:  # past the end: the last position, at rest
-            last = self.trajectory.positions[-1]
-            return last.tolist(), [0.0] * last.shape[0]
-        return _mix(*bracket)
+        rows = self._rows
+        if rows is None:
+            raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
+        positions, velocities, t0_s, dt_s, last = rows
+        offset = (time_s - t0_s) / dt_s  # _bracket's arithmetic, on the cached rows
+        if offset >= last or last == 0:  # past the end: the last position, at rest
+            return list(positions[-1]), [0.0] * len(positions[-1])
+        if offset <= 0.0:
+            index, weight = 0, 0.0
+        else:
+            index = int(math.floor(offset))
+            weight = offset - index
+        return _mix_rows(positions[index], positions[index + 1], velocities[index],
+                         velocities[index + 1], weight)
 
 
 def _mix(trajectory: schema.Trajectory, index: int, weight: float
@@ -159,10 +174,15 @@ def _mix(trajectory: schema.Trajectory, index: int, weight: float
     """Positions and velocities between samples ``index`` and ``index + 1`` (``weight`` of the
     second), in scalar arithmetic: the same IEEE operations, in the same order, as the row
     arithmetic of numpy, at a fraction of its call overhead."""
-    rest = 1.0 - weight
     positions, velocities = trajectory.positions, trajectory.velocities
-    p0, p1 = positions[index].tolist(), positions[index + 1].tolist()
-    v0, v1 = velocities[index].tolist(), velocities[index + 1].tolist()
+    return _mix_rows(positions[index].tolist(), positions[index + 1].tolist(),
+                     velocities[index].tolist(), velocities[index + 1].tolist(), weight)
+
+
+def _mix_rows(p0: list[float], p1: list[float], v0: list[float], v1: list[float],
+              weight: float) -> tuple[list[float], list[float]]:
+    """:func:`_mix` on rows given as lists."""
+    rest = 1.0 - weight
     return ([rest * a + weight * b for a, b in zip(p0, p1, strict=True)],
             [rest * a + weight * b for a, b in zip(v0, v1, strict=True)])
 

@@ -27,6 +27,7 @@ override ``[agent]`` (such runs are real time: a re-planning planner is not wait
 from __future__ import annotations
 
 import argparse
+import gc
 from typing import Any
 
 NAME = "agent"
@@ -145,11 +146,12 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
     from agents.agent import Agent
     from bus import keys
     from bus.runtime import NodeRuntime, open_bus
-    from bus.session import session_config
+    from bus.session import session_config, use_compact_runtime
     from bus.stackfile import load_stack
     from viz import Viz
 
     keys.validate_part(args.robot, "--robot")
+    zenoh_runtime = use_compact_runtime()  # before the first session: Zenoh reads it once
     namespace = args.namespace or keys.DEFAULT_NAMESPACE
     table: dict[str, Any] = {}
     stack = None
@@ -162,7 +164,9 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
         if args.connect is not None and args.zenoh is not None:
             raise ValueError("--driver sim: --connect and --zenoh both name the Zenoh "
                              "endpoint; give one")
-        return _run_sim(args, settings, args.zenoh or args.connect, namespace, stack)
+        report = _run_sim(args, settings, args.zenoh or args.connect, namespace, stack)
+        report["zenoh_runtime"] = zenoh_runtime
+        return report
     url = args.connect or DEFAULT_URLS[args.driver]
     origin = None
     if args.driver == "pioneer":
@@ -187,12 +191,25 @@ def run(args: argparse.Namespace, mission_origin: Any = None) -> dict[str, Any]:
                 bus, Agent(settings),
                 lambda: make_driver(args.driver, args.robot, arm_link=arm_link, **options),
                 namespace, mission_id, viz)
+            _settle_heap()
             report = node.run(runtime.stop)
     finally:
         viz.close()
     report["url"] = url
+    report["zenoh_runtime"] = zenoh_runtime
     report["_exit_code"] = 0
     return report
+
+
+def _settle_heap() -> None:
+    """Collect the start-up garbage, then keep what survived out of every later collection.
+
+    What is alive once the node is set up (modules, classes, the bus) lives as long as the
+    process; without this, each full collection walks it again from the control loop's
+    thread (about 5 ms, every thousand cycles or so at 100 Hz).
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def declare_graph(bus: Any, stack: Any, robot_id: str) -> None:
@@ -218,6 +235,7 @@ def _run_sim(args: argparse.Namespace, settings: Any, zenoh: str | None,
             declare_graph(bus, stack, args.robot)
             driver = make_driver("sim", args.robot, bus=bus, namespace=namespace)
             node = AgentNode(bus, Agent(settings), driver, namespace, viz)
+            _settle_heap()
             report = node.run(runtime.stop)
             driver.close()
     finally:

@@ -11,6 +11,13 @@ robot (a straight line covering the next 30 s). The agents are ``pdmp agent --dr
 --stack FILE --json`` (as ``pdmp up`` starts them): each answers every state with one
 command.
 
+Every agent runs Zenoh on one thread (``bus.session.use_compact_runtime``, as ``pdmp up``'s
+agents do) and so does ``floor``; ``--control K`` runs the last K agents on Zenoh's default
+runtime instead, reported apart (``control``: ``agents``, ``zenoh_runtime``,
+``agent_cycle_cpu_ms``, ``agent_path_cycle_cpu_ms``, ``runtime_cycle_ratio`` = the others'
+cycle over theirs, measured side by side in one run); ``agent_cycle_cpu_ms`` and the target are
+those of the others.
+
 ``floor`` is a control: a bare Zenoh client with the same two subscriptions as an agent (its
 state, the planner's heartbeats) that answers each state with a fixed payload and does nothing
 else. Its CPU per state (``transport_floor_cycle_cpu_ms``) is what the transport itself costs on
@@ -30,7 +37,7 @@ hand-over to Zenoh, by ``time.thread_time``), ``transport_floor_cycle_cpu_ms``, 
 ``target_met`` (achieved >= 0.99, dropped ==
 0, RSS growth < 0.05, cycle < 0.3 ms).
 
-    python bench/soak.py [--agents 16] [--rate 100] [--duration 600] [--warmup S]
+    python bench/soak.py [--agents 16] [--rate 100] [--duration 600] [--warmup S] [--control K]
 """
 
 from __future__ import annotations
@@ -58,7 +65,7 @@ from bench._proc import cpu_seconds
 from bus import keys, schema
 from bus.node import Bus
 from bus.security import LAUNCHER_USER, RunCredentials, access_control, router_config_dict
-from bus.session import free_loopback_port, session_config
+from bus.session import ENV_RUNTIME, free_loopback_port, session_config
 from bus.stackfile import load_stack
 
 NAMESPACE = "pdmp"
@@ -67,6 +74,10 @@ PLAN_PERIOD_S = 10.0
 PLAN_HORIZON_S = 30.0
 PLAN_DT_S = 0.1
 SPEED_M_S = 0.3
+
+DEFAULT_RUNTIME = "()"
+"""``ZENOH_RUNTIME`` of the ``--control`` agents: an empty runtime configuration, Zenoh's own
+defaults (a receive, a transmit, a network and an accept thread beside the application's)."""
 
 TARGET = {"achieved_rate_fraction": ">= 0.99", "dropped": "== 0",
           "rss_growth_fraction": "< 0.05", "agent_cycle_cpu_ms": "< 0.3"}
@@ -82,8 +93,9 @@ ROUTER = textwrap.dedent("""
 # The transport floor: an agent's two subscriptions, one fixed answer per state, nothing else.
 FLOOR = textwrap.dedent("""
     import sys, zenoh
-    from bus.session import session_config
+    from bus.session import session_config, use_compact_runtime
     state_key, heartbeat_key, command_key, answer = sys.argv[1:5]
+    use_compact_runtime()  # the agents' transport (agents.main does the same)
     session = zenoh.open(session_config(environ={"PDMP_ZENOH_CONFIG": sys.argv[5]}))
     publisher = session.declare_publisher(
         command_key, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -149,8 +161,9 @@ def plan(robot: str, index: int, plan_id: int, t: float) -> schema.Trajectory:
 
 
 def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
-         folder: Path) -> dict:
+         folder: Path, control: int = 0) -> dict:
     robots = robot_ids(agent_count)
+    controls = set(robots[agent_count - control:]) if control else set()
     stack_file = folder / "soak.toml"
     stack_file.write_text(stack_text(robots))
     stack = load_stack(stack_file)
@@ -165,8 +178,9 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         environ.pop(variable, None)
     children: list[subprocess.Popen] = []
 
-    def start(command: list[str], user: str | None, log: str) -> subprocess.Popen:
-        env = dict(environ)
+    def start(command: list[str], user: str | None, log: str,
+              extra: dict[str, str] | None = None) -> subprocess.Popen:
+        env = dict(environ, **(extra or {}))
         if user is not None:
             env["PDMP_ZENOH_CONFIG"] = str(credentials.client_file(user))
         stdout = (subprocess.PIPE if log == "ready"
@@ -210,7 +224,8 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
                    str(credentials.client_file(f"agent-{FLOOR_ROBOT}"))],
                   f"agent-{FLOOR_ROBOT}", "ready")
     agents = [start([sys.executable, "-m", "agents", "--robot", robot, "--driver", "sim",
-                     "--stack", str(stack_file), "--json"], f"agent-{robot}", "log")
+                     "--stack", str(stack_file), "--json"], f"agent-{robot}", "log",
+                    {ENV_RUNTIME: DEFAULT_RUNTIME} if robot in controls else None)
               for robot in robots]
     heartbeat_key = keys.planner_heartbeat("main", NAMESPACE)
     state_keys = {robot: keys.robot_state(robot, NAMESPACE) for robot in [*robots,
@@ -302,16 +317,35 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         counts = {robot: sum(marks[1:step + 1]) for robot, marks in answered.items()}
         floor_count = floor_answers[0]
         received = commands_received[0]
-    commands_sent, path_ms = 0, []
+    commands_sent, path_ms, runtimes = 0, {True: [], False: []}, set()
     for robot in robots:  # each agent's own count and its answer's thread CPU, from its report
         lines = (folder / f"agent-{robot}.out").read_text().strip().splitlines()
         own = json.loads(lines[-1]) if lines else {}
         commands_sent += own.get("commands_sent", 0)
         if own.get("state_cycle_cpu_ms") is not None:
-            path_ms.append(float(own["state_cycle_cpu_ms"]))
+            path_ms[robot in controls].append(float(own["state_cycle_cpu_ms"]))
+        if robot not in controls and own.get("zenoh_runtime") is not None:
+            runtimes.add(own["zenoh_runtime"])
     unanswered = sum(step - count for count in counts.values())
     agent_cpu = [cpu[pid] for pid in agent_pids]
-    cycle_ms = 1e3 * sum(agent_cpu) / max(sent, 1)
+
+    def group_cycle_ms(in_control: bool) -> float:
+        """CPU a cycle of the agents in the group (every agent gets a state a step)."""
+        group = [cpu[agent.pid] for agent, robot in zip(agents, robots, strict=True)
+                 if (robot in controls) == in_control]
+        return 1e3 * sum(group) / max(len(group) * step, 1)
+
+    def path_summary(values: list[float]) -> dict[str, float] | None:
+        return {"mean": statistics.mean(values), "max": max(values)} if values else None
+
+    cycle_ms = group_cycle_ms(False)
+    control_report = None
+    if controls:
+        control_ms = group_cycle_ms(True)
+        control_report = {"agents": len(controls), "zenoh_runtime": DEFAULT_RUNTIME,
+                          "agent_cycle_cpu_ms": control_ms,
+                          "agent_path_cycle_cpu_ms": path_summary(path_ms[True]),
+                          "runtime_cycle_ratio": cycle_ms / control_ms if control_ms else None}
     achieved = min(counts.values()) / wall / rate_hz
     growth = max((rss_end[pid] - rss_warm[pid]) / rss_warm[pid] for pid in agent_pids)
     report = {
@@ -334,8 +368,9 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
             "floor": 100.0 * cpu[floor.pid] / wall},
         "agent_cycle_cpu_ms": cycle_ms,
         # of it, the thread that answers a state: decode, decide, encode, hand to Zenoh
-        "agent_path_cycle_cpu_ms": ({"mean": statistics.mean(path_ms), "max": max(path_ms)}
-                                    if path_ms else None),
+        "agent_path_cycle_cpu_ms": path_summary(path_ms[False]),
+        "zenoh_runtime": sorted(runtimes)[0] if len(runtimes) == 1 else sorted(runtimes),
+        "control": control_report,
         "transport_floor_cycle_cpu_ms": 1e3 * cpu[floor.pid] / max(floor_sent, 1),
         "floor_unanswered": floor_sent - floor_count,
         "agents_exited": exited,
@@ -356,12 +391,19 @@ def main(argv: list[str] | None = None) -> None:
                         help="seconds of the measured run (default 600)")
     parser.add_argument("--warmup", type=float, default=None,
                         help="seconds before the memory baseline (default: min(60, duration/5))")
+    parser.add_argument("--control", type=int, default=0,
+                        help="of the agents, how many run on Zenoh's default runtime, "
+                             "measured apart (default 0)")
     args = parser.parse_args(argv)
     refuse_bad(parser, [("--agents", args.agents, ">= 1"), ("--rate", args.rate, "> 0"),
                         ("--duration", args.duration, "> 0")])
+    if not 0 <= args.control < args.agents:
+        parser.error(f"--control: must be >= 0 and < --agents ({args.agents}), "
+                     f"got {args.control!r}")
     warmup = min(60.0, args.duration / 5) if args.warmup is None else args.warmup
     with tempfile.TemporaryDirectory(prefix="pdmp-soak-") as folder:
-        report = soak(args.agents, args.rate, args.duration, warmup, Path(folder))
+        report = soak(args.agents, args.rate, args.duration, warmup, Path(folder),
+                      args.control)
     print(f"{report['agents']} agents at {report['rate_hz']:g} Hz for "
           f"{report['duration_s']:.0f} s through a router: dropped {report['dropped']} of "
           f"{report['states_sent']}, {100 * report['achieved_rate_fraction']:.1f} % of the rate "
@@ -371,6 +413,11 @@ def main(argv: list[str] | None = None) -> None:
           f"{(report['agent_path_cycle_cpu_ms'] or {}).get('mean', float('nan')):.3f} ms; "
           f"transport floor {report['transport_floor_cycle_cpu_ms']:.3f} ms); target met: "
           f"{report['target_met']}", file=sys.stderr)
+    control = report["control"]
+    if control is not None:
+        print(f"beside {control['agents']} agents on Zenoh's default runtime: "
+              f"{control['agent_cycle_cpu_ms']:.3f} ms a cycle; compact over default "
+              f"{control['runtime_cycle_ratio']:.3f}", file=sys.stderr)
     print(json.dumps(report))
 
 

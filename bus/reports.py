@@ -21,6 +21,7 @@ scenario-specific numbers) and written back by :meth:`to_dict` after the declare
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
@@ -161,6 +162,14 @@ def _plain(value: Any) -> Any:
     return value
 
 
+@functools.cache
+def _declared(cls: type) -> tuple[tuple[str, bool, bool], ...]:
+    """``(name, omit None, omit {})`` of a report class's declared fields, in order (an agent
+    sends its detail ten times a second: ``dataclasses.fields`` is not cached)."""
+    return tuple((spec.name, None in spec.metadata["omit"], {} in spec.metadata["omit"])
+                 for spec in fields(cls) if spec.name != "extra")
+
+
 class _Typed:
     """``to_dict`` / ``from_dict`` of a frozen report dataclass (fields made with :func:`_spec`
     and a last field ``extra``)."""
@@ -201,14 +210,11 @@ class _Typed:
     def to_dict(self) -> dict[str, Any]:
         """The JSON-able dict sent on the wire: declared fields in order, then ``extra``."""
         result: dict[str, Any] = {}
-        for spec in fields(self):  # type: ignore[arg-type]
-            if spec.name == "extra":
+        for name, omit_none, omit_empty in _declared(type(self)):
+            value = getattr(self, name)
+            if (omit_none and value is None) or (omit_empty and value == {}):
                 continue
-            value = getattr(self, spec.name)
-            omit = spec.metadata["omit"]
-            if (value is None and None in omit) or (value == {} and {} in omit):
-                continue
-            result[spec.name] = _plain(value)
+            result[name] = _plain(value)
         for key, value in self.extra.items():  # type: ignore[attr-defined]
             result.setdefault(key, _plain(value))
         return result

@@ -48,7 +48,7 @@ import json
 import os
 import re
 import socket
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -72,6 +72,41 @@ RETRY: Final = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_f
 """Connect retry: first after 0.25 s, then doubling up to once a second."""
 
 _ENDPOINT_PATTERN: Final = re.compile(r"^[a-z][a-z0-9-]*/\S+$")
+
+ENV_RUNTIME: Final = "ZENOH_RUNTIME"
+"""Zenoh's own variable for the threads of its runtimes (read once, at its first session)."""
+COMPACT_RUNTIME: Final = ("(rx: (handover: app), tx: (handover: app), net: (handover: app), "
+                          "acc: (handover: app))")
+"""Every task of Zenoh's receive, transmit, network and accept runtimes on its one
+application thread (see :func:`use_compact_runtime`)."""
+
+
+def use_compact_runtime(environ: MutableMapping[str, str] | None = None) -> str:
+    """Give Zenoh one thread for all its tasks in this process, unless ``ZENOH_RUNTIME`` is set.
+
+    A node with a few links that answers each input at a steady rate (an agent at 100 Hz)
+    spends most of its transport CPU on waking threads: by default Zenoh receives on one
+    thread, hands the sample to another and transmits on a third, and on a loaded machine each
+    wake-up costs tens of microseconds. :data:`COMPACT_RUNTIME` hands Zenoh's receive,
+    transmit, network and accept runtimes over to its application runtime (one worker thread),
+    so fewer threads wake per message. ``bench/soak.py --control K`` measures the agents'
+    CPU per cycle with it beside K agents on Zenoh's defaults, in one run.
+
+    Zenoh reads the variable once, when the process opens its first session: call this before
+    that. A value already in ``environ`` (a user's own tuning) is kept.
+
+    Parameters
+    ----------
+    environ : mutable mapping, optional
+        The environment to set (default ``os.environ``).
+
+    Returns
+    -------
+    str
+        The value in effect.
+    """
+    environ = os.environ if environ is None else environ
+    return environ.setdefault(ENV_RUNTIME, COMPACT_RUNTIME)
 
 
 def free_loopback_port() -> int:

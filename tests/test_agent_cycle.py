@@ -253,6 +253,25 @@ def test_rows_are_the_samples_values_bit_for_bit():
         TrajectoryBuffer("r1").rows(0.0)
 
 
+def test_rows_follow_the_trajectory_the_buffer_keeps():
+    """rows() reads a copy of the kept trajectory's samples: a newer plan replaces it, an
+    older one (refused) does not."""
+    buffer = TrajectoryBuffer("r1")
+
+    def line(stamp: float, plan_id: int, start: float) -> schema.Trajectory:
+        return schema.Trajectory(stamp, "r1", plan_id, "p", 0.0, 0.1, ["x", "y"],
+                                 [[start, 0.0], [start + 1.0, 2.0]], [[10.0, 20.0]] * 2)
+
+    assert buffer.offer(line(1.0, 0, 0.0))
+    assert buffer.rows(0.05) == ([0.5, 1.0], [10.0, 20.0])
+    assert buffer.offer(line(2.0, 1, 5.0))
+    assert buffer.rows(0.05) == ([5.5, 1.0], [10.0, 20.0])
+    assert not buffer.offer(line(1.5, 7, 9.0))
+    assert buffer.rows(0.05) == ([5.5, 1.0], [10.0, 20.0])
+    assert buffer.rows(-1.0) == ([5.0, 0.0], [10.0, 20.0])  # before the start: the first
+    assert buffer.rows(0.5) == ([6.0, 2.0], [0.0, 0.0])  # past the end: the last, at rest
+
+
 @pytest.mark.parametrize("names", [("x", "y", "heading"),
                                    ("x", "y", "heading", "q1", "q2", "q3", "q4"),
                                    ("x", "y", "z", "yaw", "q1", "q2")])

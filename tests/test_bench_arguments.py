@@ -47,6 +47,8 @@ def test_bench_aerial_learned_names_the_bad_argument(arguments, message):
     ("drivers.py", ("--agents", "0"), "--agents: must be >= 1, got 0"),
     ("drivers.py", ("--trials", "1"), "--trials: must be >= 2, got 1"),
     ("soak.py", ("--rate", "0"), "--rate: must be > 0, got 0.0"),
+    ("soak.py", ("--agents", "2", "--control", "2"),
+     "--control: must be >= 0 and < --agents (2), got 2"),
     ("stack.py", ("--duration", "-1"), "--duration: must be > 0, got -1.0"),
     ("faults.py", ("--runs", "0"), "--runs: must be >= 1, got 0"),
     ("seg.py", ("--repeats", "0"), "--repeats: must be >= 1, got 0"),

@@ -16,12 +16,15 @@ import zenoh
 from bus import keys, schema
 from bus.node import ZENOH_ENCODING, Bus
 from bus.session import (
+    COMPACT_RUNTIME,
     DEFAULT_PEER_PORT,
+    ENV_RUNTIME,
     default_config_dict,
     describe,
     free_loopback_port,
     parse_endpoints,
     session_config,
+    use_compact_runtime,
 )
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "zenoh"
@@ -433,3 +436,47 @@ def test_a_bus_held_to_its_declared_keys_refuses_the_others():
             bus.subscribe(keys.everything(), lambda message: None)
         with pytest.raises(ValueError, match="not an input"):
             bus.tap(keys.robot_command("r1"), lambda key, payload, t: None)
+
+
+# ------------------------------------------------------------------ Zenoh's threads
+
+_THREADS = textwrap.dedent("""
+    import json, os, sys, time
+    import zenoh
+    from bus.session import session_config, use_compact_runtime
+    if sys.argv[1] == "compact":
+        use_compact_runtime()  # after the import, before the first session: as the agents do
+    session = zenoh.open(session_config(mode="peer", listen="tcp/127.0.0.1:0",
+                                        peer_port=int(sys.argv[2])))
+    time.sleep(0.3)
+    names = sorted(open(f"/proc/self/task/{task}/comm").read().strip()
+                   for task in os.listdir("/proc/self/task"))
+    session.close()
+    print(json.dumps(names))
+""")
+
+
+def test_use_compact_runtime_keeps_a_users_own_value():
+    environ: dict[str, str] = {}
+    assert use_compact_runtime(environ) == COMPACT_RUNTIME
+    assert environ == {ENV_RUNTIME: COMPACT_RUNTIME}
+    own = {ENV_RUNTIME: "(app: (worker_threads: 2))"}
+    assert use_compact_runtime(own) == "(app: (worker_threads: 2))"
+    assert own == {ENV_RUNTIME: "(app: (worker_threads: 2))"}
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="thread names need Linux /proc")
+@pytest.mark.parametrize("mode", ["compact", "default"])
+def test_the_compact_runtime_leaves_zenoh_one_thread(mode):
+    """Zenoh really reads the variable set from Python: with it, its tasks all run on ``app``
+    (no ``net``/``acc``/``tx``/``rx`` threads); without it, they are there."""
+    environ = {key: value for key, value in os.environ.items() if key != ENV_RUNTIME}
+    environ["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", _THREADS, mode, str(free_loopback_port())],
+                         env=environ, capture_output=True, text=True, timeout=60, check=True)
+    names = json.loads(out.stdout.strip().splitlines()[-1])
+    zenoh_threads = {name.split("-")[0] for name in names if "-" in name}
+    if mode == "compact":
+        assert zenoh_threads == {"app"}, names
+    else:
+        assert {"app", "net", "acc"} <= zenoh_threads, names
