@@ -3,6 +3,7 @@ back the exact binary messages (also after SIGKILL or any cut), conversion of th
 and playback on the bus."""
 
 import base64
+import dataclasses
 import io
 import json
 import math
@@ -36,7 +37,7 @@ from bus.recording import (
     main,
     read_recording,
 )
-from bus.reports import PayloadReport, PhysicsReport
+from bus.reports import MissionReport, PayloadReport, PhysicsReport
 from bus.session import free_loopback_port, session_config
 
 WAIT_S = 20.0  # upper bound for traffic to show up; never reached when things work
@@ -195,6 +196,7 @@ def test_a_generic_json_decoder_gets_every_field_as_published(tmp_path):
 
 FLOATS = st.floats(allow_nan=False, allow_infinity=False, width=64)
 INT64 = st.integers(min_value=-(2**63 - 1), max_value=2**63 - 1)  # wider is refused to encode
+_TYPED_SUMMARY = {spec.name for spec in dataclasses.fields(MissionReport)}
 
 
 @settings(max_examples=60, deadline=None)
@@ -202,8 +204,11 @@ INT64 = st.integers(min_value=-(2**63 - 1), max_value=2**63 - 1)  # wider is ref
        joints=st.lists(FLOATS, max_size=5),
        samples=st.lists(st.lists(FLOATS, min_size=2, max_size=2), min_size=1, max_size=6),
        stamp=st.floats(min_value=0.0, max_value=1e9),
-       extra=st.dictionaries(st.text(max_size=5), st.one_of(FLOATS, INT64, st.text(
-           max_size=5), st.none(), st.booleans()), max_size=4))
+       # free keys only: MissionReport types its own ("state", "phase", ...), and hypothesis
+       # draws the code's string literals too
+       extra=st.dictionaries(st.text(max_size=5).filter(lambda key: key not in _TYPED_SUMMARY),
+                             st.one_of(FLOATS, INT64, st.text(max_size=5), st.none(),
+                                       st.booleans()), max_size=4))
 def test_json_round_trip_is_bit_exact_for_any_finite_floats(tmp_path_factory, position, joints,
                                                             samples, stamp, extra):
     messages = [

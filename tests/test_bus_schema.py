@@ -1,5 +1,6 @@
 """The wire format of bus.schema: documented layout, round trips, every rejection."""
 
+import dataclasses
 import json
 import struct
 
@@ -10,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from bus import keys, schema
-from bus.reports import PhysicsReport
+from bus.reports import MissionReport, PhysicsReport
 from bus.schema import MessageError
 
 # ------------------------------------------------------------------ an independent encoder
@@ -208,14 +209,34 @@ json_values = st.recursive(
 )
 
 
+#: the summary fields MissionReport types (checked on construction); any other key is free JSON
+_TYPED_SUMMARY = tuple(spec.name for spec in dataclasses.fields(MissionReport)
+                       if spec.name != "extra")
+
+
 @settings(max_examples=60, deadline=None)
 @given(
-    summary=st.dictionaries(st.text(max_size=6), json_values, max_size=5),
+    # hypothesis draws the string literals of the code under test too, such as "reason"
+    summary=st.dictionaries(st.text(max_size=6).filter(lambda key: key not in _TYPED_SUMMARY),
+                            json_values, max_size=5),
     state=st.sampled_from(schema.MISSION_STATES),
 )
 def test_mission_status_round_trip_property(summary, state):
     message = schema.MissionStatus(3.0, state, summary)
     assert schema.decode(schema.encode(message)).summary == summary
+
+
+@settings(max_examples=60, deadline=None)
+@given(name=st.sampled_from(_TYPED_SUMMARY), value=json_values)
+def test_a_typed_summary_field_round_trips_or_is_refused_by_name(name, value):
+    """A declared MissionReport field of any JSON value: kept through the wire, or refused
+    with an error naming the field (never another exception)."""
+    try:
+        message = schema.MissionStatus(3.0, "running", {name: value})
+    except MessageError as error:
+        assert f"MissionStatus.summary.{name}" in str(error)
+        return
+    assert schema.decode(schema.encode(message)).summary == message.summary
 
 
 # ------------------------------------------------------------------ malformed payloads
