@@ -36,15 +36,22 @@ _PR_SET_PDEATHSIG: Final = 1
 
 def open_bus(config: Any) -> Any:
     """A :class:`bus.node.Bus` on ``config``; a session that cannot open (no router reachable
-    in client mode, say) raises ``RuntimeError`` with Zenoh's reason instead of ``ZError``."""
+    in client mode, say) raises ``RuntimeError`` with Zenoh's reason instead of ``ZError``, and
+    a ``ZENOH_RUNTIME`` that Zenoh cannot read (it panics on it) ``ValueError`` naming it."""
     import zenoh
 
     from bus.node import Bus
+    from bus.session import COMPACT_RUNTIME, ENV_RUNTIME
 
     try:
         return Bus(config)
     except zenoh.ZError as error:
         raise RuntimeError(f"cannot open a Zenoh session: {error}") from None
+    except BaseException as error:  # a Rust panic is a BaseException (pyo3's PanicException)
+        if type(error).__name__ != "PanicException" or ENV_RUNTIME not in os.environ:
+            raise
+        raise ValueError(f"{ENV_RUNTIME}: must be a Zenoh runtime configuration such as "
+                         f"{COMPACT_RUNTIME!r}, got {os.environ[ENV_RUNTIME]!r}") from None
 
 
 class NodeRuntime:

@@ -480,3 +480,16 @@ def test_the_compact_runtime_leaves_zenoh_one_thread(mode):
         assert zenoh_threads == {"app"}, names
     else:
         assert {"app", "net", "acc"} <= zenoh_threads, names
+
+
+def test_a_zenoh_runtime_zenoh_cannot_read_is_a_clear_error():
+    """Zenoh panics on a bad ZENOH_RUNTIME (a BaseException from Rust); the agent exits 2
+    naming the variable instead of a traceback."""
+    environ = dict(os.environ, ZENOH_RUNTIME="(bogus: 1)",
+                   PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    done = subprocess.run([sys.executable, "-m", "agents", "--robot", "r1", "--driver", "sim"],
+                          env=environ, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert done.stderr.strip().splitlines()[-1] == (
+        "python -m agents: error: ZENOH_RUNTIME: must be a Zenoh runtime configuration such as "
+        f"{COMPACT_RUNTIME!r}, got '(bogus: 1)'")
