@@ -247,7 +247,6 @@ class PhaseDecider:
         self,
         previous: str | None,
         decision_features: np.ndarray | None = None,
-        known: Sequence[str] | None = None,
     ) -> str:
         """The next phase after ``previous``.
 
@@ -262,8 +261,6 @@ class PhaseDecider:
             The phase that completed (None at the mission start).
         decision_features : np.ndarray, shape (k,), optional
             What lies ahead (centroid mode).
-        known : sequence of str, optional
-            Unused: no mode reads it (and no caller in this repository passes it).
 
         Returns
         -------
