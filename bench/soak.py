@@ -13,7 +13,8 @@ command.
 
 Every agent runs Zenoh on one thread (``bus.session.use_compact_runtime``, as ``pdmp up``'s
 agents do) and so does ``floor``; ``--control K`` runs the last K agents on Zenoh's default
-runtime instead, reported apart (``control``: ``agents``, ``zenoh_runtime``,
+runtime instead, reported apart (``control``: ``agents``, ``zenoh_runtime`` (as each group's
+agents report it, like the top-level ``zenoh_runtime``),
 ``agent_cycle_cpu_ms``, ``agent_path_cycle_cpu_ms``, ``runtime_cycle_ratio`` = the others'
 cycle over theirs, measured side by side in one run); ``agent_cycle_cpu_ms`` and the target are
 those of the others.
@@ -317,15 +318,16 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         counts = {robot: sum(marks[1:step + 1]) for robot, marks in answered.items()}
         floor_count = floor_answers[0]
         received = commands_received[0]
-    commands_sent, path_ms, runtimes = 0, {True: [], False: []}, set()
+    commands_sent, path_ms = 0, {True: [], False: []}
+    runtimes: dict[bool, set[str]] = {True: set(), False: set()}  # as the agents report them
     for robot in robots:  # each agent's own count and its answer's thread CPU, from its report
         lines = (folder / f"agent-{robot}.out").read_text().strip().splitlines()
         own = json.loads(lines[-1]) if lines else {}
         commands_sent += own.get("commands_sent", 0)
         if own.get("state_cycle_cpu_ms") is not None:
             path_ms[robot in controls].append(float(own["state_cycle_cpu_ms"]))
-        if robot not in controls and own.get("zenoh_runtime") is not None:
-            runtimes.add(own["zenoh_runtime"])
+        if own.get("zenoh_runtime") is not None:
+            runtimes[robot in controls].add(own["zenoh_runtime"])
     unanswered = sum(step - count for count in counts.values())
     agent_cpu = [cpu[pid] for pid in agent_pids]
 
@@ -335,6 +337,11 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
                  if (robot in controls) == in_control]
         return 1e3 * sum(group) / max(len(group) * step, 1)
 
+    def reported(in_control: bool) -> str | list[str]:
+        """The runtime the group's agents say they ran on (a list if they disagree)."""
+        values = sorted(runtimes[in_control])
+        return values[0] if len(values) == 1 else values
+
     def path_summary(values: list[float]) -> dict[str, float] | None:
         return {"mean": statistics.mean(values), "max": max(values)} if values else None
 
@@ -342,7 +349,7 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
     control_report = None
     if controls:
         control_ms = group_cycle_ms(True)
-        control_report = {"agents": len(controls), "zenoh_runtime": DEFAULT_RUNTIME,
+        control_report = {"agents": len(controls), "zenoh_runtime": reported(True),
                           "agent_cycle_cpu_ms": control_ms,
                           "agent_path_cycle_cpu_ms": path_summary(path_ms[True]),
                           "runtime_cycle_ratio": cycle_ms / control_ms if control_ms else None}
@@ -369,7 +376,7 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         "agent_cycle_cpu_ms": cycle_ms,
         # of it, the thread that answers a state: decode, decide, encode, hand to Zenoh
         "agent_path_cycle_cpu_ms": path_summary(path_ms[False]),
-        "zenoh_runtime": sorted(runtimes)[0] if len(runtimes) == 1 else sorted(runtimes),
+        "zenoh_runtime": reported(False),
         "control": control_report,
         "transport_floor_cycle_cpu_ms": 1e3 * cpu[floor.pid] / max(floor_sent, 1),
         "floor_unanswered": floor_sent - floor_count,
