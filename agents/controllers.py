@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Final
 
 import numpy as np
 
@@ -71,10 +72,11 @@ class TrajectoryBuffer:
     def __init__(self, robot_id: str) -> None:
         self.robot_id = robot_id
         self.trajectory: schema.Trajectory | None = None
-        # the held trajectory's samples as lists of floats, its first time, step and last
-        # index: the control cycle reads them without a numpy call (each costs microseconds
-        # on a cycle whose caches went cold while it waited for the next state)
-        self._rows: tuple[list[list[float]], list[list[float]], float, float, int] | None = None
+        # the held trajectory's samples (as lists of floats up to _LIST_ROWS_MAX_VALUES, else
+        # its arrays), its first time, step and last index: the control cycle reads a plan of
+        # usual size without a numpy call (each costs microseconds on a cycle whose caches went
+        # cold while it waited for the next state)
+        self._rows: tuple[Any, Any, float, float, int] | None = None
 
     def offer(self, trajectory: schema.Trajectory) -> bool:
         """Keep ``trajectory`` if it is for this robot and newer; returns whether it was kept.
@@ -93,8 +95,11 @@ class TrajectoryBuffer:
                                                                           held.plan_id):
             return False
         self.trajectory = trajectory
-        self._rows = (trajectory.positions.tolist(), trajectory.velocities.tolist(),
-                      trajectory.t0_s, trajectory.dt_s, trajectory.positions.shape[0] - 1)
+        positions, velocities = trajectory.positions, trajectory.velocities
+        if positions.size <= _LIST_ROWS_MAX_VALUES:
+            positions, velocities = positions.tolist(), velocities.tolist()
+        self._rows = (positions, velocities, trajectory.t0_s, trajectory.dt_s,
+                      trajectory.positions.shape[0] - 1)
         return True
 
     @property
@@ -159,14 +164,26 @@ class TrajectoryBuffer:
         positions, velocities, t0_s, dt_s, last = rows
         offset = (time_s - t0_s) / dt_s  # _bracket's arithmetic, on the cached rows
         if offset >= last or last == 0:  # past the end: the last position, at rest
-            return list(positions[-1]), [0.0] * len(positions[-1])
+            final = list(_row(positions[-1]))  # a copy: the caller may change it
+            return final, [0.0] * len(final)
         if offset <= 0.0:
             index, weight = 0, 0.0
         else:
             index = int(math.floor(offset))
             weight = offset - index
-        return _mix_rows(positions[index], positions[index + 1], velocities[index],
-                         velocities[index + 1], weight)
+        return _mix_rows(_row(positions[index]), _row(positions[index + 1]),
+                         _row(velocities[index]), _row(velocities[index + 1]), weight)
+
+
+_LIST_ROWS_MAX_VALUES: Final = 100_000
+"""A plan's positions are kept as lists of floats up to this many values (about 3 MB with its
+velocities; a Python float takes four times an array's 8 bytes); larger ones are read from
+their arrays."""
+
+
+def _row(row: list[float] | np.ndarray) -> list[float]:
+    """One sample as a list of floats (the cached list itself: read it, never change it)."""
+    return row if row.__class__ is list else row.tolist()
 
 
 def _mix(trajectory: schema.Trajectory, index: int, weight: float

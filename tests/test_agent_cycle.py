@@ -20,7 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.controllers import DesiredState, GroundPIController, GroundPIGains, TrajectoryBuffer
+from agents.controllers import (
+    _LIST_ROWS_MAX_VALUES,
+    DesiredState,
+    GroundPIController,
+    GroundPIGains,
+    TrajectoryBuffer,
+)
 from bus import codec, schema
 from bus.frames import yaw_from_quaternion_xyzw
 from bus.schema import MessageError
@@ -270,6 +276,31 @@ def test_rows_follow_the_trajectory_the_buffer_keeps():
     assert buffer.rows(0.05) == ([5.5, 1.0], [10.0, 20.0])
     assert buffer.rows(-1.0) == ([5.0, 0.0], [10.0, 20.0])  # before the start: the first
     assert buffer.rows(0.5) == ([6.0, 2.0], [0.0, 0.0])  # past the end: the last, at rest
+
+
+def test_rows_of_a_plan_too_large_for_lists_are_read_from_its_arrays():
+    """Above _LIST_ROWS_MAX_VALUES the buffer keeps the arrays (no fourfold copy as Python
+    floats) and rows() gives the same values, bit for bit."""
+    samples = _LIST_ROWS_MAX_VALUES // 2 + 1  # two variables: one value over the bound
+    rng = np.random.default_rng(4)
+    trajectory = schema.Trajectory(1.0, "r1", 0, "p", 0.5, 0.01, ["x", "y"],
+                                   rng.normal(size=(samples, 2)), rng.normal(size=(samples, 2)))
+    buffer = TrajectoryBuffer("r1")
+    buffer.offer(trajectory)
+    assert isinstance(buffer._rows[0], np.ndarray)
+    for time_s in (0.0, 0.5, 0.512345, 100.0, 0.5 + 0.01 * samples):
+        positions, velocities = buffer.rows(time_s)
+        desired = buffer.sample(time_s)
+        assert _same(np.array(positions), desired.positions)
+        assert _same(np.array(velocities), desired.velocities)
+        assert all(type(value) is float for value in positions + velocities)
+    small = TrajectoryBuffer("r1")
+    small.offer(schema.Trajectory(1.0, "r1", 0, "p", 0.5, 0.01, ["x", "y"],
+                                  trajectory.positions[:10], trajectory.velocities[:10]))
+    assert isinstance(small._rows[0], list)
+    final, _ = small.rows(100.0)
+    final[0] = 99.0  # the caller's copy: the buffer's rows stay as they were
+    assert small.rows(100.0)[0][0] == float(trajectory.positions[9, 0])
 
 
 @pytest.mark.parametrize("names", [("x", "y", "heading"),
