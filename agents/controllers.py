@@ -72,11 +72,11 @@ class TrajectoryBuffer:
     def __init__(self, robot_id: str) -> None:
         self.robot_id = robot_id
         self.trajectory: schema.Trajectory | None = None
-        # the held trajectory's samples (as lists of floats up to _LIST_ROWS_MAX_VALUES, else
-        # its arrays), its first time, step and last index: the control cycle reads a plan of
-        # usual size without a numpy call (each costs microseconds on a cycle whose caches went
-        # cold while it waited for the next state)
-        self._rows: tuple[Any, Any, float, float, int] | None = None
+        # the held trajectory's positions and velocities (as lists of floats up to
+        # _LIST_ROWS_MAX_VALUES, else its arrays): the control cycle reads a plan of usual size
+        # without a numpy call (each costs microseconds on a cycle whose caches went cold while
+        # it waited for the next state)
+        self._rows: tuple[Any, Any] | None = None
 
     def offer(self, trajectory: schema.Trajectory) -> bool:
         """Keep ``trajectory`` if it is for this robot and newer; returns whether it was kept.
@@ -98,8 +98,7 @@ class TrajectoryBuffer:
         positions, velocities = trajectory.positions, trajectory.velocities
         if positions.size <= _LIST_ROWS_MAX_VALUES:
             positions, velocities = positions.tolist(), velocities.tolist()
-        self._rows = (positions, velocities, trajectory.t0_s, trajectory.dt_s,
-                      trajectory.positions.shape[0] - 1)
+        self._rows = (positions, velocities)
         return True
 
     @property
@@ -158,19 +157,12 @@ class TrajectoryBuffer:
         """Positions and velocities at ``time_s`` as plain floats: those of :meth:`sample`, bit
         for bit, without its arrays (the agent's control cycle needs no more); raises as it
         does."""
-        rows = self._rows
-        if rows is None:
-            raise ValueError(f"robot {self.robot_id!r} has no trajectory yet")
-        positions, velocities, t0_s, dt_s, last = rows
-        offset = (time_s - t0_s) / dt_s  # _bracket's arithmetic, on the cached rows
-        if offset >= last or last == 0:  # past the end: the last position, at rest
+        bracket = self._bracket(time_s)
+        positions, velocities = self._rows
+        if bracket is None:  # past the end: the last position, at rest
             final = list(_row(positions[-1]))  # a copy: the caller may change it
             return final, [0.0] * len(final)
-        if offset <= 0.0:
-            index, weight = 0, 0.0
-        else:
-            index = int(math.floor(offset))
-            weight = offset - index
+        _, index, weight = bracket
         return _mix_rows(_row(positions[index]), _row(positions[index + 1]),
                          _row(velocities[index]), _row(velocities[index + 1]), weight)
 
