@@ -491,20 +491,12 @@ def _reseed(scenario: Any, label: str, others: Sequence[str], envs: Sequence[Any
             continue
         errors: dict[str, str] = {}
         for other in others:
-            try:
-                times, positions = demonstrator(other).make_demonstration(env, unsafe_sets)
-            except (RuntimeError, ValueError) as error:
-                errors[other] = str(error)
+            made = _make_clear(scenario, demonstrator, other, env, unsafe_sets)
+            if isinstance(made, str):
+                errors[other] = made
                 continue
-            values = demonstration_clearance(scenario, unsafe_sets, times, positions)
-            if min(values.values()) <= 0.0:
-                errors[other] = "it enters an unsafe set"
-                continue
-            seeds.setdefault(other, []).append(ManagedDemo(
-                env, np.asarray(times, dtype=float), np.asarray(positions, dtype=float),
-                "class-conflict", True, 0))
-            seeded.setdefault(other, []).append({"env": scenario.env_to_json(env),
-                                                 "from": label, "retired": True})
+            _add_seed(scenario, seeds, seeded, other, env, made, "class-conflict",
+                      {"from": label, "retired": True})
             taken.add(key)
             if other not in targets:
                 targets.append(other)
@@ -512,6 +504,35 @@ def _reseed(scenario: Any, label: str, others: Sequence[str], envs: Sequence[Any
         else:
             failures.append({"env": scenario.env_to_json(env), "class": label, "errors": errors})
     return targets
+
+
+def _clear(scenario: Any, unsafe_sets: Sequence[UnsafeSet], times: np.ndarray,
+           positions: np.ndarray) -> bool:
+    """Whether a demonstration keeps out of every unsafe set."""
+    values = demonstration_clearance(scenario, unsafe_sets, times, positions)
+    return min(values.values()) > 0.0
+
+
+def _make_clear(scenario: Any, demonstrator: Any, label: str, env: Any,
+                unsafe_sets: Sequence[UnsafeSet]) -> tuple[np.ndarray, np.ndarray] | str:
+    """A demonstration of class ``label`` at ``env`` that keeps out of the unsafe sets, or why
+    there is none."""
+    try:
+        times, positions = demonstrator(label).make_demonstration(env, unsafe_sets)
+    except (RuntimeError, ValueError) as error:
+        return str(error)
+    return ((times, positions) if _clear(scenario, unsafe_sets, times, positions)
+            else "it enters an unsafe set")
+
+
+def _add_seed(scenario: Any, seeds: dict[str, list[ManagedDemo]],
+              seeded: dict[str, list[dict[str, Any]]], label: str, env: Any,
+              made: tuple[np.ndarray, np.ndarray], origin: str, entry: dict[str, Any]) -> None:
+    """Record ``made`` as a seed of side-class ``label`` (``origin``: the ManagedDemo's), and
+    what seeded it (``entry`` beside its environment)."""
+    seeds.setdefault(label, []).append(ManagedDemo(
+        env, np.asarray(made[0], dtype=float), np.asarray(made[1], dtype=float), origin, True, 0))
+    seeded.setdefault(label, []).append({"env": scenario.env_to_json(env), **entry})
 
 
 def _seed_side_classes(scenario: Any, demos: DemoSet, by_class: dict[str, list[int]],
@@ -522,26 +543,15 @@ def _seed_side_classes(scenario: Any, demos: DemoSet, by_class: dict[str, list[i
     """:func:`manage_classes`' seeding of the side-classes, into ``seeds``, ``seeded`` and
     ``failures``."""
 
-    def clear(times: np.ndarray, positions: np.ndarray) -> bool:
-        values = demonstration_clearance(scenario, unsafe_sets, times, positions)
-        return min(values.values()) > 0.0
-
     def make(label: str, env: Any) -> tuple[np.ndarray, np.ndarray] | str:
-        try:
-            times, positions = demonstrator(label).make_demonstration(env, unsafe_sets)
-        except (RuntimeError, ValueError) as error:
-            return str(error)
-        return (times, positions) if clear(times, positions) else "it enters an unsafe set"
+        return _make_clear(scenario, demonstrator, label, env, unsafe_sets)
 
     def seed(label: str, source: str, env: Any, made: tuple[np.ndarray, np.ndarray]) -> None:
-        seeds.setdefault(label, []).append(ManagedDemo(
-            env, np.asarray(made[0], dtype=float), np.asarray(made[1], dtype=float),
-            "replacement", True, 0))
-        seeded.setdefault(label, []).append({"env": scenario.env_to_json(env), "from": source})
+        _add_seed(scenario, seeds, seeded, label, env, made, "replacement", {"from": source})
 
     for label, members in list(by_class.items()):
         for m in members:
-            if clear(demos.times[m], demos.positions[m]):
+            if _clear(scenario, unsafe_sets, demos.times[m], demos.positions[m]):
                 continue
             own = make(label, demos.envs[m])
             if not isinstance(own, str):
