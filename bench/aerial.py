@@ -26,6 +26,9 @@ environments; the last line is a JSON object:
 * ``rrt_match_over_online`` — RRT*'s time to a path no longer than ours over our plan time
   (target >= 1e4);
 * ``rrt_first_over_online``, ``rrt_first_length_over_ours`` — for the record;
+* ``rrt_within_s`` — RRT*'s median time to a path within 0.5, 1, 2 and 4 % of its own best after
+  the budget (keys ``"1.005"`` ... ``"1.04"``): the ``rrt_match_over_online`` a plan that much
+  longer than the budget's best would get is this over our plan time;
 * the same four for the other planner under ``other``.
 
 The JSON also carries ``learned_success``, ``overall_success``, ``methods``, ``demos``,
@@ -65,6 +68,10 @@ def time_to_match(run: dict[str, Any], length_m: float) -> float:
         if length <= length_m + 1e-9:
             return float(elapsed)
     return float(run["budget_s"])
+
+
+WITHIN_FACTORS = (1.005, 1.01, 1.02, 1.04)
+"""Lengths over RRT*'s best after the budget at which its time is reported (``rrt_within_s``)."""
 
 
 def compare(run: dict[str, Any], our_length: float, online_s: float) -> dict[str, float]:
@@ -215,6 +222,9 @@ def main() -> None:
             row[f"{key}_best_length_m"] = dict(zip([f"{c:g}s" for c in checkpoints],
                                                    run["best_length_m"], strict=True))
             row[f"{key}_match_s"] = time_to_match(run, ours)
+            row[f"{key}_within_s"] = {f"{factor:g}": time_to_match(
+                run, factor * run["final_length_m"]) if run["solved"] else math.nan
+                for factor in WITHIN_FACTORS}
             row[key] = compare(run, ours, online_s)
         rows.append(row)
         print(f"env {index}: ours {ours:.3f} m in {online_s * 1e3:.2f} ms ({row['class']}, "
@@ -239,6 +249,9 @@ def main() -> None:
         "budget_s": args.budget,
         "margin_m": margin,
         **medians("rrt"),
+        "rrt_within_s": {f"{factor:g}": _median([row["rrt_within_s"][f"{factor:g}"]
+                                                 for row in rows])
+                         for factor in WITHIN_FACTORS},
         "other": {"planner": args.other, **medians("other")},
         "online_ms_median": _median([row["online_ms"] for row in rows]),
         "our_length_m_median": _median([row["our_length_m"] for row in rows]),
