@@ -24,6 +24,7 @@ Heartbeats say which, and why, as compact JSON in their ``detail``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,12 +40,7 @@ from bus.frames import yaw_from_quaternion_xyzw
 from bus.reports import AgentDetail
 from bus.robots import GROUND_STATE_NAMES, robot_kind_of
 from bus.validation import positive_number
-from drivers.base import (
-    HoldSetpoint,
-    arm_command,
-    ground_command,
-    hold_command,
-)
+from drivers.base import HoldSetpoint, arm_command
 
 __all__ = ["ROBOT_KINDS", "AgentSettings", "AgentStep", "Agent"]
 
@@ -113,14 +109,24 @@ class AgentSettings:
             positive_number(getattr(self, name), f"AgentSettings.{name}")
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)
 class AgentStep:
     """The agent's answer to one state.
 
+    The set-point is kept as plain floats (``kind``, ``values``): the node's flat path encodes
+    them without building a message (:meth:`drivers.base.Driver.send_values`);
+    :attr:`command` is the same set-point as a :class:`bus.schema.Command`.
+
     Attributes
     ----------
-    command : bus.schema.Command
-        The set-point for the driver, stamped with the state's time.
+    stamp : float
+        The state's time [s, sim time]: the command's stamp.
+    robot_id : str
+    kind : str
+        ``"position"``, ``"velocity"`` or ``"hold"`` (layouts in :mod:`bus.commands`).
+    values : list of float
+        The set-point's values in that layout (the agent's own list: read it, never change
+        it).
     heartbeat : bus.schema.Heartbeat or None
         A heartbeat to publish now (status change or routine), else None.
     arm : bus.schema.Command or None
@@ -129,9 +135,19 @@ class AgentStep:
         while tracking; None otherwise (holding leaves the arm at its last target).
     """
 
-    command: schema.Command
+    stamp: float
+    robot_id: str
+    kind: str
+    values: list[float]
     heartbeat: schema.Heartbeat | None
     arm: schema.Command | None = None
+
+    @property
+    def command(self) -> schema.Command:
+        """The set-point for the driver, stamped with the state's time (validated: a value
+        that is not finite raises ``MessageError``)."""
+        return schema.Command(self.stamp, self.robot_id, self.kind,
+                              np.array(self.values, dtype=float))
 
 
 class Agent:
@@ -153,19 +169,21 @@ class Agent:
         self.planner_stamp = -math.inf
         self.planner_status = ""
         self.hold: HoldSetpoint | None = None
+        self._hold_values: list[float] = []  # the hold's command values [x, y, z, yaw]
         self.hold_since_s = -math.inf
         self.rejected = 0
         self.future_stamps = 0
         self.stamp_jumps = 0  # states (or clock ticks) refused for a jump in their stamps
         self.now_s = 0.0  # the newest state's stamp (sim time starts at 0)
-        self._last_state: schema.RobotState | None = None  # the newest accepted state
+        # the newest accepted state: (stamp [s], position [m], quaternion xyzw)
+        self._last_state: tuple[float, Sequence[float], Sequence[float]] | None = None
         # the stamps a state may have to be accepted (any, before the first)
         self._stamp_low, self._stamp_high = -math.inf, math.inf
         self._clock_low, self._clock_high = -math.inf, math.inf  # the same, of the clock
         self._early: schema.Trajectory | None = None  # ahead of the states, offered later
         self.tracking_error_m = 0.0
         self.max_tracking_error_m = 0.0
-        self._setpoint_command: schema.Command | None = None
+        self._setpoint: tuple[str, list[float]] | None = None  # the held set-point
         self._arm_command: schema.Command | None = None
         self._last_control_s = -math.inf
         self._next_heartbeat_s = -math.inf
@@ -199,12 +217,17 @@ class Agent:
 
     def on_planner_heartbeat(self, heartbeat: schema.Heartbeat) -> None:
         """Note the planner's liveness (the newest stamp wins, if it is not from the future)."""
-        if heartbeat.stamp > self.now_s + self.settings.max_future_s:
+        self.on_planner_status(heartbeat.stamp, heartbeat.status)
+
+    def on_planner_status(self, stamp: float, status: str) -> None:
+        """:meth:`on_planner_heartbeat` of a heartbeat's ``stamp`` [s, sim time] and
+        ``status``."""
+        if stamp > self.now_s + self.settings.max_future_s:
             self.future_stamps += 1
             return
-        if heartbeat.stamp >= self.planner_stamp:
-            self.planner_stamp = heartbeat.stamp
-            self.planner_status = heartbeat.status
+        if stamp >= self.planner_stamp:
+            self.planner_stamp = stamp
+            self.planner_status = status
 
     def accept_clock(self, stamp: float) -> bool:
         """Whether a tick of the clock the agent follows (stamped ``stamp``) is believed: not
@@ -267,34 +290,46 @@ class Agent:
         if state.robot_id != self.settings.robot_id:
             raise ValueError(f"state of robot {state.robot_id!r} sent to agent "
                              f"{self.settings.robot_id!r}")
-        now = state.stamp
+        return self.on_state_values(state.stamp, state.position_m.tolist(),
+                                    state.quaternion_xyzw.tolist(), dropped, check_stamp,
+                                    measured)
+
+    def on_state_values(self, stamp: float, position_m: Sequence[float],
+                        quaternion_xyzw: Sequence[float], dropped: int = 0,
+                        check_stamp: bool = True,
+                        measured: tuple[float, list[float]] | None = None) -> AgentStep:
+        """:meth:`on_state` on this robot's state as plain floats: its ``stamp`` [s, sim
+        time], ``position_m`` (3 floats, world frame W [m]) and ``quaternion_xyzw`` (4 floats,
+        a unit quaternion), as a validated ``RobotState`` carries them (the node's flat path,
+        :meth:`bus.node.Bus.subscribe_flat`: no array is built). Bit for bit the same answer.
+        """
+        now = stamp
         if check_stamp:
             if not self._stamp_low <= now <= self._stamp_high:
-                return self._refuse(state, dropped)
+                return self._refuse(stamp, position_m, quaternion_xyzw, dropped)
             self._stamp_low = max(self._stamp_low, now - 1e-9)
             self._stamp_high = now + self.settings.max_stamp_jump_s + 1e-9
-        self._last_state = state
+        self._last_state = (stamp, position_m, quaternion_xyzw)
         self.now_s = max(self.now_s, now)
         early = self._early
         if early is not None and early.stamp <= self.now_s + self.settings.max_future_s:
             self._early = None
             self.buffer.offer(early)
-        yaw = yaw_from_quaternion_xyzw(state.quaternion_xyzw.tolist())
+        yaw = yaw_from_quaternion_xyzw(quaternion_xyzw)
         allowed, reason = self._tracking_allowed(now)
         previous = self.status
         if not allowed:
             if self.hold is None:
-                self.hold = HoldSetpoint(np.array(state.position_m), yaw)
-                self.hold_since_s = now
-            command = hold_command(now, self.settings.robot_id, self.hold)
+                self._start_hold(position_m, yaw, now)
+            kind, values = "hold", self._hold_values
             self.status = "holding"
-            self._setpoint_command = None
+            self._setpoint = None
         else:
             if self.hold is not None:
                 self.hold = None
                 self.ground.reset()
                 self._last_control_s = -math.inf
-            command = self._track(state, yaw, now, measured)
+            kind, values = self._track(position_m, yaw, now, measured)
             self.status = "ok"
         self.reason = reason
         heartbeat = None
@@ -302,43 +337,51 @@ class Agent:
             heartbeat = self.heartbeat(now, dropped)
             self._next_heartbeat_s = now + self.settings.heartbeat_period_s
         arm, self._arm_command = self._arm_command, None
-        return AgentStep(command, heartbeat, arm if self.status == "ok" else None)
+        return AgentStep(now, self.settings.robot_id, kind, values, heartbeat,
+                         arm if self.status == "ok" else None)
 
-    def _refuse(self, state: schema.RobotState, dropped: int) -> AgentStep:
+    def _start_hold(self, position_m: Sequence[float], yaw: float, since_s: float) -> None:
+        """Latch the pose to hold (validated: a value that is not finite raises)."""
+        self.hold = HoldSetpoint(np.array(position_m, dtype=float), yaw)
+        self.hold_since_s = since_s
+        self._hold_values = [*self.hold.position_m.tolist(), self.hold.yaw_rad]
+
+    def _refuse(self, stamp: float, position_m: Sequence[float],
+                quaternion_xyzw: Sequence[float],
+                dropped: int) -> AgentStep:
         """A state whose stamp jumped: hold at the newest accepted state's pose (answered at
         the state's stamp, which a lockstep sim waits for; a sim refuses a future one, and an
         old one loses to the newer commands); the agent's time stays where it was."""
         self.stamp_jumps += 1
         accepted = self._last_state
-        last = accepted.stamp if accepted is not None else self.now_s
+        last = accepted[0] if accepted is not None else self.now_s
         if self.hold is None:
-            source = accepted if accepted is not None else state
-            self.hold = HoldSetpoint(np.array(source.position_m),
-                                     yaw_from_quaternion_xyzw(source.quaternion_xyzw.tolist()))
-            self.hold_since_s = last
-        if state.stamp < last:
-            self.reason = (f"state stamped {state.stamp:.3f} s refused: before the last "
+            _, position, quaternion = (accepted if accepted is not None
+                                       else (stamp, position_m, quaternion_xyzw))
+            self._start_hold(position, yaw_from_quaternion_xyzw(quaternion), last)
+        if stamp < last:
+            self.reason = (f"state stamped {stamp:.3f} s refused: before the last "
                            f"accepted one ({last:.3f} s)")
         else:
-            self.reason = (f"state stamped {state.stamp:.3f} s refused: more than "
+            self.reason = (f"state stamped {stamp:.3f} s refused: more than "
                            f"{self.settings.max_stamp_jump_s:g} s after the last accepted one "
                            f"({last:.3f} s)")
         previous, self.status = self.status, "holding"
-        self._setpoint_command = None
+        self._setpoint = None
         self._arm_command = None
         heartbeat = None
         every = max(1, round(self.settings.heartbeat_period_s * self.settings.control_hz))
         if previous != "holding" or (self.stamp_jumps - 1) % every == 0:
             heartbeat = self.heartbeat(last, dropped)  # stamped with the agent's own time
-        return AgentStep(hold_command(state.stamp, self.settings.robot_id, self.hold),
-                         heartbeat)
+        return AgentStep(stamp, self.settings.robot_id, "hold", self._hold_values, heartbeat)
 
-    def _track(self, state: schema.RobotState, yaw: float, now: float,
-               measured: tuple[float, list[float]] | None = None) -> schema.Command:
+    def _track(self, position_m: Sequence[float], yaw: float, now: float,
+               measured: tuple[float, list[float]] | None = None
+               ) -> tuple[str, list[float]]:
         positions, velocities = self.buffer.rows(now)  # sample()'s values, as floats
         count = 3 if self.kind == "aerial" else 2
         if measured is None:
-            wanted_positions, actual_positions = positions, state.position_m.tolist()
+            wanted_positions, actual_positions = positions, position_m
         else:
             wanted_positions, actual_positions = self.buffer.rows(measured[0])[0], measured[1]
         self.tracking_error_m = math.hypot(*(
@@ -347,23 +390,21 @@ class Agent:
         self.max_tracking_error_m = max(self.max_tracking_error_m, self.tracking_error_m)
         period = 1.0 / self.settings.control_hz
         due = now - self._last_control_s >= period - 1e-9
-        if not due and self._setpoint_command is not None:
-            command = self._setpoint_command
-            return schema.Command(now, command.robot_id, command.kind, command.values)
+        if not due and self._setpoint is not None:
+            return self._setpoint
         dt = 0.0 if self._last_control_s == -math.inf else now - self._last_control_s
         self._last_control_s = now
         if self.kind == "aerial":
-            command = schema.Command(now, self.settings.robot_id, "position", np.array(
-                self.aerial.update_values(self.buffer, now)))
+            setpoint = ("position", self.aerial.update_values(self.buffer, now))
         else:
-            x, y = state.position_m[:2].tolist()
-            command = ground_command(now, self.settings.robot_id, self.ground.update_values(
-                positions, velocities, x, y, yaw, dt))
+            x, y = position_m[:2]
+            twist = self.ground.update_values(positions, velocities, x, y, yaw, dt)
+            setpoint = ("velocity", [twist.linear_m_s, twist.angular_rad_s])
             if len(positions) > len(GROUND_STATE_NAMES):
                 self._arm_command = arm_command(now, self.settings.robot_id,
                                                 positions[len(GROUND_STATE_NAMES):])
-        self._setpoint_command = command
-        return command
+        self._setpoint = setpoint
+        return setpoint
 
     def heartbeat(self, now_s: float, dropped: int = 0) -> schema.Heartbeat:
         """The agent's heartbeat now: status and a JSON detail (reason, plan, errors)."""

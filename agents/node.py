@@ -32,7 +32,7 @@ import math
 import threading
 import time
 
-from agents.agent import Agent
+from agents.agent import Agent, AgentStep
 from bus import keys, schema
 from bus.node import Bus
 from bus.reports import AgentDetail
@@ -113,8 +113,9 @@ class AgentNode:
         self.commands_sent = 0
         self.driver_errors = 0
         self._viz_status = ""
-        self._states = bus.subscribe(keys.robot_state(robot_id, namespace), self._on_state,
-                                     schema.RobotState)
+        # flat: a state is 13 floats; no array is built for them (bus.codec.decode_flat)
+        self._states = bus.subscribe_flat(keys.robot_state(robot_id, namespace),
+                                          self._on_state, schema.RobotState)
         bus.subscribe(keys.robot_trajectory(robot_id, namespace), self._on_trajectory,
                       schema.Trajectory)
         self._planner = bus.subscribe_polled(keys.wildcard("planner", "heartbeat", namespace),
@@ -138,13 +139,29 @@ class AgentNode:
                 return False
             return True
 
+    def _send_step(self, step: AgentStep) -> bool:
+        """:meth:`_send` of a step's set-point, as floats (:meth:`Driver.send_values`)."""
+        with self._publish_lock:
+            if self._closing:
+                return False
+            try:
+                self.driver.send_values(step.stamp, step.kind, step.values)
+            except DriverError as problem:
+                self.driver_errors += 1
+                logger.warning("%s: driver refused a command: %s", self.robot_id, problem)
+                return False
+            return True
+
     # ------------------------------------------------------------ callbacks
     def _on_trajectory(self, trajectory: schema.Trajectory) -> None:
         offer_trajectory(self.agent, self._lock, self.viz, trajectory)
 
     def _read_planner(self) -> None:
         """The planner heartbeats that arrived, to the agent (holding ``_lock``)."""
-        self._planner.poll(self.agent.on_planner_heartbeat)
+        self._planner.poll_flat(self._on_planner)
+
+    def _on_planner(self, heartbeat: schema.Heartbeat, stamp: float, _values: tuple) -> None:
+        self.agent.on_planner_status(stamp, heartbeat.status)  # flat: shared, stamp apart
 
     def _wait_for_planner(self, stamp: float) -> None:
         """Read heartbeats until the planner is fresh at ``stamp`` or the grace is over."""
@@ -156,16 +173,20 @@ class AgentNode:
             self._waiting.wait(min(left, _PLANNER_POLL_WALL_S))
             self._read_planner()
 
-    def _on_state(self, state: schema.RobotState) -> None:
+    def _on_state(self, state: schema.RobotState, stamp: float,
+                  values: tuple[float, ...]) -> None:
+        """One state, flat (:meth:`bus.node.Bus.subscribe_flat`): ``state`` carries its robot
+        id, ``values`` its arrays (position ``[0:3]``, quaternion ``[3:7]``)."""
         if state.robot_id != self.robot_id:
             return
         with self._lock:
             self._read_planner()
-            if self.agent.status == "ok" and not self.agent.planner_fresh(state.stamp):
-                self._wait_for_planner(state.stamp)
-            step = self.agent.on_state(state, self.bus.dropped)
+            if self.agent.status == "ok" and not self.agent.planner_fresh(stamp):
+                self._wait_for_planner(stamp)
+            step = self.agent.on_state_values(stamp, values[0:3], values[3:7],
+                                              self.bus.dropped)
             self._last_state_wall = time.monotonic()
-            self._last_stamp = state.stamp
+            self._last_stamp = stamp
             self._stale_reported = False
             heartbeat = step.heartbeat
             status, reason = self.agent.status, self.agent.reason
@@ -177,14 +198,13 @@ class AgentNode:
                 logger.warning("%s: %s (%d so far)", self.robot_id, reason, jumps)
         if step.arm is not None:
             self._send(step.arm)  # first: the sim applies it within the step the command answers
-        if self._send(step.command):
+        if self._send_step(step):
             self.commands_sent += 1
         if heartbeat is not None:
             self._publish_heartbeat(heartbeat)
-        self._log(state.stamp, step.command, status, reason, error)
+        self._log(stamp, status, reason, error)
 
-    def _log(self, stamp: float, command: schema.Command, status: str, reason: str,
-             error: float) -> None:
+    def _log(self, stamp: float, status: str, reason: str, error: float) -> None:
         if not self.viz.enabled:
             return
         self.viz.set_time(stamp)

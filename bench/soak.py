@@ -19,6 +19,11 @@ agents report it, like the top-level ``zenoh_runtime``),
 cycle over theirs, measured side by side in one run); ``agent_cycle_cpu_ms`` and the target are
 those of the others.
 
+With ``--baseline REV`` the ``--control`` agents instead run the code of git revision ``REV``
+(exported to a temporary folder) on the same one-thread runtime: ``control`` then also carries
+``revision`` and ``baseline_cycle_ratio`` (the others' cycle over theirs) in place of
+``runtime_cycle_ratio``, a code change measured side by side in one run.
+
 ``floor`` is a control: a bare Zenoh client with the same two subscriptions as an agent (its
 state, the planner's heartbeats) that answers each state with a fixed payload and does nothing
 else. Its CPU per state (``transport_floor_cycle_cpu_ms``) is what the transport itself costs on
@@ -39,16 +44,19 @@ hand-over to Zenoh, by ``time.thread_time``), ``transport_floor_cycle_cpu_ms``, 
 0, RSS growth < 0.05, cycle < 0.3 ms).
 
     python bench/soak.py [--agents 16] [--rate 100] [--duration 600] [--warmup S] [--control K]
+        [--baseline REV]
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import statistics
 import subprocess
 import sys
+import tarfile
 import tempfile
 import textwrap
 import threading
@@ -57,7 +65,7 @@ from pathlib import Path
 
 # the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
 # drivers package
-sys.path[0] = str(Path(__file__).resolve().parent.parent)
+sys.path[0] = str(Path(__file__).resolve().parent.parent)  # ROOT
 
 import numpy as np
 
@@ -161,8 +169,25 @@ def plan(robot: str, index: int, plan_id: int, t: float) -> schema.Trajectory:
                              line, rate)
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+AGENT_PACKAGES = ("agents", "bus", "drivers", "viz")
+"""What an agent process imports of the repository (``--baseline`` exports these)."""
+
+
+def export(revision: str, folder: Path) -> Path:
+    """The agent's packages of git ``revision`` under ``folder`` (for ``--baseline``)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, *AGENT_PACKAGES],
+                             check=True, capture_output=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder
+
+
 def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
-         folder: Path, control: int = 0) -> dict:
+         folder: Path, control: int = 0, baseline: Path | None = None,
+         revision: str = "") -> dict:
     robots = robot_ids(agent_count)
     controls = set(robots[agent_count - control:]) if control else set()
     stack_file = folder / "soak.toml"
@@ -180,14 +205,16 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
     children: list[subprocess.Popen] = []
 
     def start(command: list[str], user: str | None, log: str,
-              extra: dict[str, str] | None = None) -> subprocess.Popen:
+              extra: dict[str, str] | None = None, cwd: Path | None = None
+              ) -> subprocess.Popen:
         env = dict(environ, **(extra or {}))
         if user is not None:
             env["PDMP_ZENOH_CONFIG"] = str(credentials.client_file(user))
         stdout = (subprocess.PIPE if log == "ready"
                   else open(folder / f"{user}.out", "w"))  # an agent's --json report
         child = subprocess.Popen(command, env=env, stdin=subprocess.PIPE, stdout=stdout,
-                                 stderr=open(folder / f"{user or 'router'}.log", "wb"), text=True)
+                                 stderr=open(folder / f"{user or 'router'}.log", "wb"), text=True,
+                                 cwd=cwd)  # -m agents: the packages of cwd come first
         children.append(child)
         if log == "ready" and child.stdout.readline().strip() != "ready":
             raise RuntimeError(f"{command[:3]} did not start; see {folder}")
@@ -226,7 +253,8 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
                   f"agent-{FLOOR_ROBOT}", "ready")
     agents = [start([sys.executable, "-m", "agents", "--robot", robot, "--driver", "sim",
                      "--stack", str(stack_file), "--json"], f"agent-{robot}", "log",
-                    {ENV_RUNTIME: DEFAULT_RUNTIME} if robot in controls else None)
+                    {ENV_RUNTIME: DEFAULT_RUNTIME} if robot in controls and baseline is None
+                    else None, baseline if robot in controls else None)
               for robot in robots]
     heartbeat_key = keys.planner_heartbeat("main", NAMESPACE)
     state_keys = {robot: keys.robot_state(robot, NAMESPACE) for robot in [*robots,
@@ -351,8 +379,12 @@ def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
         control_ms = group_cycle_ms(True)
         control_report = {"agents": len(controls), "zenoh_runtime": reported(True),
                           "agent_cycle_cpu_ms": control_ms,
-                          "agent_path_cycle_cpu_ms": path_summary(path_ms[True]),
-                          "runtime_cycle_ratio": cycle_ms / control_ms if control_ms else None}
+                          "agent_path_cycle_cpu_ms": path_summary(path_ms[True])}
+        ratio = cycle_ms / control_ms if control_ms else None
+        if baseline is None:
+            control_report["runtime_cycle_ratio"] = ratio
+        else:
+            control_report.update(revision=revision, baseline_cycle_ratio=ratio)
     achieved = min(counts.values()) / wall / rate_hz
     growth = max((rss_end[pid] - rss_warm[pid]) / rss_warm[pid] for pid in agent_pids)
     report = {
@@ -399,18 +431,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=float, default=None,
                         help="seconds before the memory baseline (default: min(60, duration/5))")
     parser.add_argument("--control", type=int, default=0,
-                        help="of the agents, how many run on Zenoh's default runtime, "
-                             "measured apart (default 0)")
+                        help="of the agents, how many run on Zenoh's default runtime (or the "
+                             "--baseline code), measured apart (default 0)")
+    parser.add_argument("--baseline", default="",
+                        help="git revision whose code the --control agents run instead")
     args = parser.parse_args(argv)
     refuse_bad(parser, [("--agents", args.agents, ">= 1"), ("--rate", args.rate, "> 0"),
                         ("--duration", args.duration, "> 0")])
     if not 0 <= args.control < args.agents:
         parser.error(f"--control: must be >= 0 and < --agents ({args.agents}), "
                      f"got {args.control!r}")
+    if args.baseline and not args.control:
+        parser.error("--baseline: needs --control K >= 1 (the agents that run it)")
     warmup = min(60.0, args.duration / 5) if args.warmup is None else args.warmup
     with tempfile.TemporaryDirectory(prefix="pdmp-soak-") as folder:
+        baseline = None
+        if args.baseline:
+            try:
+                baseline = export(args.baseline, Path(folder) / "baseline")
+            except subprocess.CalledProcessError as error:
+                parser.error(f"--baseline: no git revision {args.baseline!r} here "
+                             f"({error.stderr.decode(errors='replace').strip()})")
         report = soak(args.agents, args.rate, args.duration, warmup, Path(folder),
-                      args.control)
+                      args.control, baseline, args.baseline)
     print(f"{report['agents']} agents at {report['rate_hz']:g} Hz for "
           f"{report['duration_s']:.0f} s through a router: dropped {report['dropped']} of "
           f"{report['states_sent']}, {100 * report['achieved_rate_fraction']:.1f} % of the rate "
@@ -422,9 +465,14 @@ def main(argv: list[str] | None = None) -> None:
           f"{report['target_met']}", file=sys.stderr)
     control = report["control"]
     if control is not None:
-        print(f"beside {control['agents']} agents on Zenoh's default runtime: "
-              f"{control['agent_cycle_cpu_ms']:.3f} ms a cycle; compact over default "
-              f"{control['runtime_cycle_ratio']:.3f}", file=sys.stderr)
+        if "revision" in control:
+            print(f"beside {control['agents']} agents on the code of {control['revision']}: "
+                  f"{control['agent_cycle_cpu_ms']:.3f} ms a cycle; this code over it "
+                  f"{control['baseline_cycle_ratio']:.3f}", file=sys.stderr)
+        else:
+            print(f"beside {control['agents']} agents on Zenoh's default runtime: "
+                  f"{control['agent_cycle_cpu_ms']:.3f} ms a cycle; compact over default "
+                  f"{control['runtime_cycle_ratio']:.3f}", file=sys.stderr)
     print(json.dumps(report))
 
 

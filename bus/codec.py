@@ -43,6 +43,13 @@ envelope above bumps ``FORMAT_VERSION``. A decoder accepts only the versions it 
 The message types themselves (fields, validation) are in :mod:`bus.messages`; everything is
 used through the facade :mod:`bus.schema`. Repeated metadata is encoded and decoded through
 cached plans (see "fast paths" below) that give the same bytes and messages as the full path.
+
+Small messages that repeat (a robot's states and commands, 100 times a second) also have a
+*flat* form without numpy arrays: :func:`decode_flat` gives a payload's stamp and array values
+as plain floats, :class:`FlatEncoder` writes them back; both check exactly what :func:`decode`
+and :func:`encode` check. Why: an agent's control cycle runs after 10 ms of idle, when every
+numpy call costs several microseconds (caches and branch predictors gone cold), and its state
+and command would otherwise take about twenty of them.
 """
 
 from __future__ import annotations
@@ -52,16 +59,17 @@ import functools
 import json
 import math
 import struct
+import sys
 from collections.abc import Mapping
 from typing import Any, Final
 
 import numpy as np
 
-from bus.messages import MESSAGE_TYPES, Message
+from bus.messages import MESSAGE_TYPES, Message, _stamp
 from bus.validation import MessageError
 
 __all__ = ["MAGIC", "FORMAT_VERSION", "MESSAGE_ENCODING", "ARRAY_DTYPE", "ALIGNMENT", "encode",
-           "decode"]
+           "decode", "decode_flat", "FlatEncoder"]
 
 MAGIC: Final = b"PDMP"
 FORMAT_VERSION: Final = 1
@@ -260,7 +268,7 @@ class _DecodePlan:
     """Build messages whose header (all but the stamp) equals that of one validated payload."""
 
     __slots__ = ("cls", "size", "template", "stamp_field", "start", "count", "unpack",
-                 "arrays", "lists", "copies", "contents")
+                 "arrays", "lists", "copies", "contents", "like")
 
     def __init__(self, message: Message, size: int,
                  spans: list[tuple[str, tuple[int, ...], int]]) -> None:
@@ -295,8 +303,21 @@ class _DecodePlan:
         self.template = template
         self.count = (size - self.start) // itemsize
         self.unpack = (struct.Struct(f"<{self.count}d").unpack_from
-                       if 0 < self.count <= _SMALL else None)
+                       if self.count <= _SMALL else None)
         self.contents = cls._contents_valid is not Message._contents_valid
+        self.like: Message | None = None  # decode_flat's message, made on its first use
+
+    def flat(self, view: memoryview, size: int, stamp: float) -> tuple[float, ...] | None:
+        """The array values of a payload with this header, checked as :meth:`build` checks
+        them (None: the long way decides); only for plans with :attr:`unpack`."""
+        if size != self.size or not 0.0 <= stamp < math.inf:
+            return None
+        values = self.unpack(view, self.start)
+        if not all(map(math.isfinite, values)):
+            return None
+        if self.contents and not self.cls._flat_contents_valid(values):
+            return None
+        return values
 
     def build(self, view: memoryview, size: int, stamp: float) -> Message | None:
         if size != self.size or not 0.0 <= stamp < math.inf:
@@ -331,6 +352,7 @@ _DECODE_PLANS: dict[tuple[int, int, int, int, bytes], _DecodePlan] = {}
 
 
 _INT_LIMIT: Final = 2**63 - 1  # metadata integers are int64, both ways
+_FLOAT_MAX: Final = sys.float_info.max  # an int beyond it has no float64
 
 
 def _check_ints(value: Any, where: str) -> None:
@@ -458,6 +480,15 @@ def _checked_metadata(cls: type[Message], raw: bytes) -> tuple[tuple[tuple[str, 
     return tuple(scalar_values.items()), tuple(layout)
 
 
+def _header(view: memoryview) -> tuple[bytes, float, tuple]:
+    """The magic, the stamp and the plan key of a payload of at least ``_PREFIX.size`` bytes."""
+    magic, format_version, type_version, stamp, name_length, metadata_length = (
+        _PREFIX.unpack_from(view, 0))
+    # the lengths belong to the key: the same bytes cut elsewhere are another header
+    return magic, stamp, (format_version, type_version, name_length, metadata_length,
+                          bytes(view[_PREFIX.size:_PREFIX.size + name_length + metadata_length]))
+
+
 def decode(payload: bytes | bytearray | memoryview) -> Message:
     """Parse a payload back into its message, validating everything.
 
@@ -483,11 +514,7 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
     view = memoryview(payload).cast("B")
     size = len(view)
     if size >= _PREFIX.size:
-        magic, format_version, type_version, stamp, name_length, metadata_length = (
-            _PREFIX.unpack_from(view, 0))
-        # the lengths belong to the key: the same bytes cut elsewhere are another header
-        plan_key = (format_version, type_version, name_length, metadata_length,
-                    bytes(view[_PREFIX.size:_PREFIX.size + name_length + metadata_length]))
+        magic, stamp, plan_key = _header(view)
         plan = _DECODE_PLANS.get(plan_key)
         if plan is not None and magic == MAGIC:
             message = plan.build(view, size, stamp)
@@ -500,6 +527,128 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
             pass
         return message
     return _decode_validated(view, size)[0]
+
+
+def decode_flat(payload: bytes | bytearray | memoryview
+                ) -> tuple[Message, float, tuple[float, ...]]:
+    """Parse a payload into its metadata, stamp and array values, without building arrays.
+
+    Validates exactly what :func:`decode` validates (it refuses what :func:`decode` refuses,
+    with the same error), for small messages faster (see the module docstring).
+
+    Parameters
+    ----------
+    payload : bytes or bytearray or memoryview
+        One message in the wire format of the module docstring.
+
+    Returns
+    -------
+    like : Message
+        A message with this payload's type and scalar fields (``robot_id``, ...). It is shared
+        by every payload with the same metadata: read it, never change it; its stamp and
+        arrays are those of another payload.
+    stamp : float
+        This payload's stamp [s].
+    values : tuple of float
+        This payload's array values, every array flattened (C order), in the order of its
+        type's ``ARRAYS``; e.g. a ``RobotState``'s ``position_m`` is ``values[0:3]`` and its
+        ``quaternion_xyzw`` ``values[3:7]``.
+
+    Raises
+    ------
+    MessageError
+        As :func:`decode`.
+    """
+    if isinstance(payload, bytes | bytearray | memoryview):
+        view = memoryview(payload).cast("B")
+        size = len(view)
+        if size >= _PREFIX.size:
+            magic, stamp, plan_key = _header(view)
+            plan = _DECODE_PLANS.get(plan_key)
+            if plan is not None and magic == MAGIC and plan.like is not None:
+                values = plan.flat(view, size, stamp)
+                if values is not None:
+                    return plan.like, stamp, values
+            message = decode(payload)  # raises what it raises; makes the plan
+            plan = _DECODE_PLANS.get(plan_key)
+            if plan is not None and plan.like is None and plan.unpack is not None:
+                plan.like = decode(bytes(view))  # its own: the caller may change its message
+            return message, message.stamp_s, _flat_values(message)
+    message = decode(payload)
+    return message, message.stamp_s, _flat_values(message)
+
+
+def _flat_values(message: Message) -> tuple[float, ...]:
+    values = message.__dict__
+    return tuple(value for name in type(message).ARRAYS
+                 for value in values[name].ravel().tolist())
+
+
+class FlatEncoder:
+    """Encode messages that differ from one message only in their stamp and array values.
+
+    ``FlatEncoder(like).encode(stamp, values)`` gives the bytes :func:`encode` gives for
+    ``like`` with that stamp and those array values (flattened, in the order of the type's
+    ``ARRAYS``, as :func:`decode_flat` returns them), and refuses what it refuses.
+
+    Parameters
+    ----------
+    like : Message
+        A valid message (validated here) whose arrays hold at most 64 values in all.
+
+    Raises
+    ------
+    MessageError
+        ``like`` is not valid.
+    ValueError
+        ``like``'s arrays hold more than 64 values.
+    """
+
+    __slots__ = ("cls", "count", "_prefix", "_tail", "_pack", "_contents")
+
+    def __init__(self, like: Message) -> None:
+        payload = encode(like)
+        cls = type(like)
+        _, _, type_version, _, name_length, metadata_length = _PREFIX.unpack_from(payload, 0)
+        head_end = _PREFIX.size + name_length + metadata_length
+        count = sum(array.size for array in like.arrays().values())
+        if count > _SMALL:
+            raise ValueError(f"like: must hold at most {_SMALL} array values, got {count}")
+        self.cls = cls
+        self.count = count
+        self._prefix = (type_version, name_length, metadata_length)
+        self._tail = bytes(payload[_PREFIX.size:head_end + _padding(head_end)])
+        self._pack = struct.Struct(f"<{count}d").pack
+        self._contents = (cls._flat_contents_valid.__func__
+                          is not Message._flat_contents_valid.__func__)
+
+    def encode(self, stamp: float, values: tuple[float, ...] | list[float]) -> bytes:
+        """The payload (see the class docstring).
+
+        Raises
+        ------
+        MessageError
+            A stamp that is not a number >= 0, a value that is not a finite float or an int
+            (a bool, a numpy number and a float's subclass are refused), another
+            number of values, or contents the type refuses (a ``RobotState``'s quaternion).
+        """
+        name = self.cls.TYPE_NAME
+        if stamp.__class__ is not float or not 0.0 <= stamp < math.inf:
+            stamp = _stamp(stamp, f"{name}.{self.cls.STAMP_FIELD}")  # raises, or a float
+        if len(values) != self.count:
+            raise MessageError(f"{name}: must have {self.count} array values, "
+                               f"got {len(values)}")
+        for value in values:
+            kind = value.__class__
+            if not ((kind is float and math.isfinite(value))
+                    or (kind is int and -_FLOAT_MAX <= value <= _FLOAT_MAX)):
+                raise MessageError(f"{name}: array values must be finite real numbers, "
+                                   f"got {value!r}")
+        if self._contents and not self.cls._flat_contents_valid(tuple(values)):
+            raise MessageError(f"{name}: array values refused by its own checks")
+        type_version, name_length, metadata_length = self._prefix
+        return b"".join((_PREFIX.pack(MAGIC, FORMAT_VERSION, type_version, stamp, name_length,
+                                      metadata_length), self._tail, self._pack(*values)))
 
 
 def _decode_validated(view: memoryview, size: int

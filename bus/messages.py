@@ -205,6 +205,13 @@ class Message:
         """
         return True
 
+    @classmethod
+    def _flat_contents_valid(cls, values: tuple[float, ...]) -> bool:
+        """:meth:`_contents_valid` on the array values as floats in wire order (every array
+        flattened, one after the other; :func:`bus.codec.decode_flat`), with the same
+        arithmetic."""
+        return True
+
     @property
     def stamp_s(self) -> float:
         """Simulation time [s] the message refers to (the header stamp)."""
@@ -358,6 +365,11 @@ class RobotState(Message):
 
     def _contents_valid(self) -> bool:
         return abs(_norm(self.quaternion_xyzw) - 1.0) <= QUATERNION_NORM_TOLERANCE
+
+    @classmethod
+    def _flat_contents_valid(cls, values: tuple[float, ...]) -> bool:
+        # position_m is values[0:3], quaternion_xyzw values[3:7] (ARRAYS' order)
+        return abs(math.hypot(*values[3:7]) - 1.0) <= QUATERNION_NORM_TOLERANCE
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,6 +31,8 @@ ZENOH_ENCODING: Final = f"application/octet-stream;{schema.MESSAGE_ENCODING}"
 """Zenoh encoding set on every payload of the stack (live and replayed alike)."""
 
 MessageCallback = Callable[[Message], None]
+FlatCallback = Callable[[Message, float, tuple[float, ...]], None]
+"""``callback(like, stamp, values)`` of :meth:`Bus.subscribe_flat`."""
 TapCallback = Callable[[str, bytes, int], None]
 """``tap(key, payload, receive_time_ns)``; ``receive_time_ns`` is ``time.time_ns()``."""
 
@@ -87,8 +89,17 @@ class PolledSubscription(Subscription):
         thread; returns how many. Malformed or mistyped payloads are logged, counted in
         :attr:`Bus.dropped` and skipped, as for :meth:`Bus.subscribe`; exceptions of
         ``callback`` propagate."""
+        return self._poll(callback, flat=False)
+
+    def poll_flat(self, callback: FlatCallback) -> int:
+        """:meth:`poll` with every message in the flat form of :func:`bus.schema.decode_flat`
+        (``callback(like, stamp, values)``, as :meth:`Bus.subscribe_flat`)."""
+        return self._poll(callback, flat=True)
+
+    def _poll(self, callback: Callable[..., None], flat: bool) -> int:
         count = 0
-        put, decode, msg_type = zenoh.SampleKind.PUT, schema.decode, self._msg_type
+        put, msg_type = zenoh.SampleKind.PUT, self._msg_type
+        decode = schema.decode_flat if flat else schema.decode
         with self._polling:
             if self._closed:  # none after close
                 return 0
@@ -97,16 +108,20 @@ class PolledSubscription(Subscription):
                 if sample.kind != put:
                     continue
                 try:
-                    message = decode(sample.payload.to_bytes())
+                    decoded = decode(sample.payload.to_bytes())
                 except MessageError as error:
                     self._bus._count_drop(str(sample.key_expr), str(error))
                     continue
+                message = decoded[0] if flat else decoded
                 if msg_type is not None and type(message) is not msg_type:
                     self._bus._count_drop(
                         str(sample.key_expr),
                         f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}")
                     continue
-                callback(message)
+                if flat:
+                    callback(*decoded)
+                else:
+                    callback(message)
                 count += 1
         return count
 
@@ -360,12 +375,29 @@ class Bus:
         Subscription
             Handle to stop the subscription.
         """
+        return self._subscribe(key_expr, callback, msg_type, flat=False)
+
+    def subscribe_flat(
+        self,
+        key_expr: str,
+        callback: FlatCallback,
+        msg_type: type[Message] | None = None,
+    ) -> Subscription:
+        """As :meth:`subscribe`, with every message in the flat form of
+        :func:`bus.schema.decode_flat`: ``callback(like, stamp, values)`` (``like`` carries the
+        type and scalar fields and is shared: never change it). For small messages at a high
+        rate (an agent's states): no array is built, and the checks are the same."""
+        return self._subscribe(key_expr, callback, msg_type, flat=True)
+
+    def _subscribe(self, key_expr: str, callback: Callable[..., None],
+                   msg_type: type[Message] | None, flat: bool) -> Subscription:
         if msg_type is not None and msg_type not in schema.MESSAGE_TYPES.values():
             raise ValueError(f"msg_type: must be a bus.schema message type, got {msg_type!r}")
         if not callable(callback):
             raise ValueError("callback: must be callable")
 
-        put, decode, cpu_time = zenoh.SampleKind.PUT, schema.decode, time.thread_time
+        put, cpu_time = zenoh.SampleKind.PUT, time.thread_time
+        decode = schema.decode_flat if flat else schema.decode
         handled: list[Subscription] = []  # the handle, once declared (for its CPU account)
 
         def on_sample(sample: zenoh.Sample) -> None:
@@ -382,10 +414,11 @@ class Bus:
 
         def handle(sample: zenoh.Sample) -> None:
             try:
-                message = decode(sample.payload.to_bytes())
+                decoded = decode(sample.payload.to_bytes())
             except MessageError as error:
                 self._count_drop(str(sample.key_expr), str(error))
                 return
+            message = decoded[0] if flat else decoded
             if msg_type is not None and type(message) is not msg_type:
                 self._count_drop(
                     str(sample.key_expr),
@@ -393,7 +426,10 @@ class Bus:
                 )
                 return
             try:
-                callback(message)
+                if flat:
+                    callback(*decoded)
+                else:
+                    callback(message)
             except Exception:  # never raise into Zenoh's thread
                 with self._lock:
                     self._callback_errors += 1

@@ -21,7 +21,9 @@ from bus.codec import (
     FORMAT_VERSION,
     MAGIC,
     MESSAGE_ENCODING,
+    FlatEncoder,
     decode,
+    decode_flat,
     encode,
 )
 from bus.messages import (
@@ -71,4 +73,6 @@ __all__ = [
     "message_type_for_key",
     "encode",
     "decode",
+    "decode_flat",
+    "FlatEncoder",
 ]

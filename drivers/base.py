@@ -14,7 +14,10 @@ driver, in :mod:`bus.commands` (re-exported here).
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from typing import Final
+
+import numpy as np
 
 from bus import schema
 from bus.commands import (
@@ -126,6 +129,21 @@ class Driver(abc.ABC):
         if command.values.shape not in _LAYOUT_SHAPES.get(command.kind, ()):
             parse_command(command)
         self._send(command)
+
+    def send_values(self, stamp: float, kind: str, values: Sequence[float]) -> None:
+        """:meth:`send` of the set-point ``kind`` with ``values`` (its layout in
+        :mod:`bus.commands`) stamped ``stamp`` [s, sim time], given as plain floats (the agent
+        node's flat path, :class:`agents.agent.AgentStep`). A driver may send it without
+        building the command (:class:`drivers.sim.SimDriver`); the checks are the same.
+
+        Raises
+        ------
+        DriverError
+            As :meth:`send`.
+        bus.schema.MessageError
+            A value that is not finite, or a stamp < 0.
+        """
+        self.send(schema.Command(stamp, self.robot_id, kind, np.array(values, dtype=float)))
 
     @abc.abstractmethod
     def _send(self, command: schema.Command) -> None:

@@ -6,6 +6,9 @@ the error type its module documents (all :class:`ValueError` subclasses: ``Messa
 few hundred cases of each (``tests/test_fuzz.py``), ``bench/fuzz.py`` at least 10,000 (so this
 module lives beside the tests, which may import every package, not in one of them).
 
+``message-flat`` is differential: :func:`bus.schema.decode_flat` must refuse what
+:func:`bus.schema.decode` refuses, with the same error, and give what it gives otherwise.
+
 Inputs are built by hypothesis from the real artefacts (a valid message, the shipped configs and
 stack files, a saved model) mutated byte by byte, truncated and spliced, plus random bytes.
 ``stack-hosts`` mutates only the multi-host fields of the shipped multi-host stack file (its
@@ -81,6 +84,42 @@ def _message_target() -> FuzzTarget:
                                         np.zeros((3, 2)), np.zeros((3, 2)))),
     )
     return FuzzTarget("message", seeds, schema.decode, (schema.MessageError,))
+
+
+def _message_flat_target() -> FuzzTarget:
+    """The flat decoder against the full one, on the same input: both refuse it with the same
+    error, or both accept it with the same type, fields, stamp and array values (an
+    AssertionError, which no target refuses, is a crash)."""
+    from bus import schema
+
+    seeds = (
+        schema.encode(schema.RobotState(1.0, "r1", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0],
+                                        [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.2])),
+        schema.encode(schema.Command(1.0, "r1", "velocity", [0.5, -0.1])),
+        schema.encode(schema.Heartbeat(1.0, "planner", "ok")),
+    )
+
+    def run(data: bytes) -> object:
+        try:
+            message = schema.decode(data)
+        except schema.MessageError as error:
+            try:
+                schema.decode_flat(data)
+            except schema.MessageError as flat_error:
+                if str(flat_error) != str(error):
+                    raise AssertionError(f"decode_flat refused with {flat_error!r}, "
+                                         f"decode with {error!r}") from None
+                raise
+            raise AssertionError(f"decode_flat accepted what decode refused ({error})") from None
+        like, stamp, values = schema.decode_flat(data)
+        expected = tuple(value for name in type(message).ARRAYS
+                         for value in getattr(message, name).ravel().tolist())
+        if (type(like) is not type(message) or stamp != message.stamp_s or values != expected
+                or like.scalar_fields() != message.scalar_fields()):
+            raise AssertionError("decode_flat and decode disagree")
+        return values
+
+    return FuzzTarget("message-flat", seeds, run, (schema.MessageError,))
 
 
 def _env_target() -> FuzzTarget:
@@ -478,6 +517,6 @@ def _router_targets() -> list[FuzzTarget]:
 
 def targets() -> list[FuzzTarget]:
     """Every fuzz target (built fresh: each holds its own temporary state)."""
-    return [_message_target(), _env_target(), _config_target(), _stack_target(),
-            _model_target(), _aria_target(), _mavlink_target(), _multihost_stack_target(),
-            _multihost_fields_target(), *_router_targets()]
+    return [_message_target(), _message_flat_target(), _env_target(), _config_target(),
+            _stack_target(), _model_target(), _aria_target(), _mavlink_target(),
+            _multihost_stack_target(), _multihost_fields_target(), *_router_targets()]
