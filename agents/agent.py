@@ -409,7 +409,7 @@ class Agent:
     def heartbeat(self, now_s: float, dropped: int = 0) -> schema.Heartbeat:
         """The agent's heartbeat now: status and a JSON detail (reason, plan, errors)."""
         trajectory = self.buffer.trajectory
-        detail = AgentDetail(
+        detail = AgentDetail.json_of(  # the text of AgentDetail(...).to_json(), cheaper
             reason=self.reason,
             plan_id=None if trajectory is None else trajectory.plan_id,
             plan_stamp=None if trajectory is None else trajectory.stamp,
@@ -422,5 +422,4 @@ class Agent:
             dropped=dropped,
             stamp_jumps=self.stamp_jumps,
         )
-        return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status,
-                                detail.to_json())
+        return schema.Heartbeat(max(now_s, 0.0), self.settings.robot_id, self.status, detail)

@@ -17,6 +17,7 @@ through the facade :mod:`bus.schema`.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -173,6 +174,15 @@ def _arrays_equal(first: Any, second: Any) -> bool:
 # ---------------------------------------------------------------- message types
 
 
+@functools.cache
+def _scalar_field_names(cls: type[Message]) -> tuple[str, ...]:
+    # per class, once: dataclasses.fields is not cached, and every new heartbeat detail is
+    # encoded the long way
+    return tuple(
+        f.name for f in fields(cls) if f.name != cls.STAMP_FIELD and f.name not in cls.ARRAYS
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Message:
     """Base of every message type: naming, versioning, validation and field layout.
@@ -227,9 +237,7 @@ class Message:
     @classmethod
     def scalar_field_names(cls) -> tuple[str, ...]:
         """Names of the fields carried in the metadata JSON (neither stamp nor array)."""
-        return tuple(
-            f.name for f in fields(cls) if f.name != cls.STAMP_FIELD and f.name not in cls.ARRAYS
-        )
+        return _scalar_field_names(cls)
 
     def scalar_fields(self) -> dict[str, Any]:
         """The metadata fields as plain JSON values."""

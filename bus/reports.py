@@ -25,7 +25,7 @@ import functools
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Final, TypeVar
 
 import numpy as np
 
@@ -168,6 +168,16 @@ def _declared(cls: type) -> tuple[tuple[str, bool, bool], ...]:
     sends its detail ten times a second: ``dataclasses.fields`` is not cached)."""
     return tuple((spec.name, None in spec.metadata["omit"], {} in spec.metadata["omit"])
                  for spec in fields(cls) if spec.name != "extra")
+
+
+@functools.cache
+def _defaults(cls: type) -> dict[str, Any]:
+    """The defaults of a report class's declared fields (all have one but ``extra``)."""
+    return {spec.name: spec.default for spec in fields(cls) if spec.name != "extra"}
+
+
+_PLAIN: Final = (str, int, float, type(None))
+_COMPACT_JSON = json.JSONEncoder(separators=(",", ":")).encode  # json.dumps(.., separators)
 
 
 class _Typed:
@@ -583,6 +593,30 @@ class AgentDetail(_Typed):
     def to_json(self) -> str:
         """The compact JSON text sent as ``Heartbeat.detail``."""
         return json.dumps(self.to_dict(), separators=(",", ":"))
+
+    @classmethod
+    def json_of(cls, **values: str | int | float | None) -> str:
+        """``AgentDetail(**values).to_json()``, the same text, without building the detail
+        when every value is a plain str, int, float or None (an agent sends one ten times a
+        second; building it costs about 180 us of CPU on a cold cache, the text alone 11).
+
+        Raises
+        ------
+        TypeError
+            A name that is not a field (as the constructor).
+        """
+        names = _defaults(cls)
+        if not values.keys() <= names.keys():
+            unknown = sorted(set(values) - set(names))
+            raise TypeError(f"AgentDetail.json_of: unknown fields {unknown}")
+        result: dict[str, Any] = {}
+        for name, omit_none, _ in _declared(cls):
+            value = values[name] if name in values else names[name]
+            if value.__class__ not in _PLAIN:
+                return cls(**values).to_json()  # nested or numpy values: the long way
+            if not (omit_none and value is None):
+                result[name] = value
+        return _COMPACT_JSON(result)
 
     @classmethod
     def from_json(cls, text: str, source: str | None = None) -> AgentDetail:

@@ -274,3 +274,29 @@ def test_from_dict_raises_nothing_but_message_error(data, base):
         except MessageError:
             continue
         assert cls.from_dict(report.to_dict()) == report  # what parses round-trips
+
+
+_DETAIL_VALUES = {
+    "reason": st.text(max_size=20),
+    "plan_id": st.none() | st.integers(-(2**40), 2**40),
+    "plan_stamp": st.none() | st.floats(allow_nan=False, allow_infinity=False),
+    "phase": st.none() | st.text(max_size=5),
+    "tracking_error_m": st.none() | st.floats(0.0, 10.0),
+    "hold_since_s": st.none() | st.floats(0.0, 1e6),
+    "rejected": st.none() | st.integers(0, 10**6),
+    "stamp_jumps": st.integers(0, 10**6),
+}
+
+
+@settings(max_examples=100, deadline=None)
+@given(values=st.fixed_dictionaries({}, optional=_DETAIL_VALUES))
+def test_agent_detail_json_of_writes_the_text_to_json_writes(values):
+    assert AgentDetail.json_of(**values) == AgentDetail(**values).to_json()
+
+
+def test_agent_detail_json_of_takes_the_long_way_for_other_values():
+    for values in ({"rejected": True}, {"tracking_error_m": np.float64(0.25)},
+                   {"driver": DriverDetail()}):
+        assert AgentDetail.json_of(**values) == AgentDetail(**values).to_json()
+    with pytest.raises(TypeError, match=r"unknown fields \['nonsense'\]"):
+        AgentDetail.json_of(nonsense=1)
