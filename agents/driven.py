@@ -513,8 +513,8 @@ class DrivenAgentNode:
             self._tracked = True
             if step.arm is not None and hasattr(self.driver, "send_arm"):
                 self.driver.send_arm(step.arm.stamp, step.arm.values)  # its own bus (arm_link)
-            if self._send(step.command) and step.command.kind == "velocity":
-                self._twist = (float(step.command.values[0]), float(step.command.values[1]))
+            if self._send(step.command) and step.kind == "velocity":
+                self._twist = (float(step.values[0]), float(step.values[1]))
         elif self._tracked and (silent or any(text in reason for text in _FAILSAFE_REASONS)):
             self._hold(now, step.command)
         else:
