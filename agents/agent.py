@@ -23,6 +23,7 @@ Heartbeats say which, and why, as compact JSON in their ``detail``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -142,10 +143,10 @@ class AgentStep:
     heartbeat: schema.Heartbeat | None
     arm: schema.Command | None = None
 
-    @property
+    @functools.cached_property
     def command(self) -> schema.Command:
         """The set-point for the driver, stamped with the state's time (validated: a value
-        that is not finite raises ``MessageError``)."""
+        that is not finite raises ``MessageError``); built on first use."""
         return schema.Command(self.stamp, self.robot_id, self.kind,
                               np.array(self.values, dtype=float))
 
