@@ -121,7 +121,7 @@ def encode(message: Message) -> bytes:
                 return payload
     payload = _encode_validated(message)
     key = _encode_key(cls, values)  # of the validated (normalized) fields
-    if key is not None:
+    if key is not None and _second_sight(_ENCODE_SEEN, key):
         _remember(_ENCODE_PLANS, key, _EncodePlan(message, payload))
     return payload
 
@@ -178,17 +178,29 @@ def _hashable(value: Any) -> Any:
 # ---------------------------------------------------------------- fast paths
 #
 # A robot's states, commands and heartbeats repeat their metadata (type, scalar fields, array
-# shapes) message after message; only the stamp and the array values change. The first message
-# with given metadata is validated in full; what it proved about the metadata is kept in a plan
-# that checks, for the next ones, only what can differ (stamp, arrays' dtype, shape and
-# finiteness, Message._contents_valid). Any doubt (a check fails, an unusual type) falls back
-# to the full path, which raises the error it always raised. Plans are bounded in number.
+# shapes) message after message; only the stamp and the array values change. A message is
+# validated in full until its metadata has been met twice; then what the full path proved about
+# the metadata is kept in a plan that checks, for the next ones, only what can differ (stamp,
+# arrays' dtype, shape and finiteness, Message._contents_valid). Metadata met once (a
+# heartbeat's detail, new every time) makes no plan and cannot push the repeating ones out.
+# Any doubt (a check fails, an unusual type) falls back to the full path, which raises the
+# error it always raised. Plans are bounded in number.
 
 _PLAN_LIMIT: Final = 2048
 _WIRE_DTYPE: Final = np.dtype(ARRAY_DTYPE)
 _SMALL: Final = 64  # arrays of up to this many values are checked in scalar code
 _IMMUTABLE: Final = (str, int, float, bool, type(None))
 _SCALAR_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _second_sight(seen: dict, key: Any) -> bool:
+    """Whether ``key`` was met before (noting it if not; bounded like the plans)."""
+    if key in seen:
+        return True
+    if len(seen) >= _PLAN_LIMIT:
+        seen.clear()
+    seen[key] = None
+    return False
 
 
 def _remember(plans: dict, key: Any, plan: Any) -> None:
@@ -349,6 +361,8 @@ class _DecodePlan:
 
 _ENCODE_PLANS: dict[tuple, _EncodePlan] = {}
 _DECODE_PLANS: dict[tuple[int, int, int, int, bytes], _DecodePlan] = {}
+_ENCODE_SEEN: dict[tuple, None] = {}  # metadata met once (keys of _second_sight)
+_DECODE_SEEN: dict[tuple[int, int, int, int, bytes], None] = {}
 
 
 _INT_LIMIT: Final = 2**63 - 1  # metadata integers are int64, both ways
@@ -521,10 +535,11 @@ def decode(payload: bytes | bytearray | memoryview) -> Message:
             if message is not None:
                 return message
         message, spans = _decode_validated(view, size)
-        try:
-            _remember(_DECODE_PLANS, plan_key, _DecodePlan(message, size, spans))
-        except TypeError:  # a field of a type the plans do not copy: always the long way
-            pass
+        if _second_sight(_DECODE_SEEN, plan_key):
+            try:
+                _remember(_DECODE_PLANS, plan_key, _DecodePlan(message, size, spans))
+            except TypeError:  # a field of a type the plans do not copy: always the long way
+                pass
         return message
     return _decode_validated(view, size)[0]
 

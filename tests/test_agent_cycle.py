@@ -152,6 +152,26 @@ def test_plans_are_bounded():
     assert len(codec._ENCODE_PLANS) <= codec._PLAN_LIMIT
 
 
+def test_metadata_met_once_makes_no_plan_and_pushes_no_plan_out():
+    """A plan is made for metadata met twice: heartbeats whose detail never repeats make none,
+    and a robot's state keeps its plans through more of them than the plans may hold."""
+    for step in range(3):
+        schema.decode(schema.encode(schema.RobotState(0.01 * step, "keeper", [0, 0, 0],
+                                                      [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])))
+
+    def state_planned() -> bool:
+        return (any(key[0] is schema.RobotState and (str, "keeper") in key
+                    for key in codec._ENCODE_PLANS)
+                and any(b"keeper" in key[4] for key in codec._DECODE_PLANS))
+
+    assert state_planned()
+    for index in range(codec._PLAN_LIMIT + 10):
+        schema.decode(schema.encode(schema.Heartbeat(1.0, "r1", "ok", f"once {index}")))
+    assert state_planned()
+    assert not any(b"once " in key[4] for key in codec._DECODE_PLANS)
+    assert not any((str, "once 0") in key for key in codec._ENCODE_PLANS)
+
+
 # ---------------------------------------------------------------- controllers, bit for bit
 
 
