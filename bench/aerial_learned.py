@@ -20,11 +20,9 @@ velocities within 1e-12 relative. The last line is a JSON object (``new``, ``bas
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -71,13 +69,8 @@ def worker(root: Path, config: str, count: int, seed: int, repeats: int, out: Pa
              velocities=np.stack([r.velocities for r in ordered]), records=json.dumps(records))
 
 
-def export(revision: str, folder: Path) -> Path:
-    """The packages and configs of git ``revision`` under ``folder``."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "pdmp", "planner",
-                              "configs"], check=True, capture_output=True).stdout
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(folder, filter="data")
-    return folder
+BASELINE_PATHS = ("pdmp", "planner", "configs")
+"""What a worker of another revision imports and reads (``--baseline`` exports these)."""
 
 
 def timed(roots: dict[str, Path], args: argparse.Namespace, folder: Path
@@ -143,6 +136,7 @@ def figures(run: dict[str, Any]) -> dict[str, float]:
 def main() -> None:
     sys.path.insert(0, str(ROOT))  # bench._args (the workers import their own revision's code)
     from bench._args import refuse_bad
+    from bench._revision import export
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=CONFIG, help="relative to the repository root")
@@ -164,7 +158,7 @@ def main() -> None:
         folder = Path(scratch)
         roots = {"new": ROOT}
         if args.baseline:
-            roots["baseline"] = export(args.baseline, folder / "baseline")
+            roots["baseline"] = export(args.baseline, folder / "baseline", BASELINE_PATHS)
         runs = timed(roots, args, folder)
         summary: dict[str, Any] = {name: figures(run) for name, run in runs.items()}
         if args.baseline:

@@ -50,13 +50,11 @@ hand-over to Zenoh, by ``time.thread_time``), ``transport_floor_cycle_cpu_ms``, 
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import textwrap
 import threading
@@ -65,12 +63,13 @@ from pathlib import Path
 
 # the repository root, not bench/, leads the import path: bench/drivers.py would shadow the
 # drivers package
-sys.path[0] = str(Path(__file__).resolve().parent.parent)  # ROOT
+sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
 import numpy as np
 
 from bench._args import refuse_bad
 from bench._proc import cpu_seconds
+from bench._revision import export
 from bus import keys, schema
 from bus.node import Bus
 from bus.security import LAUNCHER_USER, RunCredentials, access_control, router_config_dict
@@ -169,20 +168,8 @@ def plan(robot: str, index: int, plan_id: int, t: float) -> schema.Trajectory:
                              line, rate)
 
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
 AGENT_PACKAGES = ("agents", "bus", "drivers", "viz")
 """What an agent process imports of the repository (``--baseline`` exports these)."""
-
-
-def export(revision: str, folder: Path) -> Path:
-    """The agent's packages of git ``revision`` under ``folder`` (for ``--baseline``)."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, *AGENT_PACKAGES],
-                             check=True, capture_output=True).stdout
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(folder, filter="data")
-    return folder
 
 
 def soak(agent_count: int, rate_hz: float, duration_s: float, warmup_s: float,
@@ -448,7 +435,7 @@ def main(argv: list[str] | None = None) -> None:
         baseline = None
         if args.baseline:
             try:
-                baseline = export(args.baseline, Path(folder) / "baseline")
+                baseline = export(args.baseline, Path(folder) / "baseline", AGENT_PACKAGES)
             except subprocess.CalledProcessError as error:
                 parser.error(f"--baseline: no git revision {args.baseline!r} here "
                              f"({error.stderr.decode(errors='replace').strip()})")

@@ -70,7 +70,7 @@ def test_the_baseline_export_holds_the_agents_packages(tmp_path):
         spec.loader.exec_module(soak)
     finally:
         sys.path[:] = saved
-    folder = soak.export("HEAD", tmp_path / "baseline")
+    folder = soak.export("HEAD", tmp_path / "baseline", soak.AGENT_PACKAGES)
     for package in soak.AGENT_PACKAGES:
         assert (folder / package / "__init__.py").is_file()
     assert not (folder / "planner").exists()  # only what an agent process imports
