@@ -31,6 +31,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 
 from agents.agent import Agent, AgentStep
 from bus import keys, schema
@@ -128,24 +129,19 @@ class AgentNode:
                 self.bus.publish(self.heartbeat_key, heartbeat)
 
     def _send(self, command: schema.Command) -> bool:
-        with self._publish_lock:
-            if self._closing:
-                return False
-            try:
-                self.driver.send(command)
-            except DriverError as problem:
-                self.driver_errors += 1
-                logger.warning("%s: driver refused a command: %s", self.robot_id, problem)
-                return False
-            return True
+        return self._to_driver(self.driver.send, command)
 
     def _send_step(self, step: AgentStep) -> bool:
         """:meth:`_send` of a step's set-point, as floats (:meth:`Driver.send_values`)."""
+        return self._to_driver(self.driver.send_values, step.stamp, step.kind, step.values)
+
+    def _to_driver(self, send: Callable[..., None], *arguments: object) -> bool:
+        """``send(*arguments)`` under the publish lock; whether the driver took it."""
         with self._publish_lock:
             if self._closing:
                 return False
             try:
-                self.driver.send_values(step.stamp, step.kind, step.values)
+                send(*arguments)
             except DriverError as problem:
                 self.driver_errors += 1
                 logger.warning("%s: driver refused a command: %s", self.robot_id, problem)
