@@ -619,20 +619,17 @@ class FlatEncoder:
         ``like``'s arrays hold more than 64 values.
     """
 
-    __slots__ = ("cls", "count", "_prefix", "_tail", "_pack", "_contents")
+    __slots__ = ("cls", "count", "_plan", "_pack", "_contents")
 
     def __init__(self, like: Message) -> None:
-        payload = encode(like)
+        payload = encode(like)  # validates it
         cls = type(like)
-        _, _, type_version, _, name_length, metadata_length = _PREFIX.unpack_from(payload, 0)
-        head_end = _PREFIX.size + name_length + metadata_length
         count = sum(array.size for array in like.arrays().values())
         if count > _SMALL:
             raise ValueError(f"like: must hold at most {_SMALL} array values, got {count}")
         self.cls = cls
         self.count = count
-        self._prefix = (type_version, name_length, metadata_length)
-        self._tail = bytes(payload[_PREFIX.size:head_end + _padding(head_end)])
+        self._plan = _EncodePlan(like, payload)  # its header: what encode's plans write
         self._pack = struct.Struct(f"<{count}d").pack
         self._contents = (cls._flat_contents_valid.__func__
                           is not Message._flat_contents_valid.__func__)
@@ -661,9 +658,10 @@ class FlatEncoder:
                                    f"got {value!r}")
         if self._contents and not self.cls._flat_contents_valid(tuple(values)):
             raise MessageError(f"{name}: array values refused by its own checks")
-        type_version, name_length, metadata_length = self._prefix
-        return b"".join((_PREFIX.pack(MAGIC, FORMAT_VERSION, type_version, stamp, name_length,
-                                      metadata_length), self._tail, self._pack(*values)))
+        plan = self._plan
+        return b"".join((_PREFIX.pack(MAGIC, FORMAT_VERSION, plan.type_version, stamp,
+                                      plan.name_length, plan.metadata_length), plan.tail,
+                         self._pack(*values)))
 
 
 def _decode_validated(view: memoryview, size: int

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Any, ClassVar, Final
@@ -158,6 +158,12 @@ def _array(value: Any, field_name: str, shape: tuple[int | None, ...]) -> np.nda
 def _norm(vector: np.ndarray) -> float:
     """Euclidean norm of a short finite vector (one formula for every check of it)."""
     return math.hypot(*vector.tolist())
+
+
+def _unit_norm(quaternion_xyzw: Sequence[float]) -> bool:
+    """Whether 4 floats have unit norm within QUATERNION_NORM_TOLERANCE (the arithmetic of
+    :func:`_norm`)."""
+    return abs(math.hypot(*quaternion_xyzw) - 1.0) <= QUATERNION_NORM_TOLERANCE
 
 
 def _arrays_equal(first: Any, second: Any) -> bool:
@@ -372,12 +378,11 @@ class RobotState(Message):
             )
 
     def _contents_valid(self) -> bool:
-        return abs(_norm(self.quaternion_xyzw) - 1.0) <= QUATERNION_NORM_TOLERANCE
+        return _unit_norm(self.quaternion_xyzw.tolist())
 
     @classmethod
     def _flat_contents_valid(cls, values: tuple[float, ...]) -> bool:
-        # position_m is values[0:3], quaternion_xyzw values[3:7] (ARRAYS' order)
-        return abs(math.hypot(*values[3:7]) - 1.0) <= QUATERNION_NORM_TOLERANCE
+        return _unit_norm(values[3:7])  # position_m is values[0:3] (ARRAYS' order)
 
 
 @dataclass(frozen=True, eq=False)
