@@ -107,21 +107,13 @@ class PolledSubscription(Subscription):
             while (sample := receive()) is not None:
                 if sample.kind != put:
                     continue
-                try:
-                    decoded = decode(sample.payload.to_bytes())
-                except MessageError as error:
-                    self._bus._count_drop(str(sample.key_expr), str(error))
-                    continue
-                message = decoded[0] if flat else decoded
-                if msg_type is not None and type(message) is not msg_type:
-                    self._bus._count_drop(
-                        str(sample.key_expr),
-                        f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}")
+                decoded = self._bus._checked(sample, decode, msg_type, flat)
+                if decoded is None:
                     continue
                 if flat:
                     callback(*decoded)
                 else:
-                    callback(message)
+                    callback(decoded)
                 count += 1
         return count
 
@@ -348,6 +340,23 @@ class Bus:
 
     # ------------------------------------------------------------ subscribing
 
+    def _checked(self, sample: zenoh.Sample, decode: Callable[[bytes], Any],
+                 msg_type: type[Message] | None, flat: bool) -> Any:
+        """A sample decoded (a message, or with ``flat`` the ``(like, stamp, values)`` of
+        :func:`bus.schema.decode_flat`); None for a malformed one or one of another type than
+        ``msg_type``, which is logged and counted as dropped."""
+        try:
+            decoded = decode(sample.payload.to_bytes())
+        except MessageError as error:
+            self._count_drop(str(sample.key_expr), str(error))
+            return None
+        message = decoded[0] if flat else decoded
+        if msg_type is not None and type(message) is not msg_type:
+            self._count_drop(str(sample.key_expr),
+                             f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}")
+            return None
+        return decoded
+
     def _count_drop(self, key: str, reason: str) -> None:
         with self._lock:
             self._dropped += 1
@@ -413,23 +422,14 @@ class Bus:
                     handled[0].callback_cpu_s += cpu_time() - started
 
         def handle(sample: zenoh.Sample) -> None:
-            try:
-                decoded = decode(sample.payload.to_bytes())
-            except MessageError as error:
-                self._count_drop(str(sample.key_expr), str(error))
-                return
-            message = decoded[0] if flat else decoded
-            if msg_type is not None and type(message) is not msg_type:
-                self._count_drop(
-                    str(sample.key_expr),
-                    f"expected {msg_type.TYPE_NAME}, got {type(message).TYPE_NAME}"
-                )
+            decoded = self._checked(sample, decode, msg_type, flat)
+            if decoded is None:
                 return
             try:
                 if flat:
                     callback(*decoded)
                 else:
-                    callback(message)
+                    callback(decoded)
             except Exception:  # never raise into Zenoh's thread
                 with self._lock:
                     self._callback_errors += 1
